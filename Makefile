@@ -1,0 +1,37 @@
+# Set-up and the two README commands. `make demo` and `make test` install
+# everything they need on a fresh Debian machine (as root), then run.
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+SUNDIALS_HEADER := /usr/include/ida/ida.h
+
+.PHONY: setup demo test sundials clean
+
+setup: $(STAMP)
+
+sundials:
+	@if [ ! -f $(SUNDIALS_HEADER) ]; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "installing libsundials-dev (SUNDIALS headers for scikits-odes)"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libsundials-dev pkg-config; \
+	  else \
+	    echo "error: SUNDIALS headers ($(SUNDIALS_HEADER)) missing; install them with: sudo apt-get install libsundials-dev" >&2; \
+	    exit 2; \
+	  fi; \
+	fi
+
+$(STAMP): pyproject.toml | sundials
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	SUNDIALS_INST=/usr $(PY) -m pip install -q -e '.[test]'
+	$(PY) -c "import casadi, scikits.odes; from scikits.odes import dae; print('casadi', casadi.__version__, '| scikits.odes imports')"
+	touch $(STAMP)
+
+demo: setup
+	$(VENV)/bin/crashdae study bag --out out/bag
+
+test: setup
+	$(PY) -m pytest -q
+
+clean:
+	rm -rf $(VENV) out

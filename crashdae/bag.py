@@ -1,0 +1,174 @@
+"""The single-bag case (AIRBAGSIM, paper Fig 1-3): schema, model, simulation.
+
+>>> case = load_case("models/airbags/design1.toml", ["bag.stretch_m2_per_N=0"])
+>>> run = simulate(case)
+>>> run.summary()["peak_force_N"]
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from . import config as cfg
+from .config import Field, REQUIRED
+from .dae import DAE, Model
+from .model.airbag import add_airbag
+from .model.ellipsoid import AREA_MODELS
+from .model.impactor import add_impactor
+from .model.vent import VENT_MODELS
+from .solve.idas import idas_solver
+from .solve.result import Result
+
+G0 = 9.80665  # m/s^2, standard gravity for accelerations in g
+
+SCHEMA: dict[str, Field] = {
+    "impactor.mass_kg": Field("number", REQUIRED, cfg.positive, "impactor mass m_I"),
+    "impactor.velocity_mps": Field("number", REQUIRED, cfg.positive, "impact velocity u_0"),
+    "bag.semi_axis_x_m": Field("number", REQUIRED, cfg.positive, "semi-axis X"),
+    "bag.semi_axis_y_m": Field("number", REQUIRED, cfg.positive, "semi-axis Y"),
+    "bag.p0_gauge_Pa": Field("number", REQUIRED, None, "initial gauge pressure"),
+    "bag.stretch_m2_per_N": Field("number", 2e-6, cfg.non_negative, "stretch factor S"),
+    "bag.gamma": Field("number", 1.4, cfg.greater_than(1), "isentropic exponent"),
+    "bag.gas_temperature_K": Field("number", 293.15, cfg.positive, "initial gas temperature"),
+    "bag.gas_constant_J_per_kgK": Field("number", 287.05, cfg.positive, "gas constant"),
+    "bag.area_model": Field("string", "exact", cfg.one_of(*AREA_MODELS), "contact area law"),
+    "bag.vent.model": Field("string", "constant_rate", cfg.one_of(*VENT_MODELS), "vent law"),
+    "bag.vent.rate_Pa_per_s": Field("number", 0.0, cfg.non_negative, "constant-rate k"),
+    "bag.vent.area_m2": Field("number", 0.0, cfg.non_negative, "orifice area"),
+    "bag.vent.discharge_coefficient": Field("number", 0.6, cfg.in_range(0, 1), "orifice C_d"),
+    "bag.vent.porosity_m3_per_s_Pa": Field("number", 0.0, cfg.non_negative, "fabric leak"),
+    "bag.vent.regularisation_Pa": Field("number", 1.0, cfg.positive, "orifice regularisation"),
+    "environment.gravity_mps2": Field("number", 9.81, None, "gravity along the impact"),
+    "environment.p_atm_Pa": Field("number", 101325.0, cfg.positive, "ambient pressure"),
+    "simulation.t_end_s": Field("number", 1.0, cfg.positive, "end time if no event stops"),
+    "simulation.rtol": Field("number", 1e-8, cfg.in_range(0, 0.1), "relative tolerance"),
+    "simulation.atol": Field("number", 1e-10, cfg.positive, "absolute tolerance (scaled)"),
+    "simulation.output_step_s": Field("number", 1e-4, cfg.positive, "output grid step"),
+    "simulation.max_step_s": Field("number", 0.0, cfg.non_negative, "max step, 0 = none"),
+    "simulation.stop_at_max_compression": Field("bool", True, None,
+                                                "end at maximum compression (v = 0)"),
+}
+
+#: history.csv columns -> model signal names
+HISTORY_COLUMNS = {
+    "displacement_m": "displacement_m",
+    "velocity_mps": "velocity_mps",
+    "force_N": "bag.force_N",
+    "pressure_gauge_Pa": "bag.pressure_gauge_Pa",
+    "volume_m3": "bag.volume_m3",
+    "accel_g": "accel_g",
+    "contact_area_m2": "bag.contact_area_m2",
+}
+
+FIG3_EVENTS = {"bag.volume_exhausted", "bag.pressure_below_ambient", "bag.bottomed_out",
+               "bag_left"}
+
+
+@dataclass
+class BagCase:
+    """A validated single-bag case file: values by dotted key, plus its origin."""
+
+    source: str
+    values: dict
+
+    @property
+    def vent_model(self) -> str:
+        return self.values["bag.vent.model"]
+
+    @property
+    def area_model(self) -> str:
+        return self.values["bag.area_model"]
+
+    def parameters(self, model: Model) -> np.ndarray:
+        return model.parameter_vector(
+            {k: v for k, v in self.values.items() if k in model.param_names})
+
+    def reference(self) -> dict:
+        return {k[len("reference."):]: v for k, v in self.values.items()
+                if k.startswith("reference.")}
+
+
+def load_case(path: str | Path, overrides: list[str] | None = None) -> BagCase:
+    values = cfg.load(path, SCHEMA, overrides)
+    origin = "--set" if any(o.startswith("bag.p0_gauge_Pa") for o in overrides or []) else str(path)
+    if values["bag.p0_gauge_Pa"] <= -values["environment.p_atm_Pa"]:
+        raise cfg.ConfigError(origin, "bag.p0_gauge_Pa",
+                              f"absolute pressure below vacuum "
+                              f"({values['bag.p0_gauge_Pa']:g} Pa gauge)")
+    _check_vent(values, path, overrides or [])
+    return BagCase(str(path), values)
+
+
+def _check_vent(values, path, overrides):
+    model = values["bag.vent.model"]
+    origin = lambda key: "--set" if any(o.startswith(key) for o in overrides) else str(path)
+    if model == "constant_rate":
+        for key in ("bag.vent.area_m2", "bag.vent.porosity_m3_per_s_Pa"):
+            if values[key] > 0:
+                raise cfg.ConfigError(origin(key), key,
+                                      "only used by vent model 'orifice' (model is 'constant_rate')")
+    elif values["bag.vent.rate_Pa_per_s"] > 0:
+        raise cfg.ConfigError(origin("bag.vent.rate_Pa_per_s"), "bag.vent.rate_Pa_per_s",
+                              "only used by vent model 'constant_rate' (model is 'orifice')")
+
+
+@lru_cache(maxsize=None)
+def bag_model(vent_model: str = "constant_rate", area_model: str = "exact") -> Model:
+    """Impactor on one bag; built once per structure (parameters stay symbolic)."""
+    dae = DAE(f"airbagsim[{vent_model},{area_model}]")
+    p_atm = dae.parameter("environment.p_atm_Pa", 101325.0, "Pa", "ambient pressure")
+    imp = add_impactor(dae)
+    bag = add_airbag(dae, imp.displacement, imp.velocity, prefix="bag",
+                     vent_model=vent_model, area_model=area_model, p_atm=p_atm)
+    imp.apply_force(dae, bag.force)
+    # along the impact direction: negative while the bag decelerates the impactor
+    dae.output("accel_g", (imp.gravity - bag.force / imp.mass) / G0)
+    return dae.build()
+
+
+def simulate(case: BagCase, rtol: float | None = None, atol: float | None = None) -> "BagRun":
+    """Solve the case with adaptive IDAS; Fig 3 criteria end the run."""
+    v = case.values
+    model = bag_model(case.vent_model, case.area_model)
+    solver = idas_solver(model, rtol or v["simulation.rtol"], atol or v["simulation.atol"],
+                         v["simulation.max_step_s"] or None,
+                         chunk_s=50 * v["simulation.output_step_s"], chunk_points=50)
+    terminal = set(FIG3_EVENTS)
+    if v["simulation.stop_at_max_compression"]:
+        terminal.add("max_compression")
+    result = solver.solve(case.parameters(model), v["simulation.t_end_s"], terminal)
+    return BagRun(case, model, result)
+
+
+@dataclass
+class BagRun:
+    case: BagCase
+    model: Model
+    result: Result
+
+    def summary(self) -> dict:
+        r = self.result
+        force = r["bag.force_N"]
+        i = int(np.argmax(force))
+        return {
+            "case": self.case.source,
+            "peak_force_N": float(force[i]),
+            "displacement_at_peak_force_m": float(r["displacement_m"][i]),
+            "max_displacement_m": float(np.max(r["displacement_m"])),
+            "peak_deceleration_g": float(-np.min(r["accel_g"])),
+            "peak_pressure_gauge_Pa": float(np.max(r["bag.pressure_gauge_Pa"])),
+            "end_reason": r.end_reason,
+            "end_time_s": r.t_end,
+            "events": [{"name": e.name, "t_s": e.t} for e in r.events],
+            "solver": {"name": r.backend, **r.stats},
+        }
+
+    def write(self, out_dir: str | Path) -> None:
+        import json
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        self.result.to_csv(out / "history.csv", HISTORY_COLUMNS)
+        (out / "summary.json").write_text(json.dumps(self.summary(), indent=2) + "\n")

@@ -1,0 +1,148 @@
+"""Model files (TOML) with a schema: types, defaults, checks, dotted overrides.
+
+Every error names its origin (the file, or ``--set``), the dotted key and the
+reason, and is raised as :class:`ConfigError`; the CLI prints it as one line
+``error: <origin>: <key>: <reason>`` and exits with code 2.
+"""
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+
+class ConfigError(ValueError):
+    def __init__(self, origin: str, key: str, reason: str):
+        self.origin, self.key, self.reason = origin, key, reason
+        super().__init__(f"{origin}: {key}: {reason}" if key else f"{origin}: {reason}")
+
+
+@dataclass(frozen=True)
+class Field:
+    """One key: its type ('number', 'string', 'bool', 'list'), default and check.
+
+    ``check(value)`` returns a reason string when the value is invalid.
+    A default of ``REQUIRED`` makes the key mandatory.
+    """
+
+    kind: str
+    default: Any
+    check: Callable[[Any], str | None] | None = None
+    doc: str = ""
+
+
+REQUIRED = object()
+
+
+def positive(v):
+    return None if v > 0 else f"must be > 0 (got {v:g})"
+
+
+def non_negative(v):
+    return None if v >= 0 else f"must be >= 0 (got {v:g})"
+
+
+def greater_than(lo):
+    return lambda v: None if v > lo else f"must be > {lo:g} (got {v:g})"
+
+
+def in_range(lo, hi):
+    return lambda v: None if lo < v <= hi else f"must be in ({lo:g}, {hi:g}] (got {v:g})"
+
+
+def one_of(*choices):
+    return lambda v: None if v in choices else f"must be one of {', '.join(map(repr, choices))} (got {v!r})"
+
+
+def _typed(kind: str, value: Any) -> str | None:
+    if kind == "number":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f"expected a number, got {type(value).__name__} {value!r}"
+    elif kind == "string" and not isinstance(value, str):
+        return f"expected a string, got {value!r}"
+    elif kind == "bool" and not isinstance(value, bool):
+        return f"expected true or false, got {value!r}"
+    elif kind == "list" and not isinstance(value, list):
+        return f"expected a list, got {value!r}"
+    return None
+
+
+def flatten(tree: dict, prefix: str = "") -> dict[str, Any]:
+    flat = {}
+    for key, value in tree.items():
+        path = f"{prefix}{key}"
+        if isinstance(value, dict):
+            flat.update(flatten(value, path + "."))
+        else:
+            flat[path] = value
+    return flat
+
+
+def read_toml(path: str | Path) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(str(path), "", "no such file")
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(str(path), "", f"TOML syntax: {exc}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(str(path), "", "not a UTF-8 text file") from None
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """'a.b=VALUE' -> ('a.b', value typed as TOML; bare words are strings)."""
+    if "=" not in text:
+        raise ConfigError("--set", text, "expected KEY=VALUE")
+    key, raw = (part.strip() for part in text.split("=", 1))
+    if not key:
+        raise ConfigError("--set", text, "empty key")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key, value
+
+
+def validate(schema: dict[str, Field], flat: dict[str, Any], origins: dict[str, str],
+             optional_prefixes: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Check ``flat`` (dotted keys) against ``schema``; fill defaults.
+
+    Keys under ``optional_prefixes`` (free-form sections such as [reference])
+    are kept unchecked.
+    """
+    out: dict[str, Any] = {}
+    for key, value in flat.items():
+        if key.startswith(optional_prefixes):
+            out[key] = value
+            continue
+        if key not in schema:
+            raise ConfigError(origins.get(key, "?"), key, "unknown key")
+        fld = schema[key]
+        reason = _typed(fld.kind, value) or (fld.check(value) if fld.check else None)
+        if reason:
+            raise ConfigError(origins.get(key, "?"), key, reason)
+        out[key] = float(value) if fld.kind == "number" else value
+    for key, fld in schema.items():
+        if key not in out:
+            if fld.default is REQUIRED:
+                raise ConfigError(origins.get("", "?"), key, "missing (required)")
+            out[key] = fld.default
+    return out
+
+
+def load(path: str | Path, schema: dict[str, Field], overrides: list[str] | None = None,
+         optional_prefixes: tuple[str, ...] = ("reference.", "description")) -> dict[str, Any]:
+    """Read, override and validate a model file -> flat dict of dotted keys."""
+    origin = str(path)
+    flat = flatten(read_toml(path))
+    origins = {key: origin for key in flat}
+    origins[""] = origin
+    for text in overrides or []:
+        key, value = parse_override(text)
+        if key not in schema:
+            raise ConfigError("--set", key, "unknown key")
+        flat[key] = value
+        origins[key] = "--set"
+    return validate(schema, flat, origins, optional_prefixes)

@@ -1,0 +1,1 @@
+"""Symbolic building blocks. Each module adds one physical component to a DAE."""

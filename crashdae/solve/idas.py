@@ -1,0 +1,182 @@
+"""Adaptive SUNDIALS IDAS through CasADi's ``integrator('idas')``.
+
+Events are not left to CasADi's experimental integrator events (reported to be
+ignored by IDAS).  Instead (like PyBaMM's "safe" mode) the solution is advanced
+in chunks with dense output, every event function is evaluated on the output
+grid, and the first crossing is located to 1e-12 s by Brent's method on the
+length of a restarted integration from the last grid point before it.
+
+Both integrators are built once per (model, options) on the unit interval of a
+scaled time tau, t = t0 + h tau, with t0 and h appended to the parameters:
+chunks of any length and event searches reuse them, and solving with other
+parameter values rebuilds nothing.
+"""
+from __future__ import annotations
+
+import re
+import time
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+from scipy.optimize import brentq
+
+from ..dae import Model
+from .result import EventHit, Result, SolverError
+
+#: Event times are located to this (s): far below any physical time scale.
+EVENT_TIME_TOL_S = 1e-12
+_STAT_KEYS = {"nsteps": "steps", "nfevals": "residual_evals", "njevals": "jacobian_evals",
+              "nniters": "newton_iters", "netfails": "error_test_fails",
+              "nncfails": "newton_conv_fails"}
+
+
+class IdasSolver:
+    """Adaptive BDF (IDAS) with chunked dense output and located events."""
+
+    name = "idas"
+
+    def __init__(self, model: Model, rtol: float = 1e-8, atol: float = 1e-8,
+                 max_step_s: float | None = None, chunk_points: int = 50,
+                 chunk_s: float = 5e-3):
+        if not (0 < rtol < 1) or atol <= 0:
+            raise ValueError(f"tolerances must satisfy 0 < rtol < 1, atol > 0 (got {rtol}, {atol})")
+        self.model, self.rtol, self.atol = model, rtol, atol
+        self.chunk_s, self.chunk_points = chunk_s, chunk_points
+        t0, h = ca.SX.sym("t0"), ca.SX.sym("h")
+        tau = ca.SX.sym("tau")
+        m = model
+        t = t0 + h * tau
+        f, g = m.dae_fn(t, m.x_sym, m.z_sym, m.p_sym)
+        scaled = {"t": tau, "x": m.x_sym, "z": m.z_sym, "p": ca.vertcat(m.p_sym, t0, h),
+                  "ode": h * f, "alg": g}
+        opts = {"reltol": rtol,
+                "abstolv": list(atol * np.concatenate([m.x_scale, m.z_scale])),
+                "max_num_steps": 100000, "disable_internal_warnings": True}
+        if max_step_s:
+            opts["max_step_size"] = max_step_s / chunk_s
+        grid = np.linspace(1 / chunk_points, 1, chunk_points)
+        self._grid = grid
+        self._chunk_int = ca.integrator("idas_chunk", "idas", scaled, 0.0, grid, opts)
+        self._step_int = ca.integrator("idas_step", "idas", scaled, 0.0, 1.0, opts)
+        self._stats: dict[str, float] = {}
+
+    # ------------------------------------------------------------------------
+    def _call(self, integ, t0, h, x, z, p):
+        try:
+            out = integ(x0=x, z0=z, p=np.concatenate([p, [t0, h]]))
+        except RuntimeError as exc:
+            st = integ.stats()
+            t_fail = t0 + h * st.get("tcur", 0.0) if np.isfinite(st.get("tcur", np.nan)) else t0
+            flag = re.findall(r"IDA\w+", str(exc))
+            cause = flag[-1] if flag else str(exc).splitlines()[-1]
+            names = self.model.state_names + self.model.alg_names
+            state = dict(zip(names, np.concatenate([x, z])))
+            raise SolverError(self.name, float(t_fail), state,
+                              f"SUNDIALS IDAS returned {cause}") from None
+        for key, value in integ.stats().items():
+            if key in _STAT_KEYS:
+                self._stats[_STAT_KEYS[key]] = self._stats.get(_STAT_KEYS[key], 0) + value
+        return np.array(out["xf"]), np.array(out["zf"])
+
+    def solve(self, p: np.ndarray, t_end: float, terminal: set[str] | None = None,
+              t0: float = 0.0) -> Result:
+        """Integrate from consistent initial values until a terminal event or t_end.
+
+        ``terminal``: names of events that end the run (default: the model's
+        events marked terminal).  Non-terminal events are located and recorded.
+        """
+        m = self.model
+        p = np.asarray(p, float)
+        if terminal is None:
+            terminal = {e.name for e in m.events if e.terminal}
+        unknown = terminal - {e.name for e in m.events}
+        if unknown:
+            raise ValueError(f"unknown event(s) {sorted(unknown)}")
+        wall0 = time.perf_counter()
+        self._stats = {}
+        x, z = m.initial_state(p, t0)
+        T, X, Z = [t0], [x], [z]
+        e_prev = m.evaluate_events([t0], x[None], z[None], p)[0]
+        armed = e_prev > 0
+        hits: list[EventHit] = []
+        seen: set[str] = set()
+        end_reason, t = "t_end", t0
+        h = self.chunk_s
+        while t < t_end - 1e-15 and end_reason == "t_end":
+            xs, zs = self._call(self._chunk_int, t, h, x, z, p)
+            ts = t + h * self._grid
+            ev = m.evaluate_events(ts, xs.T, zs.T, p)
+            cut = None
+            for k in range(len(ts)):
+                fired = armed & (ev[k] <= 0)
+                armed |= ev[k] > 0
+                for i in np.flatnonzero(fired):
+                    e = m.events[i]
+                    if e.name in seen:
+                        continue
+                    tk0, xk0, zk0 = (T[-1], X[-1], Z[-1]) if k == 0 else (ts[k - 1], xs[:, k - 1], zs[:, k - 1])
+                    te, xe, ze = self._locate(i, tk0, ts[k] - tk0, xk0, zk0, p)
+                    seen.add(e.name)
+                    stop = e.name in terminal
+                    hits.append(EventHit(e.name, te, stop, e.doc))
+                    if stop and (cut is None or te < cut[0]):
+                        cut = (te, xe, ze, k, e.name)
+                if cut is not None:
+                    break
+            if cut is not None:
+                te, xe, ze, k, name = cut
+                hits = [hit for hit in hits if hit.t <= te]
+                T += list(ts[:k]) + [te]
+                X += list(xs[:, :k].T) + [xe]
+                Z += list(zs[:, :k].T) + [ze]
+                end_reason = name
+                break
+            T += list(ts)
+            X += list(xs.T)
+            Z += list(zs.T)
+            t, x, z = ts[-1], xs[:, -1], zs[:, -1]
+        T, X, Z = np.array(T), np.array(X), np.array(Z).reshape(len(T), m.nz)
+        if end_reason == "t_end":
+            keep = T <= t_end + 1e-12
+            T, X, Z = T[keep], X[keep], Z[keep]
+        self._stats["wall_s"] = time.perf_counter() - wall0
+        return _assemble(m, self.name, T, X, Z, p, sorted(hits, key=lambda e: e.t),
+                         end_reason, dict(self._stats))
+
+    def _locate(self, i, t0, dt, x0, z0, p):
+        """First root of event i in (t0, t0 + dt], by Brent on the step length."""
+        m = self.model
+
+        def value(h):
+            xf, zf = self._call(self._step_int, t0, h, x0, z0, p)
+            return float(m.event_fn(t0 + h, xf, zf, p)[i])
+
+        try:
+            h = brentq(value, 0.0, dt, xtol=EVENT_TIME_TOL_S, rtol=4 * np.finfo(float).eps) \
+                if value(dt) <= 0 < float(m.event_fn(t0, x0, z0, p)[i]) else dt
+        except ValueError:
+            h = dt
+        if h <= 0:
+            return t0, x0, z0
+        xf, zf = self._call(self._step_int, t0, h, x0, z0, p)
+        return t0 + h, np.array(xf).ravel(), np.array(zf).ravel()
+
+
+def _assemble(m: Model, backend, T, X, Z, p, hits, end_reason, stats) -> Result:
+    Y = m.evaluate_outputs(T, X, Z, p)
+    signals = {name: Y[:, j] for j, name in enumerate(m.output_names)}
+    for j, name in enumerate(m.state_names):
+        signals.setdefault(name, X[:, j])
+    for j, name in enumerate(m.alg_names):
+        signals.setdefault(name, Z[:, j])
+    return Result(m.name, backend, T, signals, hits, end_reason, stats,
+                  dict(zip(m.param_names, map(float, p))))
+
+
+@lru_cache(maxsize=32)
+def idas_solver(model: Model, rtol: float = 1e-8, atol: float = 1e-8,
+                max_step_s: float | None = None, chunk_s: float = 5e-3,
+                chunk_points: int = 50) -> IdasSolver:
+    """One IdasSolver per model and options: built once, reused for every solve."""
+    return IdasSolver(model, rtol, atol, max_step_s, chunk_points, chunk_s)

@@ -1,0 +1,83 @@
+"""Solver-independent results: named signals, events, statistics, CSV/JSON."""
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+class SolverError(RuntimeError):
+    """A backend failed; carries where, in which state and why."""
+
+    def __init__(self, backend: str, t: float, state: dict[str, float], cause: str):
+        self.backend, self.t, self.state, self.cause = backend, t, state, cause
+        shown = ", ".join(f"{k}={v:.6g}" for k, v in list(state.items())[:12])
+        super().__init__(f"{backend} failed at t = {t:.9g} s: {cause}; state: {shown}")
+
+
+@dataclass
+class EventHit:
+    name: str
+    t: float
+    terminal: bool
+    doc: str = ""
+
+
+@dataclass
+class Result:
+    """A trajectory: time, every model output, states and algebraics by name."""
+
+    model: str
+    backend: str
+    t: np.ndarray
+    signals: dict[str, np.ndarray]
+    events: list[EventHit]
+    end_reason: str
+    stats: dict[str, float]
+    parameters: dict[str, float] = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name in ("t", "t_s"):
+            return self.t
+        try:
+            return self.signals[name]
+        except KeyError:
+            raise KeyError(f"no signal {name!r}; have {sorted(self.signals)}") from None
+
+    @property
+    def t_end(self) -> float:
+        return float(self.t[-1])
+
+    def event_time(self, name: str) -> float | None:
+        for hit in self.events:
+            if hit.name == name:
+                return hit.t
+        return None
+
+    def to_csv(self, path, columns: dict[str, str] | None = None) -> None:
+        """Write one header row (units in names) and one row per time point.
+
+        ``columns`` maps CSV column names to signal names; default: all signals.
+        """
+        columns = columns or {name: name for name in self.signals}
+        data = [self.t] + [self[sig] for sig in columns.values()]
+        with open(path, "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(["t_s", *columns])
+            for row in zip(*data):
+                writer.writerow([f"{v:.10g}" for v in row])
+
+    def summary(self) -> dict:
+        return {
+            "model": self.model,
+            "end_reason": self.end_reason,
+            "t_end_s": self.t_end,
+            "events": [{"name": e.name, "t_s": e.t, "terminal": e.terminal} for e in self.events],
+            "solver": {"name": self.backend, **self.stats},
+        }
+
+    def to_json(self, path, extra: dict | None = None) -> None:
+        Path(path).write_text(json.dumps({**self.summary(), **(extra or {})}, indent=2) + "\n")
