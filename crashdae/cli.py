@@ -1,2 +1,121 @@
-def main():
-    pass
+"""Command line: parse, load, call the library, print.  `crashdae --help`."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from .config import ConfigError
+from .solve.result import SolverError
+
+EXIT_BAD_INPUT = 2
+EXIT_SOLVER_FAILED = 3
+
+
+def _add_set(p):
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override any key of the model file by its dotted path, "
+                        "typed as in TOML (e.g. --set bag.stretch_m2_per_N=0)")
+
+
+def _cmd_bag(args) -> int:
+    from . import bag
+    case = bag.load_case(args.case, args.overrides)
+    run = bag.simulate(case, rtol=args.rtol, atol=args.atol)
+    if args.out:
+        run.write(args.out)
+    summary = run.summary()
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"{args.case}: peak force {summary['peak_force_N'] / 1e3:.3f} kN at "
+              f"{summary['displacement_at_peak_force_m']:.4f} m, max displacement "
+              f"{summary['max_displacement_m']:.4f} m, peak deceleration "
+              f"{summary['peak_deceleration_g']:.2f} g; end: {summary['end_reason']} at "
+              f"t = {summary['end_time_s']:.6f} s ({summary['solver']['steps']} steps)")
+        if args.out:
+            print(f"wrote {args.out}/history.csv and {args.out}/summary.json")
+    return 0
+
+
+def _cmd_springs(args) -> int:
+    from . import bag
+    from .study.bag_validation import format_spring_table, spring_comparison
+    if args.springs_per_bag < 1:
+        raise ConfigError("--springs-per-bag", "", f"must be >= 1 (got {args.springs_per_bag})")
+    case = bag.load_case(args.case, args.overrides)
+    run = bag.simulate(case)
+    rows = spring_comparison(run, args.springs_per_bag)
+    if args.json:
+        print(json.dumps(rows, indent=2))
+    else:
+        print(f"KRASH spring, {args.springs_per_bag} spring(s) per bag, fitted to {args.case}")
+        print(format_spring_table("spring", rows))
+    return 0
+
+
+def _cmd_study(args) -> int:
+    if args.name == "bag":
+        from .study import bag_validation
+        path = bag_validation.run(args.out, progress=not args.quiet)
+    print(f"wrote {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="crashdae",
+        description="Rotorcraft crash and external-airbag simulation as symbolic CasADi DAEs "
+                    "solved with adaptive SUNDIALS IDAS.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("bag", help="one airbag under an impactor (AIRBAGSIM, paper Figs 1-5)",
+                       description="Simulate one airbag under a falling impactor until "
+                                   "maximum compression or a Fig 3 criterion.")
+    p.add_argument("case", help="model file, e.g. models/airbags/design1.toml")
+    _add_set(p)
+    p.add_argument("--out", metavar="DIR", help="write DIR/history.csv and DIR/summary.json")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--rtol", type=float, help="relative tolerance (default: file or 1e-8)")
+    p.add_argument("--atol", type=float, help="absolute tolerance on scaled states (default 1e-10)")
+    p.set_defaults(func=_cmd_bag)
+
+    p = sub.add_parser("springs", help="fit the paper's KRASH three-region spring to a bag",
+                       description="Fit S1, S3, F1, F2, Kx (paper Figs 9-10) to the bag's "
+                                   "force-displacement curve and compare with Tables 2-4.")
+    p.add_argument("case", help="airbag design file, e.g. models/airbags/design1.toml")
+    p.add_argument("--springs-per-bag", type=int, default=1, metavar="N",
+                   help="springs representing one bag (paper Table 1: 1, 2 or 3)")
+    _add_set(p)
+    p.add_argument("--json", action="store_true", help="print the fit as JSON")
+    p.set_defaults(func=_cmd_springs)
+
+    p = sub.add_parser("study", help="run a study and write report.md with figures",
+                       description="bag: Nieboer validation (Figs 4-5), spring fits "
+                                   "(Tables 2-4, Fig 10), energy audit.")
+    p.add_argument("name", choices=["bag"], help="which study")
+    p.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.set_defaults(func=_cmd_study)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except SolverError as exc:
+        print(f"error: {getattr(args, 'case', args.command)}: solver: {exc}", file=sys.stderr)
+        return EXIT_SOLVER_FAILED
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
+
+def run() -> None:
+    """Console-script entry point."""
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Post-processing: spring fits, energy audits, peaks."""

@@ -1,0 +1,1 @@
+"""Studies behind `crashdae study ...`; scripts in studies/ call these."""
