@@ -18,10 +18,21 @@ def _add_set(p):
                         "typed as in TOML (e.g. --set bag.stretch_m2_per_N=0)")
 
 
+def _tolerance_overrides(args) -> list[str]:
+    """--rtol/--atol become simulation.* overrides, checked here first."""
+    from .solve.idas import MIN_ATOL, MIN_RTOL
+    if args.rtol is not None and not MIN_RTOL <= args.rtol <= 0.1:
+        raise ConfigError("--rtol", "", f"must be in [{MIN_RTOL:g}, 0.1] (got {args.rtol:g})")
+    if args.atol is not None and not args.atol >= MIN_ATOL:
+        raise ConfigError("--atol", "", f"must be >= {MIN_ATOL:g} (got {args.atol:g})")
+    return [f"simulation.{name}={value!r}" for name, value in
+            (("rtol", args.rtol), ("atol", args.atol)) if value is not None]
+
+
 def _cmd_bag(args) -> int:
     from . import bag
-    case = bag.load_case(args.case, args.overrides)
-    run = bag.simulate(case, rtol=args.rtol, atol=args.atol)
+    case = bag.load_case(args.case, args.overrides + _tolerance_overrides(args))
+    run = bag.simulate(case)
     if args.out:
         run.write(args.out)
     summary = run.summary()

@@ -22,10 +22,31 @@ import numpy as np
 from scipy.optimize import brentq
 
 from ..dae import Model
+from .quiet import captured_c_output
 from .result import EventHit, Result, SolverError
 
+#: Tolerances below these are not attainable in double precision (IDAS's
+#: Newton iteration and error test then stall or loop in IDACalcIC).
+MIN_RTOL, MIN_ATOL = 1e-14, 1e-20
 #: Event times are located to this (s): far below any physical time scale.
 EVENT_TIME_TOL_S = 1e-12
+#: SUNDIALS IDA return flags, as its documentation explains them
+IDA_FLAGS = {
+    "IDA_TOO_MUCH_WORK": "max_num_steps steps taken before reaching the output time",
+    "IDA_TOO_MUCH_ACC": "the solver could not satisfy the requested accuracy",
+    "IDA_ERR_FAIL": "the error test failed repeatedly or with |h| = hmin",
+    "IDA_CONV_FAIL": "the nonlinear (Newton) solver failed to converge repeatedly",
+    "IDA_LINIT_FAIL": "the linear solver's setup failed",
+    "IDA_LSETUP_FAIL": "the linear solver's setup failed in an unrecoverable manner",
+    "IDA_LSOLVE_FAIL": "the linear solve failed (singular iteration matrix?)",
+    "IDA_RES_FAIL": "the residual function failed unrecoverably",
+    "IDA_REP_RES_ERR": "the residual function failed repeatedly (NaN or Inf?)",
+    "IDA_CONSTR_FAIL": "the inequality constraints could not be met",
+    "IDA_NO_RECOVERY": "the residual failed recoverably but no recovery was possible",
+    "IDA_BAD_EWT": "an error weight became non-positive (check atol)",
+    "IDA_FIRST_RES_FAIL": "the first residual evaluation failed",
+    "IDA_ILL_INPUT": "an input to IDAS was illegal",
+}
 _STAT_KEYS = {"nsteps": "steps", "nfevals": "residual_evals", "njevals": "jacobian_evals",
               "nniters": "newton_iters", "netfails": "error_test_fails",
               "nncfails": "newton_conv_fails"}
@@ -38,9 +59,10 @@ class IdasSolver:
 
     def __init__(self, model: Model, rtol: float = 1e-8, atol: float = 1e-8,
                  max_step_s: float | None = None, chunk_points: int = 50,
-                 chunk_s: float = 5e-3):
-        if not (0 < rtol < 1) or atol <= 0:
-            raise ValueError(f"tolerances must satisfy 0 < rtol < 1, atol > 0 (got {rtol}, {atol})")
+                 chunk_s: float = 5e-3, max_steps_per_chunk: int = 50000):
+        if not (MIN_RTOL <= rtol < 1) or not (MIN_ATOL <= atol):
+            raise ValueError(f"tolerances must satisfy {MIN_RTOL:g} <= rtol < 1 and atol >= "
+                             f"{MIN_ATOL:g} (got rtol {rtol:g}, atol {atol:g})")
         self.model, self.rtol, self.atol = model, rtol, atol
         self.chunk_s, self.chunk_points = chunk_s, chunk_points
         t0, h = ca.SX.sym("t0"), ca.SX.sym("h")
@@ -52,7 +74,7 @@ class IdasSolver:
                   "ode": h * f, "alg": g}
         opts = {"reltol": rtol,
                 "abstolv": list(atol * np.concatenate([m.x_scale, m.z_scale])),
-                "max_num_steps": 100000, "disable_internal_warnings": True}
+                "max_num_steps": max_steps_per_chunk, "disable_internal_warnings": True}
         if max_step_s:
             opts["max_step_size"] = max_step_s / chunk_s
         grid = np.linspace(1 / chunk_points, 1, chunk_points)
@@ -64,16 +86,22 @@ class IdasSolver:
     # ------------------------------------------------------------------------
     def _call(self, integ, t0, h, x, z, p):
         try:
-            out = integ(x0=x, z0=z, p=np.concatenate([p, [t0, h]]))
+            with captured_c_output() as sundials_text:
+                out = integ(x0=x, z0=z, p=np.concatenate([p, [t0, h]]))
         except RuntimeError as exc:
             st = integ.stats()
             t_fail = t0 + h * st.get("tcur", 0.0) if np.isfinite(st.get("tcur", np.nan)) else t0
-            flag = re.findall(r"IDA\w+", str(exc))
-            cause = flag[-1] if flag else str(exc).splitlines()[-1]
+            flags = re.findall(r"IDA\w+", str(exc))
+            where = "IDACalcIC" if "IDACalcIC" in str(exc) else "IDASolve"
+            flag = next((f for f in reversed(flags) if f in IDA_FLAGS), None)
+            cause = (f"{where} returned {flag} ({IDA_FLAGS[flag]})" if flag
+                     else str(exc).strip().splitlines()[-1])
             names = self.model.state_names + self.model.alg_names
             state = dict(zip(names, np.concatenate([x, z])))
-            raise SolverError(self.name, float(t_fail), state,
-                              f"SUNDIALS IDAS returned {cause}") from None
+            err = SolverError(self.name, float(t_fail), state, f"SUNDIALS {cause}",
+                              t_state=float(t0))
+            err.detail = "".join(sundials_text)
+            raise err from None
         for key, value in integ.stats().items():
             if key in _STAT_KEYS:
                 self._stats[_STAT_KEYS[key]] = self._stats.get(_STAT_KEYS[key], 0) + value
@@ -104,7 +132,16 @@ class IdasSolver:
         end_reason, t = "t_end", t0
         h = self.chunk_s
         while t < t_end - 1e-15 and end_reason == "t_end":
-            xs, zs = self._call(self._chunk_int, t, h, x, z, p)
+            try:
+                xs, zs = self._call(self._chunk_int, t, h, x, z, p)
+            except SolverError:
+                # a terminal event may lie before the failure (the model can be
+                # undefined beyond it): retry shorter chunks before giving up
+                if h <= self.chunk_s * 1e-4:
+                    raise
+                h /= 10
+                continue
+            h = min(self.chunk_s, 2 * h)
             ts = t + h * self._grid
             ev = m.evaluate_events(ts, xs.T, zs.T, p)
             cut = None

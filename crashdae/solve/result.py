@@ -12,10 +12,13 @@ import numpy as np
 class SolverError(RuntimeError):
     """A backend failed; carries where, in which state and why."""
 
-    def __init__(self, backend: str, t: float, state: dict[str, float], cause: str):
+    def __init__(self, backend: str, t: float, state: dict[str, float], cause: str,
+                 t_state: float | None = None):
         self.backend, self.t, self.state, self.cause = backend, t, state, cause
+        self.t_state = t if t_state is None else t_state
         shown = ", ".join(f"{k}={v:.6g}" for k, v in list(state.items())[:12])
-        super().__init__(f"{backend} failed at t = {t:.9g} s: {cause}; state: {shown}")
+        super().__init__(f"{backend} failed at t = {t:.9g} s: {cause}; "
+                         f"state at t = {self.t_state:.9g} s: {shown}")
 
 
 @dataclass
