@@ -1,0 +1,70 @@
+"""The DAE container: symbolic parameters, one build, consistent ICs, residual form."""
+import casadi as ca
+import numpy as np
+import pytest
+
+from crashdae import bag
+from crashdae.dae import DAE
+from crashdae.solve.idas import idas_solver
+
+
+def test_parameters_are_symbols_and_solving_again_rebuilds_nothing(models):
+    m1 = bag.bag_model("constant_rate", "exact")
+    assert bag.bag_model("constant_rate", "exact") is m1      # cached structure
+    # every physical number of the case file is a parameter of the model
+    case = bag.load_case(models / "airbags" / "design1.toml")
+    physical = {k for k in case.values if k.split(".")[0] in ("impactor", "bag", "environment")
+                and isinstance(case.values[k], float)}
+    orifice_only = {"bag.vent.area_m2", "bag.vent.discharge_coefficient",
+                    "bag.vent.porosity_m3_per_s_Pa", "bag.vent.regularisation_Pa",
+                    "bag.gas_temperature_K", "bag.gas_constant_J_per_kgK"}
+    assert physical - orifice_only <= set(m1.param_names)
+    run_a = bag.simulate(case)
+    solver = idas_solver(m1, 1e-8, 1e-10, None, 5e-3, 50)
+    run_b = bag.simulate(bag.load_case(models / "airbags" / "design1.toml",
+                                       ["bag.semi_axis_y_m=0.75"]))
+    assert idas_solver(m1, 1e-8, 1e-10, None, 5e-3, 50) is solver
+    assert run_b.model is run_a.model
+    assert run_b.summary()["max_displacement_m"] > run_a.summary()["max_displacement_m"]
+
+
+def test_residual_form_matches_semi_explicit(models):
+    m = bag.bag_model()
+    p = bag.load_case(models / "airbags" / "design1.toml").parameters(m)
+    x, z = m.initial_state(p)
+    f, g = (np.array(v).ravel() for v in m.dae_fn(0.0, x, z, p))
+    y, yp = np.concatenate([x, z]), np.concatenate([f, np.zeros(m.nz)])
+    res = np.array(m.residual_fn(0.0, y, yp, p)).ravel()
+    assert np.max(np.abs(res)) < 1e-10          # consistent: F(t0, y0, y0', p) = 0
+    # iteration matrix = dF/dy + cj dF/dy', checked by finite differences
+    cj, eps = 7.0, 1e-7
+    J = np.array(m.residual_jac_fn(0.0, y, yp, p, cj))
+    for j in range(len(y)):
+        dy = np.zeros(len(y))
+        dy[j] = eps * max(1.0, abs(y[j]))
+        fd = (np.array(m.residual_fn(0.0, y + dy, yp + cj * dy, p)).ravel() - res) / dy[j]
+        np.testing.assert_allclose(J[:, j], fd, rtol=1e-4, atol=1e-6)
+
+
+def test_build_checks_structure():
+    dae = DAE("broken")
+    x = dae.state("x", 1.0)
+    with pytest.raises(ValueError, match="without a derivative"):
+        dae.build()
+    dae.derivative(x, -x)
+    dae.algebraic("z", 0.0)
+    with pytest.raises(ValueError, match="constraints"):
+        dae.build()
+    with pytest.raises(ValueError, match="twice"):
+        dae.parameter("x", 1.0)
+
+
+def test_scikits_odes_ida_importable():
+    from scikits.odes import dae as odes_dae
+    # a tiny index-1 DAE through IDA proves the SUNDIALS build links
+    def res(t, y, yp, out):
+        out[0] = yp[0] + y[0]
+        out[1] = y[1] - y[0] ** 2
+    sol = odes_dae("ida", res, old_api=False, algebraic_vars_idx=[1],
+                   rtol=1e-8, atol=1e-10).solve([0.0, 1.0], [1.0, 1.0], [-1.0, 0.0])
+    assert sol.values.y[-1][0] == pytest.approx(np.exp(-1), rel=1e-6)
