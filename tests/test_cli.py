@@ -1,0 +1,104 @@
+"""Command line: outputs, and one-line errors with exit code 2 for bad input."""
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DESIGN1 = str(ROOT / "models" / "airbags" / "design1.toml")
+
+
+def crashdae(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "crashdae.cli", *args], capture_output=True,
+                          text=True, cwd=cwd or ROOT, timeout=300)
+
+
+def test_every_subcommand_has_help():
+    for sub in ([], ["bag"], ["springs"], ["study"]):
+        out = crashdae(*sub, "--help")
+        assert out.returncode == 0 and "usage:" in out.stdout
+
+
+def test_bag_out_and_json(tmp_path):
+    out = crashdae("bag", DESIGN1, "--out", str(tmp_path / "run"), "--json")
+    assert out.returncode == 0, out.stderr
+    summary = json.loads(out.stdout)
+    assert summary["end_reason"] == "max_compression"
+    for key in ("peak_force_N", "max_displacement_m", "peak_deceleration_g", "end_time_s"):
+        assert summary[key] > 0
+    assert summary["solver"]["steps"] > 0 and summary["solver"]["residual_evals"] > 0
+    with open(tmp_path / "run" / "history.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    for col in ("t_s", "displacement_m", "velocity_mps", "force_N", "pressure_gauge_Pa",
+                "volume_m3", "accel_g"):
+        assert col in rows[0]
+    assert float(rows[-1]["t_s"]) == pytest.approx(summary["end_time_s"], rel=1e-9)
+    assert max(float(r["force_N"]) for r in rows) == pytest.approx(summary["peak_force_N"])
+    on_disk = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert on_disk["peak_force_N"] == summary["peak_force_N"]
+
+
+def test_set_overrides_are_typed_and_applied():
+    base = json.loads(crashdae("bag", DESIGN1, "--json").stdout)
+    rigid = json.loads(crashdae("bag", DESIGN1, "--json", "--set", "bag.stretch_m2_per_N=0").stdout)
+    assert rigid["max_displacement_m"] < base["max_displacement_m"]   # no stretch: stiffer
+    orifice = crashdae("bag", DESIGN1, "--json", "--set", "bag.vent.model=orifice",
+                       "--set", "bag.vent.rate_Pa_per_s=0", "--set", "bag.vent.area_m2=0.02")
+    assert orifice.returncode == 0, orifice.stderr
+
+
+def test_springs_prints_table_with_paper_values():
+    out = crashdae("springs", DESIGN1, "--springs-per-bag", "2")
+    assert out.returncode == 0, out.stderr
+    assert "Table 2" in out.stdout and "72.83" in out.stdout       # paper F2, 2 springs
+
+
+BAD = [
+    (["bag", "missing.toml"], "missing.toml: no such file"),
+    (["bag", DESIGN1, "--set", "bag.gamma=1.0"], "--set: bag.gamma: must be > 1"),
+    (["bag", DESIGN1, "--set", "bag.colour=3"], "--set: bag.colour: unknown key"),
+    (["bag", DESIGN1, "--set", "impactor.mass_kg=heavy"], "impactor.mass_kg: expected a number"),
+    (["bag", DESIGN1, "--set", "impactor.mass_kg=-1"], "impactor.mass_kg: must be > 0"),
+    (["bag", DESIGN1, "--set", "bag.semi_axis_y_m=0"], "bag.semi_axis_y_m: must be > 0"),
+    (["bag", DESIGN1, "--set", "bag.vent.model=jet"], "bag.vent.model: must be one of"),
+    (["bag", DESIGN1, "--set", "bag.p0_gauge_Pa=-2e5"], "bag.p0_gauge_Pa: absolute pressure below vacuum"),
+    (["bag", DESIGN1, "--set", "novalue"], "--set: novalue: expected KEY=VALUE"),
+    (["bag", DESIGN1, "--rtol", "1e-20"], "--rtol: must be in"),
+    (["springs", DESIGN1, "--springs-per-bag", "0"], "--springs-per-bag: must be >= 1"),
+]
+
+
+@pytest.mark.parametrize("args,message", BAD)
+def test_bad_input_one_line_exit_2(args, message):
+    out = crashdae(*args)
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0]
+    assert "Traceback" not in out.stderr
+
+
+@pytest.mark.parametrize("content,message", [
+    ("[impactor\nmass_kg = 1", "TOML syntax"),
+    ("[impactor]\nmass_kg = 1\nvelocity_mps = 10\n[bag]\nsemi_axis_x_m = 0.6\n", "bag.semi_axis_y_m: missing"),
+    ("[impactor]\nmass_kg = 1\nvelocity_mps = 10\nweight = 3\n", "impactor.weight: unknown key"),
+])
+def test_bad_file_names_file_and_key(tmp_path, content, message):
+    path = tmp_path / "case.toml"
+    path.write_text(content)
+    out = crashdae("bag", str(path))
+    assert out.returncode == 2
+    assert out.stderr.strip().startswith(f"error: {path}") and message in out.stderr
+
+
+def test_solver_failure_reports_time_state_and_reason():
+    # 30 m/s bottoms the bag out: pressure diverges as the volume goes to zero
+    out = crashdae("bag", DESIGN1, "--set", "impactor.velocity_mps=30")
+    assert out.returncode == 3
+    line = out.stderr.strip()
+    assert len(line.splitlines()) == 1 and "Traceback" not in line
+    assert "idas failed at t = 0.038" in line and "IDA_TOO_MUCH_WORK" in line
+    assert "displacement_m=0.99" in line
