@@ -2,7 +2,7 @@
 (design 1's vent rate k = 400 kPa/s; low pressures end early by the Fig 3
 criterion "pressure below atmospheric", shown in the last column).
 
-    python studies/stretch_sweep.py
+    python studies/height_pressure_sweep.py
 
 One symbolic model is built once; every point only changes parameter values.
 """
