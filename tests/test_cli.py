@@ -30,7 +30,8 @@ def test_bag_out_and_json(tmp_path):
     assert summary["end_reason"] == "max_compression"
     for key in ("peak_force_N", "max_displacement_m", "peak_deceleration_g", "end_time_s"):
         assert summary[key] > 0
-    assert summary["solver"]["steps"] > 0 and summary["solver"]["residual_evals"] > 0
+    for key in ("steps", "residual_evals", "jacobian_evals", "newton_iters", "wall_s"):
+        assert summary["solver"][key] > 0
     with open(tmp_path / "run" / "history.csv") as fh:
         rows = list(csv.DictReader(fh))
     for col in ("t_s", "displacement_m", "velocity_mps", "force_N", "pressure_gauge_Pa",

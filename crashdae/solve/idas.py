@@ -47,7 +47,7 @@ IDA_FLAGS = {
     "IDA_FIRST_RES_FAIL": "the first residual evaluation failed",
     "IDA_ILL_INPUT": "an input to IDAS was illegal",
 }
-_STAT_KEYS = {"nsteps": "steps", "nfevals": "residual_evals", "njevals": "jacobian_evals",
+_STAT_KEYS = {"nsteps": "steps", "nfevals": "residual_evals", "n_call_jacF": "jacobian_evals",
               "nniters": "newton_iters", "netfails": "error_test_fails",
               "nncfails": "newton_conv_fails"}
 
