@@ -15,7 +15,7 @@ import numpy as np
 from . import config as cfg
 from .config import Field, REQUIRED
 from .dae import DAE, Model
-from .model.airbag import add_airbag
+from .model.airbag import add_airbag, declare_bag_parameters
 from .model.ellipsoid import AREA_MODELS
 from .model.impactor import add_impactor
 from .model.vent import VENT_MODELS
@@ -121,8 +121,8 @@ def bag_model(vent_model: str = "constant_rate", area_model: str = "exact") -> M
     dae = DAE(f"airbagsim[{vent_model},{area_model}]")
     p_atm = dae.parameter("environment.p_atm_Pa", 101325.0, "Pa", "ambient pressure")
     imp = add_impactor(dae)
-    bag = add_airbag(dae, imp.displacement, imp.velocity, prefix="bag",
-                     vent_model=vent_model, area_model=area_model, p_atm=p_atm)
+    prm = declare_bag_parameters(dae, "bag", vent_model, p_atm)
+    bag = add_airbag(dae, prm, imp.displacement, imp.velocity, name="bag", area_model=area_model)
     imp.apply_force(dae, bag.force)
     # along the impact direction: negative while the bag decelerates the impactor
     dae.output("accel_g", (imp.gravity - bag.force / imp.mass) / G0)

@@ -40,27 +40,60 @@ class AirbagTerms:
     area: ca.SX           # m^2 contact area
 
 
-def add_airbag(dae: DAE, compression, compression_rate, *, prefix: str = "bag",
-               vent_model: str = "constant_rate", area_model: str = "exact",
-               p_atm=None, area_fraction: float = 1.0) -> AirbagTerms:
-    """Add one bag compressed by ``compression`` (m) at rate ``compression_rate``.
+@dataclass
+class BagParameters:
+    """The parameter symbols of one bag design, shared by all bags built from it."""
 
-    Parameters are declared as ``{prefix}.<key>`` with the model-file key names.
-    ``p_atm`` is the ambient pressure symbol (shared by all bags of a model).
-    ``area_fraction`` multiplies X^2 (the paper's sub-bags: n
-    springs per bag each carry area and volume / n at equal pressure).
-    """
+    vent_model: str
+    X: ca.SX
+    Y: ca.SX
+    p0_gauge: ca.SX
+    stretch: ca.SX
+    gamma: ca.SX
+    p_atm: ca.SX
+    vent: dict
+
+
+def declare_bag_parameters(dae: DAE, prefix: str, vent_model: str, p_atm) -> BagParameters:
+    """Declare ``{prefix}.<key>`` parameters with the model-file key names."""
     if vent_model not in venting.VENT_MODELS:
         raise ValueError(f"unknown vent model {vent_model!r}")
     prm = lambda key, default, unit, doc: dae.parameter(f"{prefix}.{key}", default, unit, doc)
-    X = prm("semi_axis_x_m", 0.6, "m", "horizontal semi-axis X (Fig 2)") * ca.sqrt(area_fraction)
-    Y = prm("semi_axis_y_m", 0.5, "m", "vertical semi-axis Y, bag height 2Y (Fig 2)")
-    p0 = prm("p0_gauge_Pa", 4000.0, "Pa", "initial gauge pressure")
-    S = prm("stretch_m2_per_N", 2e-6, "m^2/N", "fabric stretch factor S, eq 14")
-    gamma = prm("gamma", 1.4, "-", "isentropic exponent, eq 13")
-    if p_atm is None:
-        p_atm = dae.parameter("environment.p_atm_Pa", 101325.0, "Pa", "ambient pressure")
+    vent = {}
+    if vent_model == "constant_rate":
+        vent["k"] = prm("vent.rate_Pa_per_s", 400e3, "Pa/s", "pressure decrement rate k, eq 15")
+    else:
+        vent["T0"] = prm("gas_temperature_K", 293.15, "K", "initial gas temperature")
+        vent["R"] = prm("gas_constant_J_per_kgK", 287.05, "J/(kg K)", "gas constant")
+        vent["area"] = prm("vent.area_m2", 0.0, "m^2", "vent area")
+        vent["cd"] = prm("vent.discharge_coefficient", 0.6, "-", "vent discharge coefficient")
+        vent["leak"] = prm("vent.porosity_m3_per_s_Pa", 0.0, "m^3/(s Pa)", "fabric leak coefficient")
+        vent["dp_reg"] = prm("vent.regularisation_Pa", 1.0, "Pa",
+                             "orifice law linear below this gauge pressure")
+    return BagParameters(
+        vent_model=vent_model,
+        X=prm("semi_axis_x_m", 0.6, "m", "horizontal semi-axis X (Fig 2)"),
+        Y=prm("semi_axis_y_m", 0.5, "m", "vertical semi-axis Y, bag height 2Y (Fig 2)"),
+        p0_gauge=prm("p0_gauge_Pa", 4000.0, "Pa", "initial gauge pressure"),
+        stretch=prm("stretch_m2_per_N", 2e-6, "m^2/N", "fabric stretch factor S, eq 14"),
+        gamma=prm("gamma", 1.4, "-", "isentropic exponent, eq 13"),
+        p_atm=p_atm, vent=vent)
 
+
+def add_airbag(dae: DAE, prm: BagParameters, compression, compression_rate, *,
+               name: str = "bag", area_model: str = "exact", area_fraction=1.0,
+               vent_cutoff_Pa=None) -> AirbagTerms:
+    """Add one bag compressed by ``compression`` (m) at rate ``compression_rate``.
+
+    Variables, outputs and events are named ``{name}.*``.  ``area_fraction``
+    multiplies X^2 (the paper's sub-bags: n springs per bag each carry area and
+    volume / n at equal pressure).  ``vent_cutoff_Pa`` (crash model): venting
+    stops smoothly once the bag is at ambient pressure, q' = k (1 + tanh(g /
+    cutoff)) / 2, instead of the paper's run ending there (Fig 3).
+    """
+    X, Y, p0, S, gamma, p_atm = (prm.X * ca.sqrt(area_fraction), prm.Y, prm.p0_gauge,
+                                 prm.stretch, prm.gamma, prm.p_atm)
+    prefix = name
     s, ds = compression, compression_rate
     V_r = ellipsoid.rigid_volume(X, Y, s)
     V_r0 = ellipsoid.rigid_volume(X, Y, 0)
@@ -77,7 +110,8 @@ def add_airbag(dae: DAE, compression, compression_rate, *, prefix: str = "bag",
     g = P - p_atm
     dae.constraint(f"{prefix}.stretch", (V - V_r * (1 + S * g)) / V0)        # eq 14
 
-    vent_energy = _add_gas(dae, prefix, vent_model, V, P, V0, P0, gamma, p_atm, area_fraction, E0)
+    vent_energy = _add_gas(dae, prefix, prm, V, P, V0, P0, area_fraction, E0,
+                           g, vent_cutoff_Pa)
 
     # stretch work: S/2 (V_r g^2 - V_r0 p0^2) + int S/2 g^2 dV_r, dV_r = -A ds
     w_path = E0 * dae.integral(f"{prefix}.stretch_path_work_ratio",
@@ -101,12 +135,14 @@ def add_airbag(dae: DAE, compression, compression_rate, *, prefix: str = "bag",
     return AirbagTerms(force=force, pressure=P, volume=V, area=A)
 
 
-def _add_gas(dae, prefix, vent_model, V, P, V0, P0, gamma, p_atm, area_fraction, E0):
+def _add_gas(dae, prefix, prm: BagParameters, V, P, V0, P0, area_fraction, E0, g,
+             vent_cutoff_Pa):
     """Gas law with venting; returns the vented-energy expression (J)."""
-    vprm = lambda key, default, unit, doc: dae.parameter(
-        f"{prefix}.vent.{key}", default, unit, doc)
-    if vent_model == "constant_rate":
-        k = vprm("rate_Pa_per_s", 400e3, "Pa/s", "pressure decrement rate k, eq 15")
+    gamma, p_atm = prm.gamma, prm.p_atm
+    if prm.vent_model == "constant_rate":
+        k = prm.vent["k"]
+        if vent_cutoff_Pa is not None:
+            k = k * (1 + ca.tanh(g / vent_cutoff_Pa)) / 2
         q_ratio = dae.state(f"{prefix}.vent_decrement_ratio", 0.0, unit="q/P0")
         q = P0 * q_ratio
         dae.derivative(q_ratio, k / P0)                                       # eq 15
@@ -117,17 +153,13 @@ def _add_gas(dae, prefix, vent_model, V, P, V0, P0, gamma, p_atm, area_fraction,
         return gamma * q * V / (gamma - 1) - int_kV
 
     # orifice + porosity: mass fraction mu = m / m0
-    T0 = dae.parameter(f"{prefix}.gas_temperature_K", 293.15, "K", "initial gas temperature")
-    R = dae.parameter(f"{prefix}.gas_constant_J_per_kgK", 287.05, "J/(kg K)", "gas constant")
-    area = vprm("area_m2", 0.0, "m^2", "vent area") * area_fraction
-    cd = vprm("discharge_coefficient", 0.6, "-", "vent discharge coefficient")
-    leak = vprm("porosity_m3_per_s_Pa", 0.0, "m^3/(s Pa)", "fabric leak coefficient") * area_fraction
-    dp_reg = vprm("regularisation_Pa", 1.0, "Pa", "orifice law linear below this gauge pressure")
-    m0 = P0 * V0 / (R * T0)
+    v = prm.vent
+    m0 = P0 * V0 / (v["R"] * v["T0"])
     mu = dae.state(f"{prefix}.gas_mass_fraction", 1.0, unit="m/m0")
     rho = mu * m0 / V
-    mdot = (venting.orifice_mass_flow(P, rho, p_atm, area, cd, gamma, dp_reg)
-            + venting.porosity_mass_flow(P, rho, p_atm, leak))
+    mdot = (venting.orifice_mass_flow(P, rho, p_atm, v["area"] * area_fraction, v["cd"], gamma,
+                                      v["dp_reg"])
+            + venting.porosity_mass_flow(P, rho, p_atm, v["leak"] * area_fraction))
     dae.derivative(mu, -mdot / m0)
     dae.constraint(f"{prefix}.gas", (P - P0 * (mu * V0 / V) ** gamma) / P0)    # eq 13
     dae.output(f"{prefix}.vent_mass_flow_kg_per_s", mdot)
