@@ -50,6 +50,13 @@ SCHEMA: dict[str, Field] = {
     "simulation.max_step_s": Field("number", 0.0, cfg.non_negative, "max step, 0 = none"),
     "simulation.stop_at_max_compression": Field("bool", True, None,
                                                 "end at maximum compression (v = 0)"),
+    # KRASH spring of this design (paper Tables 2-4), columns: 1, 2, 3 springs per bag
+    "krash_spring.table": Field("string", "", None, "where the values come from"),
+    "krash_spring.S1_m": Field("number", 0.0, cfg.non_negative, "breakpoint S1 = S2"),
+    "krash_spring.S3_m": Field("number", 0.0, cfg.non_negative, "breakpoint S3 = S4"),
+    "krash_spring.F1_N": Field("list", [], None, "force at S1 per spring"),
+    "krash_spring.F2_N": Field("list", [], None, "force at S3 per spring"),
+    "krash_spring.Kx_N_per_m": Field("list", [], None, "slope beyond S3 per spring"),
 }
 
 #: history.csv columns -> model signal names
@@ -87,8 +94,10 @@ class BagCase:
             {k: v for k, v in self.values.items() if k in model.param_names})
 
     def reference(self) -> dict:
-        return {k[len("reference."):]: v for k, v in self.values.items()
-                if k.startswith("reference.")}
+        """The stored KRASH spring (paper Tables 2-4), empty if the file has none."""
+        ref = {k[len("krash_spring."):]: v for k, v in self.values.items()
+               if k.startswith("krash_spring.")}
+        return ref if ref.get("F1_N") else {}
 
 
 def load_case(path: str | Path, overrides: list[str] | None = None) -> BagCase:
@@ -99,7 +108,19 @@ def load_case(path: str | Path, overrides: list[str] | None = None) -> BagCase:
                               f"absolute pressure below vacuum "
                               f"({values['bag.p0_gauge_Pa']:g} Pa gauge)")
     _check_vent(values, path, overrides or [])
+    _check_krash_spring(values, path)
     return BagCase(str(path), values)
+
+
+def _check_krash_spring(values, path):
+    lists = [values[f"krash_spring.{k}"] for k in ("F1_N", "F2_N", "Kx_N_per_m")]
+    if not any(lists):
+        return
+    if len({len(v) for v in lists}) != 1:
+        raise cfg.ConfigError(str(path), "krash_spring",
+                              "F1_N, F2_N and Kx_N_per_m need one value per springs-per-bag column")
+    if not 0 < values["krash_spring.S1_m"] < values["krash_spring.S3_m"]:
+        raise cfg.ConfigError(str(path), "krash_spring.S3_m", "need 0 < S1_m < S3_m")
 
 
 def _check_vent(values, path, overrides):

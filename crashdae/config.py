@@ -51,6 +51,12 @@ def in_range(lo, hi):
     return lambda v: None if lo < v <= hi else f"must be in ({lo:g}, {hi:g}] (got {v:g})"
 
 
+def increasing_positive(v):
+    if any(b <= a for a, b in zip([0.0] + v, v)):
+        return f"must be positive and increasing (got {v})"
+    return None
+
+
 def one_of(*choices):
     return lambda v: None if v in choices else f"must be one of {', '.join(map(repr, choices))} (got {v!r})"
 
@@ -63,8 +69,9 @@ def _typed(kind: str, value: Any) -> str | None:
         return f"expected a string, got {value!r}"
     elif kind == "bool" and not isinstance(value, bool):
         return f"expected true or false, got {value!r}"
-    elif kind == "list" and not isinstance(value, list):
-        return f"expected a list, got {value!r}"
+    elif kind == "list" and not (isinstance(value, list) and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
+        return f"expected a list of numbers, got {value!r}"
     return None
 
 
@@ -109,7 +116,7 @@ def validate(schema: dict[str, Field], flat: dict[str, Any], origins: dict[str, 
              optional_prefixes: tuple[str, ...] = ()) -> dict[str, Any]:
     """Check ``flat`` (dotted keys) against ``schema``; fill defaults.
 
-    Keys under ``optional_prefixes`` (free-form sections such as [reference])
+    Keys under ``optional_prefixes`` (free-form text such as ``description``)
     are kept unchecked.
     """
     out: dict[str, Any] = {}
@@ -123,7 +130,8 @@ def validate(schema: dict[str, Field], flat: dict[str, Any], origins: dict[str, 
         reason = _typed(fld.kind, value) or (fld.check(value) if fld.check else None)
         if reason:
             raise ConfigError(origins.get(key, "?"), key, reason)
-        out[key] = float(value) if fld.kind == "number" else value
+        out[key] = (float(value) if fld.kind == "number" else
+                    [float(v) for v in value] if fld.kind == "list" else value)
     for key, fld in schema.items():
         if key not in out:
             if fld.default is REQUIRED:
@@ -133,7 +141,7 @@ def validate(schema: dict[str, Field], flat: dict[str, Any], origins: dict[str, 
 
 
 def load(path: str | Path, schema: dict[str, Field], overrides: list[str] | None = None,
-         optional_prefixes: tuple[str, ...] = ("reference.", "description")) -> dict[str, Any]:
+         optional_prefixes: tuple[str, ...] = ("description",)) -> dict[str, Any]:
     """Read, override and validate a model file -> flat dict of dotted keys."""
     origin = str(path)
     flat = flatten(read_toml(path))

@@ -172,6 +172,7 @@ class Model:
         args, names = [t, x, z, p], ["t", "x", "z", "p"]
         #: semi-explicit right-hand sides (f, g)
         self.dae_fn = ca.Function("dae", args, [f, g], names, ["ode", "alg"])
+        self._subsets: dict[tuple, ca.Function] = {}
         self.output_fn = ca.Function(
             "outputs", args, [ca.vertcat(*dae._outputs.values())], names, ["y"])
         self.event_fn = ca.Function(
@@ -222,9 +223,25 @@ class Model:
                 f"consistent initial values not found: max |g| = {np.max(np.abs(resid)):.3g}")
         return x0, z0
 
-    def evaluate_outputs(self, t, x, z, p) -> np.ndarray:
-        """Outputs on a trajectory; t (n,), x (n, nx), z (n, nz) -> (n, n_outputs)."""
-        return _on_trajectory(self.output_fn, t, x, z, p)
+    def evaluate_outputs(self, t, x, z, p, names=None) -> np.ndarray:
+        """Outputs on a trajectory; t (n,), x (n, nx), z (n, nz) -> (n, n_outputs).
+
+        ``names``: only these outputs (a Function of just them is built once
+        and cached, so CasADi evaluates only what they depend on)."""
+        fn = self.output_fn if names is None else self._subset_fn(tuple(names))
+        return _on_trajectory(fn, t, x, z, p)
+
+    def _subset_fn(self, names: tuple) -> ca.Function:
+        if names not in self._subsets:
+            index = {n: i for i, n in enumerate(self.output_names)}
+            unknown = [n for n in names if n not in index]
+            if unknown:
+                raise KeyError(f"unknown output(s) {unknown}")
+            expr = self.output_fn(self.t_sym, self.x_sym, self.z_sym, self.p_sym)
+            self._subsets[names] = ca.Function(
+                "outputs_subset", [self.t_sym, self.x_sym, self.z_sym, self.p_sym],
+                [ca.vertcat(*[expr[index[n]] for n in names])])
+        return self._subsets[names]
 
     def evaluate_events(self, t, x, z, p) -> np.ndarray:
         """Event functions on a trajectory -> (n, n_events)."""

@@ -26,6 +26,11 @@ def smooth_ramp(x, eps):
     return (x + ca.sqrt(x**2 + eps**2)) / 2
 
 
+def smooth_ramp_slope(x, eps):
+    """d smooth_ramp / dx = (1 + x / sqrt(x^2 + eps^2)) / 2."""
+    return (1 + x / ca.sqrt(x**2 + eps**2)) / 2
+
+
 def piecewise_linear(x, points_x, points_f, end_slope=None):
     """Continuous piecewise-linear f(x) through (0, 0) and the given points.
 
@@ -51,8 +56,9 @@ def crush_force(dae, name, deflection, deflection_rate, curve_x, curve_f, *, con
                 unloading_slope=None, plastic_time_s=None, end_slope=None):
     """Force (N, >= 0, pushing the mass point up) of one crush spring.
 
-    Returns (force, absorbed_power): the power flowing into the spring, whose
-    integral is the work it has absorbed (elastic + dissipated).
+    Returns (force, absorbed_power): the force on the mass point, and the power
+    flowing into the spring, whose integral is the work it has absorbed
+    (elastic + dissipated).
     """
     delta_c = smooth_ramp(deflection, contact_eps)
     f_load = piecewise_linear(delta_c, curve_x, curve_f, end_slope)
@@ -63,5 +69,7 @@ def crush_force(dae, name, deflection, deflection_rate, curve_x, curve_f, *, con
         trial = unloading_slope * (delta_c - delta_p)
         dae.derivative(delta_p, ca.fmax(trial - f_load, 0) / (unloading_slope * plastic_time_s))
         force = ca.fmax(ca.fmin(f_load, trial), 0)
-    ddelta_c = ca.jacobian(delta_c, deflection) * deflection_rate
-    return force, force * ddelta_c
+    # generalised force conjugate to the real deflection: F d(delta_c)/d(delta),
+    # so that the work done on the spring is exactly int F d(delta_c)
+    force = force * smooth_ramp_slope(deflection, contact_eps)
+    return force, force * deflection_rate

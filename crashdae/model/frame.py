@@ -140,9 +140,12 @@ class Frame:
         self.damping_power.append(ca.dot(grad_d, ca.vertcat(na.dq, nb.dq)))
         return N
 
-    def close(self, gravity) -> None:
-        """Newton's law for every node (gravity acts on every mass, -z)."""
+    def close(self, gravity) -> dict:
+        """Newton's law for every node (gravity acts on every mass, -z).
+
+        Returns each node's vertical acceleration expression (m/s^2, up)."""
         d = self.dae
+        accel = {}
         for node in self.nodes.values():
             f = ca.vertcat(0, -node.mass * gravity, 0)
             for extra in self._forces[node.name]:
@@ -154,3 +157,5 @@ class Frame:
             d.derivative(node.dw, f[1] / node.mass)
             d.derivative(node.dtheta, f[2] / node.inertia)
             d.output(f"{node.name}.accel_z_mps2", f[1] / node.mass)
+            accel[node.name] = f[1] / node.mass
+        return accel

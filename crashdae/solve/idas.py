@@ -23,11 +23,12 @@ from scipy.optimize import brentq
 
 from ..dae import Model
 from .quiet import captured_c_output
-from .result import EventHit, Result, SolverError
+from .result import EventHit, Result, SolverError, TrajectorySignals
 
 #: Tolerances below these are not attainable in double precision (IDAS's
 #: Newton iteration and error test then stall or loop in IDACalcIC).
 MIN_RTOL, MIN_ATOL = 1e-14, 1e-20
+LINEAR_SOLVER = "csparse"
 #: Event times are located to this (s): far below any physical time scale.
 EVENT_TIME_TOL_S = 1e-12
 #: SUNDIALS IDA return flags, as its documentation explains them
@@ -74,7 +75,8 @@ class IdasSolver:
                   "ode": h * f, "alg": g}
         opts = {"reltol": rtol,
                 "abstolv": list(atol * np.concatenate([m.x_scale, m.z_scale])),
-                "max_num_steps": max_steps_per_chunk, "disable_internal_warnings": True}
+                "max_num_steps": max_steps_per_chunk, "disable_internal_warnings": True,
+                "linear_solver": LINEAR_SOLVER}
         if max_step_s:
             opts["max_step_size"] = max_step_s / chunk_s
         grid = np.linspace(1 / chunk_points, 1, chunk_points)
@@ -201,12 +203,7 @@ class IdasSolver:
 
 
 def _assemble(m: Model, backend, T, X, Z, p, hits, end_reason, stats) -> Result:
-    Y = m.evaluate_outputs(T, X, Z, p)
-    signals = {name: Y[:, j] for j, name in enumerate(m.output_names)}
-    for j, name in enumerate(m.state_names):
-        signals.setdefault(name, X[:, j])
-    for j, name in enumerate(m.alg_names):
-        signals.setdefault(name, Z[:, j])
+    signals = TrajectorySignals(m, T, X, Z, p)
     return Result(m.name, backend, T, signals, hits, end_reason, stats,
                   dict(zip(m.param_names, map(float, p))))
 

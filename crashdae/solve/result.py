@@ -3,10 +3,52 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+
+class TrajectorySignals(Mapping):
+    """Named signals of a trajectory, computed on first use.
+
+    States and algebraics are columns of the stored solution; model outputs
+    are evaluated from it only when asked for (a crash run has hundreds of
+    outputs on tens of thousands of points), several at once with ``fetch``.
+    """
+
+    def __init__(self, model, t, x, z, p):
+        self.model, self.t, self.x, self.z, self.p = model, t, x, z, p
+        self._cache: dict[str, np.ndarray] = {}
+        self._names = list(dict.fromkeys(model.output_names + model.state_names + model.alg_names))
+
+    def fetch(self, names) -> None:
+        """Evaluate the given outputs in one pass (shared subexpressions once)."""
+        todo = [n for n in dict.fromkeys(names)
+                if n not in self._cache and n in self.model.output_names]
+        if todo:
+            y = self.model.evaluate_outputs(self.t, self.x, self.z, self.p, todo)
+            self._cache.update({n: y[:, j] for j, n in enumerate(todo)})
+
+    def __getitem__(self, name):
+        if name not in self._cache:
+            m = self.model
+            if name in m.output_names:
+                self.fetch([name])
+            elif name in m.state_names:
+                self._cache[name] = self.x[:, m.state_names.index(name)]
+            elif name in m.alg_names:
+                self._cache[name] = self.z[:, m.alg_names.index(name)]
+            else:
+                raise KeyError(name)
+        return self._cache[name]
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def __len__(self):
+        return len(self._names)
 
 
 class SolverError(RuntimeError):
@@ -36,7 +78,7 @@ class Result:
     model: str
     backend: str
     t: np.ndarray
-    signals: dict[str, np.ndarray]
+    signals: Mapping[str, np.ndarray]
     events: list[EventHit]
     end_reason: str
     stats: dict[str, float]
@@ -66,6 +108,8 @@ class Result:
         ``columns`` maps CSV column names to signal names; default: all signals.
         """
         columns = columns or {name: name for name in self.signals}
+        if hasattr(self.signals, "fetch"):
+            self.signals.fetch(columns.values())
         data = [self.t] + [self[sig] for sig in columns.values()]
         with open(path, "w", newline="") as fh:
             writer = csv.writer(fh)

@@ -1,0 +1,474 @@
+"""The EH101 crash case: aircraft, scenario and airbag-design files -> one DAE.
+
+Three files make a case (each validated against its schema; errors name the
+file or ``--set``, the key and the reason):
+
+* the aircraft (``models/eh101.toml``): keys as in the file, e.g.
+  ``nodes.u9.mass_kg``, ``sections.frame.EA_N``, ``gear.nose.stroke_m``;
+* the scenario (``models/scenarios/testN.toml``): ``scenario.velocity_mps`` ...;
+* the airbag design (``models/airbags/designN.toml``): its keys prefixed with
+  ``airbag.``, e.g. ``airbag.bag.semi_axis_y_m``.
+
+``--set`` addresses any of them by that dotted path.  Every number becomes a
+CasADi parameter of the same name (list entries as ``key[i]``); the topology
+(which nodes, beams, gears, airbags and how they are represented) is the
+model's structure, and models are cached per structure.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from . import bag as bagcase
+from . import config as cfg
+from .config import ConfigError, Field, REQUIRED
+from .dae import DAE, Model
+from .model.airbag import add_airbag, declare_bag_parameters
+from .model.crush import crush_force, piecewise_linear, smooth_ramp, smooth_ramp_slope
+from .model.frame import Frame
+from .model.gear import GEAR_KEYS, add_gear
+
+G0 = 9.80665
+AIRBAG_MODELS = ("spring", "gas")
+MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
+
+AIRCRAFT_FIXED: dict[str, Field] = {
+    "aircraft.panel_thickness_m": Field("number", REQUIRED, cfg.positive),
+    "aircraft.ground_clearance_m": Field("number", REQUIRED, cfg.positive),
+    "aircraft.lift_node": Field("string", REQUIRED),
+    "aircraft.lift_fraction": Field("number", 1.0, cfg.non_negative),
+    "aircraft.pilot_node": Field("string", REQUIRED),
+    "aircraft.passenger_node": Field("string", REQUIRED),
+    "aircraft.engine_node": Field("string", REQUIRED),
+    "aircraft.cabin_centre_bag": Field("raw", REQUIRED),
+    "aircraft.pitch_inertia_radius_m": Field("number", 0.3, cfg.positive),
+    "aircraft.gravity_mps2": Field("number", 9.81, cfg.positive),
+    "aircraft.p_atm_Pa": Field("number", 101325.0, cfg.positive),
+    "calibration.belly_force_scale": Field("number", 1.0, cfg.positive),
+    "calibration.pilot_seat_stiffness_scale": Field("number", 1.0, cfg.positive),
+    "calibration.engine_mount_stiffness_scale": Field("number", 1.0, cfg.positive),
+    "calibration.structural_damping_ratio": Field("number", 0.05, cfg.non_negative),
+    "regularisation.contact_m": Field("number", 1e-3, cfg.positive),
+    "regularisation.plastic_time_s": Field("number", 1e-4, cfg.positive),
+    "regularisation.failure_time_s": Field("number", 1e-4, cfg.positive),
+    "regularisation.vent_cutoff_Pa": Field("number", 1.0, cfg.positive),
+    "structure.beams": Field("raw", REQUIRED),
+}
+SCENARIO_SCHEMA: dict[str, Field] = {
+    "scenario.velocity_mps": Field("number", REQUIRED, cfg.positive, "vertical impact velocity"),
+    "scenario.gear": Field("string", REQUIRED, cfg.one_of("up", "down"), "undercarriage"),
+    "scenario.t_end_s": Field("number", 0.25, cfg.positive),
+    "scenario.output_step_s": Field("number", 1e-5, cfg.positive),
+    "scenario.rtol": Field("number", 1e-6, cfg.in_range(1e-14, 0.1)),
+    "scenario.atol": Field("number", 1e-8, cfg.greater_than(1e-20)),
+}
+GEAR_LISTS = ("tyre_deflection_m", "tyre_force_N")
+
+
+def _aircraft_schema(raw: dict, origin: str) -> dict[str, Field]:
+    """The aircraft schema depends on the names the file declares."""
+    schema = dict(AIRCRAFT_FIXED)
+    belly_names = tuple((raw.get("belly") or {}).keys())
+    for name in (raw.get("nodes") or {}):
+        p = f"nodes.{name}."
+        for key in ("x_m", "y_m", "z_m"):
+            schema[p + key] = Field("number", REQUIRED)
+        schema[p + "mass_kg"] = Field("number", REQUIRED, cfg.positive)
+        schema[p + "belly"] = Field("string", "", cfg.one_of("", *belly_names))
+        schema[p + "springs_per_bag"] = Field("number", 0, lambda v: None if v in (0, 1, 2, 3)
+                                              else f"must be 0 (none), 1, 2 or 3 (got {v:g})")
+    for name in (raw.get("sections") or {}):
+        p = f"sections.{name}."
+        for key in ("EA_N", "EI_Nm2", "GJ_Nm2"):
+            schema[p + key] = Field("number", REQUIRED, cfg.positive)
+        schema[p + "load_limit_N"] = Field("number", 0.0, cfg.non_negative, "0 = elastic")
+    for name in belly_names:
+        p = f"belly.{name}."
+        schema[p + "deflection_m"] = Field("list", REQUIRED, cfg.increasing_positive)
+        schema[p + "force_N"] = Field("list", REQUIRED, cfg.increasing_positive)
+        schema[p + "unloading_N_per_m"] = Field("number", REQUIRED, cfg.positive)
+    for name in (raw.get("gear") or {}):
+        p = f"gear.{name}."
+        schema[p + "nodes"] = Field("raw", REQUIRED)
+        for key in GEAR_KEYS:
+            kind = "list" if key in GEAR_LISTS else "number"
+            check = cfg.increasing_positive if kind == "list" else (
+                cfg.in_range(0, 1) if key == "discharge_coefficient" else cfg.positive)
+            schema[p + key] = Field(kind, REQUIRED, check)
+    return schema
+
+
+@dataclass
+class CrashCase:
+    aircraft_file: str
+    aircraft: dict          # flat, validated
+    scenario: dict
+    airbag: bagcase.BagCase | None
+    airbag_model: str       # "none", "spring" or "gas"
+    design: str             # "none" or the design file's stem
+
+    # -- structure ----------------------------------------------------------------
+    @property
+    def gear_down(self) -> bool:
+        return self.scenario["scenario.gear"] == "down"
+
+    def node_names(self) -> list[str]:
+        return [k[len("nodes."):-len(".mass_kg")] for k in self.aircraft
+                if k.startswith("nodes.") and k.endswith(".mass_kg")]
+
+    def gear_names(self) -> list[str]:
+        return sorted({k.split(".")[1] for k in self.aircraft if k.startswith("gear.")})
+
+    def structure_key(self) -> tuple:
+        a = self.aircraft
+        nodes = tuple((n, a[f"nodes.{n}.belly"], int(a[f"nodes.{n}.springs_per_bag"]))
+                      for n in self.node_names())
+        beams = tuple(tuple(b) for b in a["structure.beams"])
+        limited = tuple(sorted(k for k, v in a.items() if k.endswith(".load_limit_N") and v > 0))
+        belly = tuple(sorted((k, len(v)) for k, v in a.items()
+                             if k.startswith("belly.") and isinstance(v, list)))
+        gears = tuple((g, tuple(a[f"gear.{g}.nodes"]), len(a[f"gear.{g}.tyre_force_N"]))
+                      for g in self.gear_names())
+        roles = tuple(a[f"aircraft.{r}"] for r in ("lift_node", "pilot_node", "passenger_node",
+                                                  "engine_node"))
+        bag = (self.airbag_model, self.airbag.vent_model if self.airbag else "",
+               self.airbag.area_model if self.airbag else "",
+               len(self.airbag.values["krash_spring.F1_N"]) if self.airbag else 0)
+        return (nodes, beams, limited, belly, gears, roles, tuple(a["aircraft.cabin_centre_bag"]),
+                self.gear_down, bag)
+
+    # -- values -------------------------------------------------------------------
+    def values(self) -> dict[str, float]:
+        """All numeric keys (lists expanded to key[i]) -> value."""
+        out = {}
+        items = list(self.aircraft.items()) + list(self.scenario.items())
+        if self.airbag:
+            items += [(f"airbag.{k}", v) for k, v in self.airbag.values.items()]
+        for key, value in items:
+            if isinstance(value, bool) or isinstance(value, str):
+                continue
+            if isinstance(value, list):
+                if all(isinstance(v, (int, float)) for v in value):
+                    out.update({f"{key}[{i}]": float(v) for i, v in enumerate(value)})
+                continue
+            out[key] = float(value)
+        return out
+
+    def parameters(self, model: Model) -> np.ndarray:
+        vals = self.values()
+        return model.parameter_vector({k: vals[k] for k in model.param_names})
+
+
+def _split_overrides(overrides):
+    """--set keys go to the file their namespace names."""
+    air, scen, bag = [], [], []
+    for text in overrides or []:
+        key = text.split("=", 1)[0].strip()
+        if key.startswith("scenario."):
+            scen.append(text)
+        elif key.startswith("airbag."):
+            bag.append(text[len("airbag."):].lstrip())
+        else:
+            air.append(text)
+    return air, scen, bag
+
+
+def load_aircraft(path, overrides=None) -> dict:
+    origin = str(path)
+    raw = cfg.read_toml(path)
+    flat = cfg.flatten(raw)
+    # inline tables of nodes are flattened too; lists stay lists
+    schema = _aircraft_schema(raw, origin)
+    origins = {k: origin for k in flat}
+    origins[""] = origin
+    for text in overrides or []:
+        key, value = cfg.parse_override(text)
+        if key not in schema:
+            raise ConfigError("--set", key, "unknown key")
+        flat[key] = value
+        origins[key] = "--set"
+    values = cfg.validate(schema, flat, origins, ("description",))
+    _check_topology(values, origins)
+    return values
+
+
+def _check_topology(v, origins):
+    nodes = {k[len("nodes."):-len(".mass_kg")] for k in v if k.startswith("nodes.") and k.endswith(".mass_kg")}
+    sections = {k.split(".")[1] for k in v if k.startswith("sections.")}
+    where = lambda key: origins.get(key, origins[""])
+    for key in ("aircraft.lift_node", "aircraft.pilot_node", "aircraft.passenger_node",
+                "aircraft.engine_node"):
+        if v[key] not in nodes:
+            raise ConfigError(where(key), key, f"no node named {v[key]!r}")
+    bag_nodes = v["aircraft.cabin_centre_bag"]
+    if not (isinstance(bag_nodes, list) and bag_nodes and all(n in nodes for n in bag_nodes)):
+        raise ConfigError(where("aircraft.cabin_centre_bag"), "aircraft.cabin_centre_bag",
+                          "expected a list of node names")
+    beams = v["structure.beams"]
+    if not isinstance(beams, list):
+        raise ConfigError(where("structure.beams"), "structure.beams", "expected a list")
+    for i, beam in enumerate(beams):
+        ok = (isinstance(beam, list) and len(beam) == 3 and beam[0] in nodes and beam[1] in nodes
+              and beam[0] != beam[1] and beam[2] in sections)
+        if not ok:
+            raise ConfigError(where("structure.beams"), f"structure.beams[{i}]",
+                              f"expected [node, other node, section], got {beam!r}")
+    for key, val in v.items():
+        if key.startswith("gear.") and key.endswith(".nodes"):
+            if not (isinstance(val, list) and val and all(n in nodes for n in val)):
+                raise ConfigError(where(key), key, "expected a list of node names")
+        if key.startswith("belly.") and key.endswith(".force_N"):
+            if len(val) != len(v[key[:-len("force_N")] + "deflection_m"]):
+                raise ConfigError(where(key), key, "needs one force per deflection")
+        if key.startswith("gear.") and key.endswith(".tyre_force_N"):
+            if len(val) != len(v[key[:-len("force_N")] + "deflection_m"]):
+                raise ConfigError(where(key), key, "needs one force per deflection")
+        if key.startswith("gear.") and key.endswith(".gas_volume_m3"):
+            g = key[:-len("gas_volume_m3")]
+            if val <= v[g + "piston_area_m2"] * v[g + "stroke_m"]:
+                raise ConfigError(where(key), key, "must exceed piston area x stroke "
+                                  "(the gas would be compressed to zero volume)")
+
+
+def load_case(aircraft_path, test, airbags: str = "none", airbag_model: str = "gas",
+              overrides=None, models_dir: Path = MODELS_DIR) -> CrashCase:
+    """``test``: 1, 2, 3 or a scenario file; ``airbags``: none, designN or a file."""
+    air_o, scen_o, bag_o = _split_overrides(overrides)
+    aircraft = load_aircraft(aircraft_path, air_o)
+    scen_path = Path(models_dir) / "scenarios" / f"test{test}.toml" if str(test) in "123" \
+        else Path(test)
+    scenario = cfg.load(scen_path, SCENARIO_SCHEMA, scen_o)
+    if airbags == "none":
+        if bag_o:
+            raise ConfigError("--set", bag_o[0].split("=")[0], "no airbags in this case")
+        return CrashCase(str(aircraft_path), aircraft, scenario, None, "none", "none")
+    if airbag_model not in AIRBAG_MODELS:
+        raise ConfigError("--airbag-model", "", f"must be one of {', '.join(AIRBAG_MODELS)}")
+    bag_path = Path(models_dir) / "airbags" / f"{airbags}.toml" \
+        if not str(airbags).endswith(".toml") else Path(airbags)
+    try:
+        design = bagcase.load_case(bag_path, bag_o)
+    except ConfigError as exc:
+        if exc.origin == "--set":
+            raise ConfigError("--set", f"airbag.{exc.key}", exc.reason) from None
+        raise
+    if airbag_model == "spring" and not design.reference():
+        raise ConfigError(str(bag_path), "krash_spring", "no KRASH spring stored for --airbag-model spring")
+    return CrashCase(str(aircraft_path), aircraft, scenario, design, airbag_model,
+                     Path(bag_path).stem)
+
+
+# ---------------------------------------------------------------------------------
+def crash_model(case: CrashCase) -> Model:
+    return _build(case.structure_key(), _CaseDefaults(case))
+
+
+class _CaseDefaults:
+    """Hash-transparent carrier of a case's values (defaults of the parameters)."""
+
+    def __init__(self, case):
+        self.case = case
+
+    def __hash__(self):
+        return 0
+
+    def __eq__(self, other):
+        return True
+
+
+@lru_cache(maxsize=16)
+def _build(key: tuple, defaults: _CaseDefaults) -> Model:
+    return _assemble(defaults.case)
+
+
+def _assemble(case: CrashCase) -> Model:
+    """The whole aircraft as one DAE (see docs/theory.md, crash model)."""
+    a = case.aircraft
+    vals = case.values()
+    dae = DAE(f"eh101[gear {case.scenario['scenario.gear']}, airbags {case.design}/{case.airbag_model}]")
+    declared: dict[str, ca.SX] = {}
+
+    def P(key, unit="", doc=""):
+        """The parameter named like its file key, declared on first use."""
+        if key not in declared:
+            declared[key] = dae.parameter(key, vals[key], unit, doc)
+        return declared[key]
+
+    Plist = lambda key: [P(f"{key}[{i}]") for i in range(len(a[key]))]
+
+    g = P("aircraft.gravity_mps2", "m/s^2")
+    p_atm = P("aircraft.p_atm_Pa", "Pa")
+    u0 = P("scenario.velocity_mps", "m/s", "vertical impact velocity (downward)")
+    panel = P("aircraft.panel_thickness_m", "m")
+    clearance = P("aircraft.ground_clearance_m", "m")
+    eps = P("regularisation.contact_m", "m")
+    tau_p = P("regularisation.plastic_time_s", "s")
+    tau_f = P("regularisation.failure_time_s", "s")
+    zeta = P("calibration.structural_damping_ratio", "-")
+    r_gyr = P("aircraft.pitch_inertia_radius_m", "m")
+
+    bags = case.airbag_model != "none"
+    bag_prm = None
+    if bags:
+        bag_prm = declare_bag_parameters(dae, "airbag.bag", case.airbag.vent_model, p_atm)
+        bag_height = 2 * bag_prm.Y
+    # first contact at t = 0: gear, bags or belly, whichever reaches lowest
+    reach = panel
+    if case.gear_down:
+        reach = ca.fmax(reach, panel + clearance)
+    if bags:
+        reach = ca.fmax(reach, panel + bag_height)
+    H0 = reach                          # height of the underside mass-point plane at t = 0
+
+    frame = Frame(dae)
+    names = case.node_names()
+    gear_names = case.gear_names()
+    # retracted legs stay aboard: their axle mass is carried by the attachment nodes
+    carried = {n: 0 for n in names}
+    if not case.gear_down:
+        for gname in gear_names:
+            attach = a[f"gear.{gname}.nodes"]
+            for n in attach:
+                carried[n] = carried[n] + P(f"gear.{gname}.axle_mass_kg") / len(attach)
+    z0 = {}
+    for n in names:
+        pos = [P(f"nodes.{n}.{c}_m", "m") for c in "xyz"]
+        m = P(f"nodes.{n}.mass_kg", "kg") + carried[n]
+        frame.add_node(n, pos, m, m * r_gyr**2, -u0)
+        z0[n] = H0 + pos[2]
+
+    # beams
+    seat_scale = P("calibration.pilot_seat_stiffness_scale")
+    mount_scale = P("calibration.engine_mount_stiffness_scale")
+    section_scale = {"seat_pilot": seat_scale, "engine_mount": mount_scale}
+    sec_prm = {}
+    for a_node, b_node, sec in a["structure.beams"]:
+        if sec not in sec_prm:
+            s = section_scale.get(sec, 1)
+            limit = P(f"sections.{sec}.load_limit_N", "N") if a[f"sections.{sec}.load_limit_N"] > 0 else None
+            sec_prm[sec] = (s * P(f"sections.{sec}.EA_N", "N"), s * P(f"sections.{sec}.EI_Nm2", "N m^2"),
+                            s * P(f"sections.{sec}.GJ_Nm2", "N m^2"), limit)
+        EA, EI, GJ, limit = sec_prm[sec]
+        frame.add_beam(a_node, b_node, EA, EI, GJ, zeta, load_limit=limit,
+                       plastic_time_s=tau_p if limit is not None else None,
+                       name=f"beam[{a_node}-{b_node}]")
+
+    # belly-panel crush springs under the underside points
+    belly_scale = P("calibration.belly_force_scale")
+    belly_prm = {}
+    belly_power = 0
+    for n in names:
+        curve = a[f"nodes.{n}.belly"]
+        if not curve:
+            continue
+        if curve not in belly_prm:
+            belly_prm[curve] = (Plist(f"belly.{curve}.deflection_m"),
+                                [belly_scale * f for f in Plist(f"belly.{curve}.force_N")],
+                                belly_scale * P(f"belly.{curve}.unloading_N_per_m", "N/m"))
+        xs, fs, k_u = belly_prm[curve]
+        node = frame.nodes[n]
+        force, power = crush_force(dae, f"belly[{n}]", panel - (z0[n] + node.w), node.dw * -1,
+                                   xs, fs, contact_eps=eps, unloading_slope=k_u,
+                                   plastic_time_s=tau_p)
+        frame.apply(n, fz=force)
+        dae.output(f"belly[{n}].force_N", force)
+        belly_power = belly_power + power
+
+    # airbags at the spring points (paper Table 1, Fig 8)
+    bag_power, bag_forces = 0, {}
+    if bags:
+        S1, S3 = None, None
+        for n in names:
+            n_springs = int(a[f"nodes.{n}.springs_per_bag"])
+            if n_springs == 0:
+                continue
+            node = frame.nodes[n]
+            compression = panel + bag_height - (z0[n] + node.w)
+            if case.airbag_model == "gas":
+                s_c = smooth_ramp(compression, eps)
+                slope = smooth_ramp_slope(compression, eps)
+                terms = add_airbag(dae, bag_prm, s_c, -node.dw * slope, name=f"bag[{n}]",
+                                   area_model=case.airbag.area_model,
+                                   area_fraction=1.0 / n_springs,
+                                   vent_cutoff_Pa=P("regularisation.vent_cutoff_Pa", "Pa"))
+                force = terms.force * slope
+            else:
+                if S1 is None:
+                    S1, S3 = P("airbag.krash_spring.S1_m", "m"), P("airbag.krash_spring.S3_m", "m")
+                j = n_springs - 1
+                F1 = P(f"airbag.krash_spring.F1_N[{j}]", "N")
+                F2 = P(f"airbag.krash_spring.F2_N[{j}]", "N")
+                Kx = P(f"airbag.krash_spring.Kx_N_per_m[{j}]", "N/m")
+                force, _ = crush_force(dae, f"bag[{n}]", compression, -node.dw, [S1, S3], [F1, F2],
+                                       contact_eps=eps, end_slope=Kx)
+            frame.apply(n, fz=force)
+            bag_forces[n] = force
+            dae.output(f"bag[{n}].force_N", force)
+            bag_power = bag_power + force * (-node.dw)
+    dae.output("cabin_airbag_force_N", sum(bag_forces.get(n, 0) for n in a["aircraft.cabin_centre_bag"]))
+
+    # undercarriage
+    gear_power, gear_ke, gear_pe, oleo_total = 0, 0, 0, 0
+    if case.gear_down:
+        for gname in gear_names:
+            attach = a[f"gear.{gname}.nodes"]
+            prm = {k: (Plist(f"gear.{gname}.{k}") if k in GEAR_LISTS else P(f"gear.{gname}.{k}"))
+                   for k in GEAR_KEYS}
+            w_att = sum(frame.nodes[n].w for n in attach) / len(attach)
+            dw_att = sum(frame.nodes[n].dw for n in attach) / len(attach)
+            z_att0 = sum(z0[n] for n in attach) / len(attach)
+            leg = add_gear(dae, f"gear.{gname}", prm, z_att0, w_att, dw_att, panel + clearance,
+                           g, p_atm, -u0, eps, tau_f)
+            for n in attach:
+                frame.apply(n, fz=leg.oleo_force / len(attach))
+            gear_power = gear_power + leg.absorbed_power
+            gear_ke, gear_pe = gear_ke + leg.kinetic_energy, gear_pe + leg.potential_energy
+            oleo_total = oleo_total + leg.oleo_force
+    dae.output("oleo_force_total_N", oleo_total)
+
+    # rotor lift: lift_fraction x weight at the lift node (paper: 1 g)
+    total_mass = sum(frame.nodes[n].mass for n in names)
+    if case.gear_down:
+        total_mass = total_mass + sum(P(f"gear.{gn}.axle_mass_kg") for gn in gear_names)
+    lift = P("aircraft.lift_fraction") * total_mass * g
+    lift_node = frame.nodes[a["aircraft.lift_node"]]
+    frame.apply(lift_node.name, fz=lift)
+    accel_z = frame.close(g)
+
+    # occupants and engine: vertical acceleration, paper's sign (impact pulse negative)
+    for role, key in (("pilot", "pilot_node"), ("passenger", "passenger_node"), ("engine", "engine_node")):
+        dae.output(f"{role}_accel_g", -accel_z[a[f"aircraft.{key}"]] / G0)
+
+    # energy audit terms
+    ke = sum(nd.mass * (nd.du**2 + nd.dw**2) / 2 + nd.inertia * nd.dtheta**2 / 2
+             for nd in frame.nodes.values()) + gear_ke
+    momentum = sum(nd.mass * nd.dw for nd in frame.nodes.values())
+    if case.gear_down:
+        momentum = momentum + sum(P(f"gear.{gn}.axle_mass_kg") * dae.symbol(f"gear.{gn}.axle_velocity_mps")
+                                  for gn in gear_names)
+    dae.energy("kinetic_energy_J", ke)
+    dae.energy("gravity_potential_J", sum(nd.mass * g * nd.w for nd in frame.nodes.values()) + gear_pe)
+    dae.energy("lift_potential_J", -lift * lift_node.w)
+    dae.energy("beam_elastic_J", sum(frame.strain_energy))
+    dae.energy("beam_damping_dissipated_J",
+               dae.integral("beam_damping_work", sum(frame.damping_power), scale=1e3, unit="J"))
+    if frame.plastic_power:
+        dae.energy("beam_plastic_dissipated_J",
+                   dae.integral("beam_plastic_work", sum(frame.plastic_power), scale=1e3, unit="J"))
+    dae.energy("belly_absorbed_J", dae.integral("belly_work", belly_power, scale=1e3, unit="J"))
+    if case.gear_down:
+        dae.energy("gear_absorbed_J", dae.integral("gear_work", gear_power, scale=1e3, unit="J"))
+    if case.airbag_model == "spring":
+        dae.energy("airbag_spring_absorbed_J", dae.integral("airbag_spring_work", bag_power,
+                                                            scale=1e3, unit="J"))
+    dae.output("vertical_momentum_Ns", momentum)
+    # rebound: the aircraft's vertical momentum reverses (it starts moving up)
+    dae.event("rebound", -momentum / (total_mass * u0),
+              "vertical momentum reverses: the aircraft rebounds (paper: later results ignored)",
+              terminal=False)
+    return dae.build()
+
