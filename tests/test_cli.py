@@ -101,5 +101,5 @@ def test_solver_failure_reports_time_state_and_reason():
     assert out.returncode == 3
     line = out.stderr.strip()
     assert len(line.splitlines()) == 1 and "Traceback" not in line
-    assert "idas failed at t = 0.038" in line and "IDA_TOO_MUCH_WORK" in line
+    assert "idas failed at t = 0.034" in line and "IDA_TOO_MUCH_WORK" in line
     assert "displacement_m=0.99" in line

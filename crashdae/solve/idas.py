@@ -23,7 +23,7 @@ from scipy.optimize import brentq
 
 from ..dae import Model
 from .quiet import captured_c_output
-from .result import EventHit, Result, SolverError, TrajectorySignals
+from .result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
 
 #: Tolerances below these are not attainable in double precision (IDAS's
 #: Newton iteration and error test then stall or loop in IDACalcIC).
@@ -60,7 +60,8 @@ class IdasSolver:
 
     def __init__(self, model: Model, rtol: float = 1e-8, atol: float = 1e-8,
                  max_step_s: float | None = None, chunk_points: int = 50,
-                 chunk_s: float = 5e-3, max_steps_per_chunk: int = 50000):
+                 chunk_s: float = 5e-3, max_steps_per_chunk: int = 50000,
+                 record: tuple[str, ...] | None = None, keep_every: int = 1):
         if not (MIN_RTOL <= rtol < 1) or not (MIN_ATOL <= atol):
             raise ValueError(f"tolerances must satisfy {MIN_RTOL:g} <= rtol < 1 and atol >= "
                              f"{MIN_ATOL:g} (got rtol {rtol:g}, atol {atol:g})")
@@ -84,6 +85,13 @@ class IdasSolver:
         self._chunk_int = ca.integrator("idas_chunk", "idas", scaled, 0.0, grid, opts)
         self._step_int = ca.integrator("idas_step", "idas", scaled, 0.0, 1.0, opts)
         self._stats: dict[str, float] = {}
+        # outputs evaluated on every output point (CasADi-side, no numpy round trip
+        # of the full state); the full state is kept on every keep_every-th point
+        if chunk_points % keep_every:
+            raise ValueError("chunk_points must be a multiple of keep_every")
+        self.record = tuple(model.output_names if record is None else record)
+        self.keep_every = keep_every
+        self._record_fn = model._subset_fn(self.record)
 
     # ------------------------------------------------------------------------
     def _call(self, integ, t0, h, x, z, p):
@@ -107,7 +115,7 @@ class IdasSolver:
         for key, value in integ.stats().items():
             if key in _STAT_KEYS:
                 self._stats[_STAT_KEYS[key]] = self._stats.get(_STAT_KEYS[key], 0) + value
-        return np.array(out["xf"]), np.array(out["zf"])
+        return out["xf"], out["zf"]
 
     def solve(self, p: np.ndarray, t_end: float, terminal: set[str] | None = None,
               t0: float = 0.0) -> Result:
@@ -126,8 +134,10 @@ class IdasSolver:
         wall0 = time.perf_counter()
         self._stats = {}
         x, z = m.initial_state(p, t0)
-        T, X, Z = [t0], [x], [z]
-        e_prev = m.evaluate_events([t0], x[None], z[None], p)[0]
+        rec_fn, keep = self._record_fn, self.keep_every
+        T, Y = [np.array([t0])], [np.array(rec_fn(t0, x, z, p)).reshape(1, -1)]
+        TS, XS, ZS = [np.array([t0])], [x[None]], [z[None]]
+        e_prev = np.array(m.event_fn(t0, x, z, p)).ravel()
         armed = e_prev > 0
         hits: list[EventHit] = []
         seen: set[str] = set()
@@ -143,9 +153,13 @@ class IdasSolver:
                     raise
                 h /= 10
                 continue
+            h_used = h
             h = min(self.chunk_s, 2 * h)
-            ts = t + h * self._grid
-            ev = m.evaluate_events(ts, xs.T, zs.T, p)
+            ts = t + h_used * self._grid
+            trow = ca.DM(ts).T
+            ev = np.array(m.event_fn(trow, xs, zs, p)).T.reshape(len(ts), -1)
+            ys = np.array(rec_fn(trow, xs, zs, p)).T.reshape(len(ts), -1)
+            column = lambda k: (np.array(xs[:, k]).ravel(), np.array(zs[:, k]).ravel())
             cut = None
             for k in range(len(ts)):
                 fired = armed & (ev[k] <= 0)
@@ -154,7 +168,7 @@ class IdasSolver:
                     e = m.events[i]
                     if e.name in seen:
                         continue
-                    tk0, xk0, zk0 = (T[-1], X[-1], Z[-1]) if k == 0 else (ts[k - 1], xs[:, k - 1], zs[:, k - 1])
+                    tk0, (xk0, zk0) = ((t, (x, z)) if k == 0 else (ts[k - 1], column(k - 1)))
                     te, xe, ze = self._locate(i, tk0, ts[k] - tk0, xk0, zk0, p)
                     seen.add(e.name)
                     stop = e.name in terminal
@@ -163,25 +177,39 @@ class IdasSolver:
                         cut = (te, xe, ze, k, e.name)
                 if cut is not None:
                     break
+            n_keep = cut[3] if cut is not None else len(ts)
+            idx = np.arange(keep - 1, n_keep, keep)
+            T.append(ts[:n_keep])
+            Y.append(ys[:n_keep])
+            if len(idx):
+                TS.append(ts[idx])
+                XS.append(np.array(xs[:, list(idx)]).T.reshape(len(idx), m.nx))
+                ZS.append(np.array(zs[:, list(idx)]).T.reshape(len(idx), m.nz))
             if cut is not None:
                 te, xe, ze, k, name = cut
                 hits = [hit for hit in hits if hit.t <= te]
-                T += list(ts[:k]) + [te]
-                X += list(xs[:, :k].T) + [xe]
-                Z += list(zs[:, :k].T) + [ze]
+                T.append(np.array([te]))
+                Y.append(np.array(rec_fn(te, xe, ze, p)).reshape(1, -1))
+                TS.append(np.array([te]))
+                XS.append(xe[None])
+                ZS.append(ze[None])
                 end_reason = name
                 break
-            T += list(ts)
-            X += list(xs.T)
-            Z += list(zs.T)
-            t, x, z = ts[-1], xs[:, -1], zs[:, -1]
-        T, X, Z = np.array(T), np.array(X), np.array(Z).reshape(len(T), m.nz)
+            t = ts[-1]
+            x, z = column(len(ts) - 1)
+        T, Y = np.concatenate(T), np.concatenate(Y)
+        TS, XS = np.concatenate(TS), np.concatenate(XS)
+        ZS = np.concatenate(ZS).reshape(len(TS), m.nz)
         if end_reason == "t_end":
-            keep = T <= t_end + 1e-12
-            T, X, Z = T[keep], X[keep], Z[keep]
+            keep_t, keep_s = T <= t_end + 1e-12, TS <= t_end + 1e-12
+            T, Y, TS, XS, ZS = T[keep_t], Y[keep_t], TS[keep_s], XS[keep_s], ZS[keep_s]
         self._stats["wall_s"] = time.perf_counter() - wall0
-        return _assemble(m, self.name, T, X, Z, p, sorted(hits, key=lambda e: e.t),
-                         end_reason, dict(self._stats))
+        states = StateTrajectory(m, TS, XS, ZS, p)
+        signals = RecordedSignals({n: Y[:, j] for j, n in enumerate(self.record)}, states,
+                                  same_grid=keep == 1)
+        return Result(m.name, self.name, T, signals, sorted(hits, key=lambda e: e.t),
+                      end_reason, dict(self._stats), dict(zip(m.param_names, map(float, p))),
+                      states)
 
     def _locate(self, i, t0, dt, x0, z0, p):
         """First root of event i in (t0, t0 + dt], by Brent on the step length."""
@@ -190,6 +218,7 @@ class IdasSolver:
         def value(h):
             xf, zf = self._call(self._step_int, t0, h, x0, z0, p)
             return float(m.event_fn(t0 + h, xf, zf, p)[i])
+
 
         try:
             h = brentq(value, 0.0, dt, xtol=EVENT_TIME_TOL_S, rtol=4 * np.finfo(float).eps) \
@@ -202,15 +231,11 @@ class IdasSolver:
         return t0 + h, np.array(xf).ravel(), np.array(zf).ravel()
 
 
-def _assemble(m: Model, backend, T, X, Z, p, hits, end_reason, stats) -> Result:
-    signals = TrajectorySignals(m, T, X, Z, p)
-    return Result(m.name, backend, T, signals, hits, end_reason, stats,
-                  dict(zip(m.param_names, map(float, p))))
-
-
 @lru_cache(maxsize=32)
 def idas_solver(model: Model, rtol: float = 1e-8, atol: float = 1e-8,
                 max_step_s: float | None = None, chunk_s: float = 5e-3,
-                chunk_points: int = 50) -> IdasSolver:
+                chunk_points: int = 50, record: tuple[str, ...] | None = None,
+                keep_every: int = 1) -> IdasSolver:
     """One IdasSolver per model and options: built once, reused for every solve."""
-    return IdasSolver(model, rtol, atol, max_step_s, chunk_points, chunk_s)
+    return IdasSolver(model, rtol, atol, max_step_s, chunk_points, chunk_s,
+                      record=record, keep_every=keep_every)

@@ -10,12 +10,11 @@ from pathlib import Path
 import numpy as np
 
 
-class TrajectorySignals(Mapping):
-    """Named signals of a trajectory, computed on first use.
+class StateTrajectory(Mapping):
+    """Signals on the grid where the full solution (x, z) is stored.
 
-    States and algebraics are columns of the stored solution; model outputs
-    are evaluated from it only when asked for (a crash run has hundreds of
-    outputs on tens of thousands of points), several at once with ``fetch``.
+    States and algebraics are columns of it; model outputs are evaluated from
+    it on first use (several at once with ``fetch``).
     """
 
     def __init__(self, model, t, x, z, p):
@@ -51,6 +50,33 @@ class TrajectorySignals(Mapping):
         return len(self._names)
 
 
+class RecordedSignals(Mapping):
+    """Outputs recorded on the fine output grid during the solve; when the full
+    solution is stored on the same grid, every other signal is reachable too."""
+
+    def __init__(self, recorded: dict, states: StateTrajectory, same_grid: bool):
+        self.recorded, self.states, self.same_grid = recorded, states, same_grid
+
+    def fetch(self, names) -> None:
+        if self.same_grid:
+            self.states.fetch([n for n in names if n not in self.recorded])
+
+    def __getitem__(self, name):
+        if name in self.recorded:
+            return self.recorded[name]
+        if self.same_grid:
+            return self.states[name]
+        raise KeyError(f"{name!r} is not recorded on the output grid; "
+                       f"use result.states[{name!r}] (stored-state grid)")
+
+    def __iter__(self):
+        return iter(list(self.recorded) + ([n for n in self.states if n not in self.recorded]
+                                           if self.same_grid else []))
+
+    def __len__(self):
+        return sum(1 for _ in self)
+
+
 class SolverError(RuntimeError):
     """A backend failed; carries where, in which state and why."""
 
@@ -83,6 +109,7 @@ class Result:
     end_reason: str
     stats: dict[str, float]
     parameters: dict[str, float] = field(default_factory=dict)
+    states: StateTrajectory | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name in ("t", "t_s"):

@@ -1,0 +1,120 @@
+"""EH101 crash runs: simulate a case, read peaks as the paper does, write results.
+
+>>> run = simulate(load("models/eh101.toml", test=1, airbags="design2", airbag_model="spring"))
+>>> run.summary()["peaks_g"]
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import aircraft
+from .analysis.energy import EnergyAudit, energy_audit
+from .analysis.filters import cfc_filter
+from .analysis.peaks import negative_peak, window
+from .dae import Model
+from .solve.idas import idas_solver
+from .solve.result import Result
+
+ROLES = ("pilot", "passenger", "engine")
+CHUNK_POINTS = 500
+#: full state stored on every 10th output point (1e-4 s by default)
+KEEP_EVERY = 10
+FILTER_CLASSES = (60, 180)
+
+
+def load(aircraft_file="models/eh101.toml", test=1, airbags="none", airbag_model="gas",
+         overrides=None) -> aircraft.CrashCase:
+    return aircraft.load_case(aircraft_file, test, airbags, airbag_model, overrides)
+
+
+def simulate(case: aircraft.CrashCase) -> "CrashRun":
+    """Adaptive IDAS from first contact (t = 0) to scenario.t_end_s."""
+    sc = case.scenario
+    model = aircraft.crash_model(case)
+    solver = idas_solver(model, sc["scenario.rtol"], sc["scenario.atol"], None,
+                         chunk_s=CHUNK_POINTS * sc["scenario.output_step_s"],
+                         chunk_points=CHUNK_POINTS, record=recorded_outputs(model),
+                         keep_every=KEEP_EVERY)
+    result = solver.solve(case.parameters(model), sc["scenario.t_end_s"], terminal=set())
+    return CrashRun(case, model, result)
+
+
+def recorded_outputs(model: Model) -> tuple[str, ...]:
+    """Signals kept on every output point: accelerations, loads, energies."""
+    names = [f"{role}_accel_g" for role in ROLES] + [
+        "oleo_force_total_N", "cabin_airbag_force_N", "vertical_momentum_Ns"]
+    names += [n for n in model.output_names if n.endswith(".oleo_force_N")]
+    return tuple(names + model.energy_names)
+
+
+@dataclass
+class CrashRun:
+    case: aircraft.CrashCase
+    model: Model
+    result: Result
+
+    @property
+    def t_rebound(self) -> float | None:
+        return self.result.event_time("rebound")
+
+    def signal(self, role: str) -> np.ndarray:
+        return self.result[f"{role}_accel_g"]
+
+    def peaks(self) -> dict[str, tuple[float, float]]:
+        """Unfiltered peak (g, paper's sign) and its time, before rebound."""
+        r = self.result
+        return {role: negative_peak(r.t, self.signal(role), self.t_rebound) for role in ROLES}
+
+    def filtered_peaks(self, cfc: float) -> dict[str, float]:
+        out = {}
+        for role in ROLES:
+            tf, xf = cfc_filter(self.result.t, self.signal(role), cfc)
+            out[role] = negative_peak(tf, xf, self.t_rebound)[0]
+        return out
+
+    def energy(self) -> EnergyAudit:
+        return energy_audit(self.result, self.model.energy_names, "kinetic_energy_J")
+
+    def max_load(self, signal: str) -> tuple[float, float]:
+        """(max, time) of a load signal before rebound."""
+        r = self.result
+        sel = window(r.t, self.t_rebound)
+        x = r[signal][sel]
+        i = int(np.argmax(x))
+        return float(x[i]), float(r.t[sel][i])
+
+    def summary(self) -> dict:
+        r = self.result
+        peaks = self.peaks()
+        audit = self.energy()
+        out = {
+            "case": {"aircraft": self.case.aircraft_file,
+                     "scenario": {k.split(".", 1)[1]: v for k, v in self.case.scenario.items()
+                                  if k.startswith("scenario.")},
+                     "airbags": self.case.design, "airbag_model": self.case.airbag_model},
+            "peaks_g": {k: v[0] for k, v in peaks.items()},
+            "t_peak_s": {k: v[1] for k, v in peaks.items()},
+            "t_rebound_s": self.t_rebound,
+            "filtered_peaks_g": {f"CFC{c}": self.filtered_peaks(c) for c in FILTER_CLASSES},
+            "oleo_peak_N": self.max_load("oleo_force_total_N")[0] if self.case.gear_down else None,
+            "cabin_airbag_peak_N": (self.max_load("cabin_airbag_force_N")[0]
+                                    if self.case.airbag_model != "none" else None),
+            "energy": {"initial_kinetic_J": audit.reference_J, "max_drift_rel": audit.max_drift,
+                       "final_J": {k: float(v[-1]) for k, v in audit.terms.items()}},
+            "solver": {"name": r.backend, **r.stats},
+            "end_time_s": r.t_end,
+        }
+        return out
+
+    def history_columns(self) -> dict[str, str]:
+        return {name: name for name in recorded_outputs(self.model)}
+
+    def write(self, out_dir) -> None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        self.result.to_csv(out / "history.csv", self.history_columns())
+        (out / "summary.json").write_text(json.dumps(self.summary(), indent=2) + "\n")
