@@ -407,7 +407,7 @@ def _assemble(case: CrashCase) -> Model:
                                        contact_eps=eps, end_slope=Kx)
             frame.apply(n, fz=force)
             bag_forces[n] = force
-            dae.output(f"bag[{n}].force_N", force)
+            dae.output(f"airbag_load[{n}]_N", force)
             bag_power = bag_power + force * (-node.dw)
     dae.output("cabin_airbag_force_N", sum(bag_forces.get(n, 0) for n in a["aircraft.cabin_centre_bag"]))
 

@@ -65,10 +65,40 @@ def _cmd_springs(args) -> int:
     return 0
 
 
+def _cmd_crash(args) -> int:
+    from . import crash
+    case = crash.load(args.aircraft, args.test, args.airbags, args.airbag_model, args.overrides)
+    run = crash.simulate(case)
+    if args.out:
+        run.write(args.out)
+    summary = run.summary()
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    peaks, times = summary["peaks_g"], summary["t_peak_s"]
+    model = "" if case.airbag_model == "none" else f" ({case.airbag_model})"
+    reb = summary["t_rebound_s"]
+    print(f"test {args.test}, airbags {args.airbags}{model}: peak vertical acceleration "
+          f"(paper's sign, before rebound at {'-' if reb is None else f'{reb:.4f} s'})")
+    for role in peaks:
+        print(f"  {role:9s} {peaks[role]:8.1f} g at t = {times[role]:.4f} s   "
+              f"(CFC60 {summary['filtered_peaks_g']['CFC60'][role]:7.1f} g, "
+              f"CFC180 {summary['filtered_peaks_g']['CFC180'][role]:7.1f} g)")
+    sv = summary["solver"]
+    print(f"  energy balance drift {summary['energy']['max_drift_rel']:.1e} of the initial KE; "
+          f"{sv['steps']} steps, {sv['residual_evals']} residual evals, {sv['wall_s']:.2f} s")
+    if args.out:
+        print(f"wrote {args.out}/history.csv and {args.out}/summary.json")
+    return 0
+
+
 def _cmd_study(args) -> int:
     if args.name == "bag":
         from .study import bag_validation
         path = bag_validation.run(args.out, progress=not args.quiet)
+    else:
+        from .study import paper
+        path = paper.run(args.out, progress=not args.quiet, jobs=args.jobs)
     print(f"wrote {path}")
     return 0
 
@@ -101,12 +131,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the fit as JSON")
     p.set_defaults(func=_cmd_springs)
 
+    p = sub.add_parser("crash", help="EH101 crash with or without airbags (paper Tables 5-7)",
+                       description="Simulate the KRASH-style EH101 model in one of the paper's "
+                                   "crash tests and report peak accelerations before rebound.")
+    p.add_argument("aircraft", help="aircraft model file, e.g. models/eh101.toml")
+    p.add_argument("--test", default="1", help="paper Table 5 test: 1, 2, 3, or a scenario file")
+    p.add_argument("--airbags", default="none",
+                   help="none, design1, design2, design3, or an airbag design file")
+    p.add_argument("--airbag-model", default="gas", choices=["spring", "gas"],
+                   help="KRASH three-region springs (paper) or gas-dynamic bags "
+                        "(default gas; ignored for --airbags none)")
+    _add_set(p)
+    p.add_argument("--out", metavar="DIR", help="write DIR/history.csv and DIR/summary.json")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=_cmd_crash)
+
     p = sub.add_parser("study", help="run a study and write report.md with figures",
                        description="bag: Nieboer validation (Figs 4-5), spring fits "
-                                   "(Tables 2-4, Fig 10), energy audit.")
-    p.add_argument("name", choices=["bag"], help="which study")
+                                   "(Tables 2-4, Fig 10), energy audit. paper: everything "
+                                   "the paper shows, bag and crash, with report.md.")
+    p.add_argument("name", choices=["bag", "paper"], help="which study")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.add_argument("--jobs", type=int, default=2, help="parallel processes (paper study)")
     p.set_defaults(func=_cmd_study)
     return parser
 
