@@ -18,6 +18,7 @@ Energy bookkeeping (all in J, exact identities of the equations above):
                         = S/2 (V_r g^2 - V_r0 g0^2) + int S/2 g^2 dV_r,  g = P - P_a
   vented energy         constant rate: gamma q V / (gamma - 1) - int k V dt
                         orifice:       int mdot h dt,  h = gamma/(gamma-1) P / rho
+  slack work            int -min(P - P_a, 0) A ds  (the no-pull clamp's share)
 so that the impactor's work on the bag equals their sum (docs/theory.md).
 """
 from __future__ import annotations
@@ -117,6 +118,10 @@ def add_airbag(dae: DAE, prm: BagParameters, compression, compression_rate, *,
     w_path = E0 * dae.integral(f"{prefix}.stretch_path_work_ratio",
                                -S / 2 * g**2 * A_exact * ds / E0, unit="J/(P0 V0)")
     force = ca.fmax(g, 0) * A
+    # the bag never pulls: below ambient pressure the clamp discards the work
+    # g A ds the gas still exchanges (zero whenever the bag is pressurised)
+    w_slack = E0 * dae.integral(f"{prefix}.slack_work_ratio",
+                                -ca.fmin(g, 0) * A_exact * ds / E0, unit="J/(P0 V0)")
     dae.output(f"{prefix}.force_N", force)
     dae.output(f"{prefix}.pressure_gauge_Pa", g)
     dae.output(f"{prefix}.volume_m3", V)
@@ -125,6 +130,7 @@ def add_airbag(dae: DAE, prm: BagParameters, compression, compression_rate, *,
     dae.energy(f"{prefix}.atmosphere_work_J", p_atm * (V - V0))
     dae.energy(f"{prefix}.stretch_work_J", S / 2 * (V_r * g**2 - V_r0 * p0**2) + w_path)
     dae.energy(f"{prefix}.vented_energy_J", vent_energy)
+    dae.energy(f"{prefix}.slack_work_J", w_slack)
 
     # Fig 3 termination criteria, each positive while the bag model is valid
     dae.event(f"{prefix}.volume_exhausted", V / V0, "bag volume <= 0 (Fig 3)")

@@ -6,8 +6,8 @@ axle and airframe attachment the oleo, stroke x = z_a + L_oleo - z_att
 (positive in compression), force
 
     F = (1 - d) [ (P_g - P_atm) A_p  +  rho A_h^3 / (2 (C_d A_eff)^2) x' |x'|
-                  + k_bottom max(x - x_max, 0) ]  +  k_stop min(x, 0)
-    P_g = P_g0 (V_g0 / (V_g0 - A_p x))^n                 polytropic gas spring
+                  + k_bottom max(x - x_max, 0)  +  k_stop min(x, 0) ]
+    P_g = P_g0 (V_g0 / (V_g0 - A_p min(x, x_max)))^n     polytropic gas spring
     A_eff = A_o + phi A_v,  phi = (1 + tanh((dP_o - P_set) / dP_w)) / 2
                                                           crash-release valve
     dP_o = rho/2 (A_h x' / (C_d A_o))^2                   pressure across the orifice
@@ -73,7 +73,10 @@ def add_gear(dae, name, prm, attach_z0, attach_w, attach_dw, gear_height, gravit
     z_att = attach_z0 + attach_w
     x = za + L_oleo - z_att
     dx = va - attach_dw
-    P_g = P_g0 * (V_g0 / (V_g0 - A_p * x)) ** prm["polytropic_exponent"]
+    # beyond full stroke the gas is not compressed further (metal-to-metal
+    # bottoming takes over), so its volume stays positive
+    x_gas = ca.fmin(x, prm["stroke_m"])
+    P_g = P_g0 * (V_g0 / (V_g0 - A_p * x_gas)) ** prm["polytropic_exponent"]
     rho, A_h, cd = prm["oil_density_kg_per_m3"], prm["hydraulic_area_m2"], prm["discharge_coefficient"]
     A_o, A_v = prm["orifice_area_m2"], prm["valve_area_m2"]
     dP_o = rho / 2 * (A_h * dx / (cd * A_o)) ** 2
@@ -85,7 +88,7 @@ def add_gear(dae, name, prm, attach_z0, attach_w, attach_dw, gear_height, gravit
     f_intact = f_gas + f_damp + f_bottom
     dae.derivative(damage, (1 - damage) * ca.fmax(ca.fabs(f_intact) / prm["failure_load_N"] - 1, 0)
                    / failure_time_s)
-    f_oleo = (1 - damage) * f_intact + k_stop * ca.fmin(x, 0)
+    f_oleo = (1 - damage) * (f_intact + k_stop * ca.fmin(x, 0))
 
     dae.derivative(za, va)
     dae.derivative(va, (tyre_force - f_oleo) / m_a - gravity)
