@@ -28,7 +28,7 @@ $(STAMP): pyproject.toml | sundials
 	touch $(STAMP)
 
 demo: setup
-	$(VENV)/bin/crashdae study bag --out out/bag
+	$(VENV)/bin/crashdae study paper --out out/paper
 
 test: setup
 	$(PY) -m pytest -q

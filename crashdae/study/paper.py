@@ -1,0 +1,303 @@
+"""The paper study: everything the paper shows, side by side with ours.
+
+Bag validation (Figs 4-5), spring fits beside Tables 2-4 and Fig 10 (from
+``bag_validation``), the 4 x 3 crash matrix with both airbag representations,
+Tables 6-7 with deviations, Test 3's findings in numbers, time histories like
+Figs 12-14, the oleo/airbag loads of Fig 15, checks of regularisation and
+output-grid independence, energy audits and solver effort.  Writes report.md
+and PNG figures.  Crash runs go to a process pool (one model build per
+process and structure).
+"""
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .. import crash  # noqa: E402
+from ..progress import Progress  # noqa: E402
+from . import bag_validation  # noqa: E402
+
+AIRCRAFT = str(Path(__file__).resolve().parents[2] / "models" / "eh101.toml")
+DESIGNS = ("none", "design1", "design2", "design3")
+REPRESENTATIONS = ("spring", "gas")
+ROLES = crash.ROLES
+#: paper Tables 6 and 7 (g, the paper's sign)
+PAPER = {
+    1: {"none": (-71, -140, -56), "design1": (-36, -40, -37), "design2": (-21, -30, -28),
+        "design3": (-33, -40, -37)},
+    2: {"none": (-160, -225, -58), "design1": (-80, -77, -49), "design2": (-60, -55, -39),
+        "design3": (-75, -70, -47)},
+}
+TABLE_TOL = 0.35          # issue: each prediction within 35% of the paper
+CALIBRATION_TOL = 0.15    # issue: Test 1 without airbags within 15%
+REGULARISATION_KEYS = ("regularisation.contact_m", "regularisation.plastic_time_s",
+                       "regularisation.failure_time_s", "regularisation.vent_cutoff_Pa")
+HISTORY = ("pilot_accel_g", "passenger_accel_g", "engine_accel_g", "oleo_force_total_N",
+           "cabin_airbag_force_N", "kinetic_energy_J")
+
+
+def _key(test, design, rep, tag=""):
+    return (test, design, "none" if design == "none" else rep, tag)
+
+
+def matrix_specs() -> list[tuple]:
+    specs = []
+    for test in (1, 2, 3):
+        for design in DESIGNS:
+            for rep in (REPRESENTATIONS if design != "none" else ("none",)):
+                specs.append((_key(test, design, rep), []))
+    return specs
+
+
+def check_specs() -> list[tuple]:
+    """Regularisation scales x0.5 and x2, and a finer output grid."""
+    specs = []
+    for base in (_key(3, "none", "none"), _key(1, "design1", "gas")):
+        for factor in (0.5, 2.0):
+            over = [f"{k}={v}" for k, v in _scaled_regularisation(factor).items()]
+            specs.append(((*base[:3], f"reg x{factor:g}"), over))
+    specs.append(((1, "none", "none", "grid 2.5e-6 s"), ["scenario.output_step_s=2.5e-6"]))
+    return specs
+
+
+def _scaled_regularisation(factor):
+    from ..aircraft import load_aircraft
+    base = load_aircraft(AIRCRAFT)
+    return {k: base[k] * factor for k in REGULARISATION_KEYS}
+
+
+def run_one(spec) -> dict:
+    (test, design, rep, tag), overrides = spec
+    t0 = time.perf_counter()
+    run = crash.simulate(crash.load(AIRCRAFT, test, design,
+                                    rep if rep != "none" else "gas", overrides))
+    summary = run.summary()
+    r = run.result
+    step = max(1, len(r.t) // 6000)            # plots need no more points than this
+    hist = {"t": r.t[::step]}
+    for name in HISTORY:
+        hist[name] = r[name][::step]
+    return {"key": (test, design, rep, tag), "summary": summary, "hist": hist,
+            "total_s": time.perf_counter() - t0}
+
+
+def _dev(ours, paper):
+    return ours / paper - 1
+
+
+def run(out_dir, progress: bool = True, jobs: int = 2) -> Path:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    bag_report = bag_validation.run(out / "bag", progress=progress)
+    specs = matrix_specs() + check_specs()
+    # most expensive first (gas bags), for an even load on the pool
+    specs.sort(key=lambda s: (s[0][2] != "gas", s[0][3] != ""))
+    prog = Progress(len(specs), "crash", enabled=progress)
+    results = {}
+    ctx = mp.get_context("fork")
+    with ctx.Pool(max(1, jobs)) as pool:
+        for res in pool.imap_unordered(run_one, specs):
+            results[res["key"]] = res
+            t, d, r_, tag = res["key"]
+            pk = res["summary"]["peaks_g"]
+            prog.step(f"test {t} {d} {r_} {tag}: pilot {pk['pilot']:.1f} g, passenger "
+                      f"{pk['passenger']:.1f} g, engine {pk['engine']:.1f} g")
+    report = _report(out, results, bag_report, time.perf_counter() - start)
+    path = out / "report.md"
+    path.write_text(report)
+    return path
+
+
+# ---------------------------------------------------------------------------------
+def peak(results, test, design, rep, role):
+    return results[_key(test, design, rep)]["summary"]["peaks_g"][role]
+
+
+def _table(results, test, rep) -> tuple[list[str], list[float]]:
+    lines = [f"| Test {test}, {rep} | pilot | paper | dev | passenger | paper | dev | "
+             "engine | paper | dev |", "|---|" + "---:|" * 9]
+    devs = []
+    for design in DESIGNS:
+        r = "none" if design == "none" else rep
+        cells = []
+        for j, role in enumerate(ROLES):
+            ours, ref = peak(results, test, design, r, role), PAPER[test][design][j]
+            dev = _dev(ours, ref)
+            if design != "none" or test != 1:
+                devs.append(dev)
+            cells += [f"{ours:.1f} g", f"{ref} g", f"{100 * dev:+.0f}%"]
+        lines.append(f"| {design} | " + " | ".join(cells) + " |")
+    return lines, devs
+
+
+def _filtered_table(results, test, rep):
+    lines = [f"| Test {test}, {rep} | pilot raw / CFC180 / CFC60 | passenger | engine |",
+             "|---|---:|---:|---:|"]
+    for design in DESIGNS:
+        s = results[_key(test, design, "none" if design == "none" else rep)]["summary"]
+        cells = [f"{s['peaks_g'][r]:.1f} / {s['filtered_peaks_g']['CFC180'][r]:.1f} / "
+                 f"{s['filtered_peaks_g']['CFC60'][r]:.1f}" for r in ROLES]
+        lines.append(f"| {design} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _lag(results, a, b, rep, role="passenger"):
+    """Time shift (s) of design b's history behind design a's (cross-correlation)."""
+    ha, hb = results[_key(3, a, rep)]["hist"], results[_key(3, b, rep)]["hist"]
+    dt = 1e-4
+    t = np.arange(0, 0.2, dt)
+    xa = np.interp(t, ha["t"], ha[f"{role}_accel_g"])
+    xb = np.interp(t, hb["t"], hb[f"{role}_accel_g"])
+    lags = np.arange(-int(0.06 / dt), int(0.06 / dt) + 1)
+    score = [np.dot(xa[max(0, -k):len(t) - max(0, k)], xb[max(0, k):len(t) - max(0, -k)])
+             for k in lags]
+    return float(lags[int(np.argmax(score))] * dt)
+
+
+def _plot_histories(out, results, test, rep):
+    fig, axes = plt.subplots(3, 1, figsize=(7, 9), sharex=True)
+    for design in DESIGNS:
+        h = results[_key(test, design, "none" if design == "none" else rep)]["hist"]
+        for ax, role in zip(axes, ROLES):
+            ax.plot(h["t"], h[f"{role}_accel_g"], lw=0.8, label=design)
+    for ax, role, letter in zip(axes, ROLES, "abc"):
+        ax.set(ylabel="vertical acceleration (g)", title=f"{letter}) {role}")
+        ax.grid(alpha=0.3)
+    axes[0].legend(ncol=4, fontsize=8)
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(f"Test {test}, airbags as {rep} (cf. paper Fig {11 + test})")
+    fig.tight_layout()
+    name = f"test{test}_{rep}.png"
+    fig.savefig(out / name, dpi=110)
+    plt.close(fig)
+    return name
+
+
+def _plot_loads(out, results, rep):
+    fig, axes = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
+    for ax, design, letter in zip(axes, ("none", "design1", "design2"), "abc"):
+        h = results[_key(3, design, "none" if design == "none" else rep)]["hist"]
+        ax.plot(h["t"], h["oleo_force_total_N"] / 1e3, label="oleo (3 legs)")
+        if design != "none":
+            ax.plot(h["t"], h["cabin_airbag_force_N"] / 1e3, label="airbag near cabin centre")
+        ax.set(ylabel="vertical load (kN)", title=f"{letter}) {design}")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(f"Test 3: oleo and airbag loads, airbags as {rep} (cf. paper Fig 15)")
+    fig.tight_layout()
+    name = f"fig15_{rep}.png"
+    fig.savefig(out / name, dpi=110)
+    plt.close(fig)
+    return name
+
+
+def _report(out, results, bag_report, elapsed) -> str:
+    L = ["# crashdae paper study", "",
+         "Generated by `crashdae study paper`. Calibrated: the EH101 structure, to Test 1 "
+         "without airbags only (docs/models/eh101.md). Everything else is a prediction.", "",
+         f"Wall time of the whole study: {elapsed:.0f} s.", ""]
+    bag_text = Path(bag_report).read_text().split("\n", 1)[1]
+    bag_text = bag_text.replace("](", "](bag/")
+    L += ["## Part 1: the bag model", bag_text, ""]
+
+    # calibration
+    L += ["## Part 2: crash matrix", "", "### Calibration: Test 1 without airbags (Table 6, row 1)", "",
+          "| point | ours | paper | deviation |", "|---|---:|---:|---:|"]
+    calib_ok = True
+    for j, role in enumerate(ROLES):
+        ours, ref = peak(results, 1, "none", "none", role), PAPER[1]["none"][j]
+        calib_ok &= abs(_dev(ours, ref)) <= CALIBRATION_TOL
+        L.append(f"| {role} | {ours:.1f} g | {ref} g | {100 * _dev(ours, ref):+.1f}% |")
+    L += ["", f"Within {CALIBRATION_TOL:.0%} at all three points: **{'yes' if calib_ok else 'no'}**.", ""]
+
+    # tables 6, 7
+    for rep in REPRESENTATIONS:
+        L += [f"### Tables 6 and 7, airbags as `{rep}`", ""]
+        all_devs = []
+        for test in (1, 2):
+            lines, devs = _table(results, test, rep)
+            L += lines + [""]
+            all_devs += devs[3 if test == 2 else 0:] if False else devs
+        airbag_devs = []
+        for test in (1, 2):
+            for design in DESIGNS[1:]:
+                for j, role in enumerate(ROLES):
+                    airbag_devs.append(_dev(peak(results, test, design, rep, role), PAPER[test][design][j]))
+        within = sum(abs(d) <= TABLE_TOL for d in airbag_devs)
+        lowest = all(peak(results, test, "design2", rep, role) >= max(
+            peak(results, test, d, rep, role) for d in ("design1", "design3"))
+            for test in (1, 2) for role in ROLES)
+        t2_none = [peak(results, 2, "none", "none", r) for r in ROLES]
+        L += [f"- Airbag peaks (18 of Tables 6-7) within {TABLE_TOL:.0%} of the paper: "
+              f"**{within} of {len(airbag_devs)}**; max |deviation| "
+              f"{100 * max(abs(d) for d in airbag_devs):.0f}%, mean |deviation| "
+              f"{100 * np.mean(np.abs(airbag_devs)):.0f}%.",
+              f"- Test 2 without airbags (a prediction: calibration used Test 1 only): "
+              + ", ".join(f"{r} {v:.1f} g ({100 * _dev(v, PAPER[2]['none'][j]):+.0f}%)"
+                          for j, (r, v) in enumerate(zip(ROLES, t2_none))) + ".",
+              f"- Design 2 gives the lowest peak at every point in tests 1 and 2 (paper): "
+              f"**{'yes' if lowest else 'no'}**.", ""]
+        L += [f"Peaks are unfiltered; beside them SAE J211 CFC 180 and CFC 60 (`{rep}`):", ""]
+        for test in (1, 2, 3):
+            L += _filtered_table(results, test, rep) + [""]
+        for test in (1, 2, 3):
+            L += [f"![Test {test} {rep}]({_plot_histories(out, results, test, rep)})", ""]
+
+    # test 3 in words and numbers
+    L += ["### Test 3 (15 m/s, gear down): the paper's findings checked", ""]
+    for rep in REPRESENTATIONS:
+        red_up = np.mean([1 - peak(results, 2, d, rep, r) / peak(results, 2, "none", "none", r)
+                          for d in DESIGNS[1:] for r in ROLES])
+        red_down = np.mean([1 - peak(results, 3, d, rep, r) / peak(results, 3, "none", "none", r)
+                            for d in DESIGNS[1:] for r in ROLES])
+        lag21 = _lag(results, "design1", "design2", rep)
+        lag23 = _lag(results, "design3", "design2", rep)
+        oleo_none = results[_key(3, "none", "none")]["summary"]["oleo_peak_N"]
+        oleo = {d: results[_key(3, d, rep)]["summary"]["oleo_peak_N"] for d in DESIGNS[1:]}
+        tp = {d: results[_key(3, d, "none" if d == "none" else rep)]["summary"]["t_peak_s"]["passenger"]
+              for d in DESIGNS}
+        L += [f"Airbags as `{rep}`:", "",
+              f"- Mean peak reduction by the airbags (3 designs x 3 points): gear up (test 2) "
+              f"{100 * red_up:.0f}%, gear down (test 3) {100 * red_down:.0f}%. Paper: airbags "
+              f"reduce peaks far less with the gear down: **{'yes' if red_down < red_up else 'no'}**.",
+              f"- Design 2's passenger history lags design 1's by {1e3 * lag21:.0f} ms and design "
+              f"3's by {1e3 * lag23:.0f} ms (cross-correlation; paper: about 30 ms). Passenger peak "
+              f"times: " + ", ".join(f"{d} {1e3 * v:.0f} ms" for d, v in tp.items()) + ".",
+              f"- Oleo peak load (3 legs): without airbags {oleo_none / 1e3:.0f} kN; with "
+              + ", ".join(f"{d} {v / 1e3:.0f} kN" for d, v in oleo.items())
+              + f". Lower with airbags (paper): **{'yes' if all(v < oleo_none for v in oleo.values()) else 'no'}**.",
+              ""]
+        L += [f"![Fig 15 {rep}]({_plot_loads(out, results, rep)})", ""]
+
+    # checks
+    L += ["### Regularisation and output-grid independence", "",
+          "Every regularisation scale (contact smoothing, plastic and failure relaxation times, "
+          "vent cut-off) multiplied by 0.5 and 2; and a 4x finer output grid:", "",
+          "| case | variant | pilot | passenger | engine | max change |", "|---|---|---:|---:|---:|---:|"]
+    for key, res in sorted(results.items(), key=lambda kv: str(kv[0])):
+        if not key[3]:
+            continue
+        base = results[_key(*key[:3])]["summary"]["peaks_g"]
+        pk = res["summary"]["peaks_g"]
+        change = max(abs(pk[r] / base[r] - 1) for r in ROLES)
+        L.append(f"| test {key[0]} {key[1]} {key[2]} | {key[3]} | " +
+                 " | ".join(f"{pk[r]:.2f} g ({base[r]:.2f})" for r in ROLES) + f" | {100 * change:.2f}% |")
+    L += ["", "### Energy audit and solver effort per run", "",
+          "| run | energy drift / KE0 | steps | residual evals | Jacobian evals | solver wall (s) | run total (s) |",
+          "|---|---:|---:|---:|---:|---:|---:|"]
+    for key, res in sorted(results.items(), key=lambda kv: str(kv[0])):
+        s = res["summary"]
+        sv = s["solver"]
+        L.append(f"| test {key[0]} {key[1]} {key[2]} {key[3]} | {s['energy']['max_drift_rel']:.1e} | "
+                 f"{sv['steps']} | {sv['residual_evals']} | {sv['jacobian_evals']} | {sv['wall_s']:.2f} | "
+                 f"{res['total_s']:.2f} |")
+    return "\n".join(L) + "\n"
