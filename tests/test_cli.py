@@ -18,7 +18,7 @@ def crashdae(*args, cwd=None):
 
 
 def test_every_subcommand_has_help():
-    for sub in ([], ["bag"], ["springs"], ["study"]):
+    for sub in ([], ["bag"], ["springs"], ["crash"], ["study"]):
         out = crashdae(*sub, "--help")
         assert out.returncode == 0 and "usage:" in out.stdout
 
@@ -103,3 +103,50 @@ def test_solver_failure_reports_time_state_and_reason():
     assert len(line.splitlines()) == 1 and "Traceback" not in line
     assert "idas failed at t = 0.034" in line and "IDA_TOO_MUCH_WORK" in line
     assert "displacement_m=0.99" in line
+
+
+EH101 = str(ROOT / "models" / "eh101.toml")
+
+
+def test_crash_json_and_out(tmp_path):
+    out = crashdae("crash", EH101, "--test", "1", "--airbags", "design2", "--airbag-model",
+                   "spring", "--json", "--out", str(tmp_path / "c"))
+    assert out.returncode == 0, out.stderr
+    s = json.loads(out.stdout)
+    for key in ("peaks_g", "t_peak_s", "t_rebound_s", "solver", "filtered_peaks_g", "energy"):
+        assert key in s
+    assert set(s["peaks_g"]) == {"pilot", "passenger", "engine"}
+    for key in ("name", "steps", "residual_evals", "jacobian_evals", "wall_s"):
+        assert key in s["solver"]
+    with open(tmp_path / "c" / "history.csv") as fh:
+        header = fh.readline().strip().split(",")
+    for col in ("t_s", "pilot_accel_g", "passenger_accel_g", "engine_accel_g",
+                "cabin_airbag_force_N", "kinetic_energy_J"):
+        assert col in header
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--airbags", "design9"], "no such file"),
+    (["--test", "7"], "no such file"),
+    (["--set", "nodes.u9.mass_kg=-3"], "--set: nodes.u9.mass_kg: must be > 0"),
+    (["--set", "nodes.u99.mass_kg=3"], "--set: nodes.u99.mass_kg: unknown key"),
+    (["--set", "scenario.gear=sideways"], "--set: scenario.gear: must be one of"),
+    (["--airbags", "design1", "--set", "airbag.bag.gamma=0.5"], "--set: airbag.bag.gamma: must be > 1"),
+    (["--set", "airbag.bag.gamma=1.3"], "no airbags in this case"),
+    (["--set", "gear.nose.gas_volume_m3=1e-4"], "must exceed piston area x stroke"),
+])
+def test_crash_bad_input(args, message):
+    out = crashdae("crash", EH101, *args)
+    assert out.returncode == 2, out.stderr
+    line = out.stderr.strip()
+    assert len(line.splitlines()) == 1 and line.startswith("error: ") and message in line
+
+
+def test_crash_bad_aircraft_file(tmp_path):
+    text = (ROOT / "models" / "eh101.toml").read_text().replace('["u1", "u2", "floor_long"]',
+                                                                '["u1", "u2", "steel"]')
+    path = tmp_path / "plane.toml"
+    path.write_text(text)
+    out = crashdae("crash", str(path))
+    assert out.returncode == 2
+    assert f"error: {path}: structure.beams[0]: expected [node, other node, section]" in out.stderr

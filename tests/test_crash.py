@@ -1,0 +1,81 @@
+"""The EH101 crash model against the paper (calibration and predictions), its
+energy audit, and independence of regularisation scales and the output grid."""
+from functools import lru_cache
+
+import pytest
+
+from crashdae import crash
+from crashdae.study.paper import PAPER, REGULARISATION_KEYS, ROLES
+
+#: issue bounds
+CALIBRATION_TOL = 0.15        # Test 1 without airbags vs Table 6
+ENERGY_TOL = 1e-4             # energy balance drift / initial kinetic energy
+REGULARISATION_TOL = 0.01     # peaks vs regularisation scale x0.5 / x2
+GRID_TOL = 0.005              # peaks vs a 2x finer output grid
+
+
+@lru_cache(maxsize=None)
+def summary(test, airbags="none", model="spring", overrides=()):
+    return crash.simulate(crash.load("models/eh101.toml", test, airbags, model,
+                                     list(overrides))).summary()
+
+
+def test_calibration_test1_without_airbags():
+    peaks = summary(1)["peaks_g"]
+    for j, role in enumerate(ROLES):
+        assert peaks[role] == pytest.approx(PAPER[1]["none"][j], rel=CALIBRATION_TOL)
+
+
+@pytest.mark.parametrize("test", [1, 2])
+def test_design2_gives_the_lowest_peaks_spring(test):
+    """Paper: design 2 (1.5 m bags) is best at every point in tests 1 and 2."""
+    peaks = {d: summary(test, d)["peaks_g"] for d in ("design1", "design2", "design3")}
+    for role in ROLES:
+        assert peaks["design2"][role] > max(peaks["design1"][role], peaks["design3"][role])
+
+
+def test_design2_response_lags_in_test3():
+    """Paper: with the gear down, design 2 responds about 0.03 s later."""
+    t1 = summary(3, "design1")["t_peak_s"]["passenger"]
+    t2 = summary(3, "design2")["t_peak_s"]["passenger"]
+    assert 0.01 < t2 - t1 < 0.06
+
+
+@pytest.mark.parametrize("case", [(1, "none", "spring"), (3, "none", "spring"),
+                                  (1, "design1", "spring"), (1, "design3", "gas")])
+def test_energy_balance_closes(case):
+    s = summary(*case)
+    assert s["energy"]["max_drift_rel"] <= ENERGY_TOL
+    # every element class of the case takes part in the balance
+    final = s["energy"]["final_J"]
+    expected = {"beam_elastic_J", "beam_damping_dissipated_J", "lift_potential_J"}
+    if case[1] != "none":
+        expected.add("airbag_spring_absorbed_J" if case[2] == "spring" else
+                     "bag[u9].gas_internal_energy_J")
+    if case[0] == 3:
+        expected.add("gear_absorbed_J")
+    assert expected <= set(final)
+
+
+def test_peaks_do_not_depend_on_regularisation_scales():
+    from crashdae.aircraft import load_aircraft
+    base = load_aircraft("models/eh101.toml")
+    ref = summary(3)["peaks_g"]
+    for factor in (0.5, 2.0):
+        over = tuple(f"{k}={base[k] * factor}" for k in REGULARISATION_KEYS)
+        peaks = summary(3, overrides=over)["peaks_g"]
+        for role in ROLES:
+            assert peaks[role] == pytest.approx(ref[role], rel=REGULARISATION_TOL)
+
+
+def test_peaks_do_not_depend_on_output_grid():
+    ref = summary(1)["peaks_g"]
+    fine = summary(1, overrides=("scenario.output_step_s=5e-6",))["peaks_g"]
+    for role in ROLES:
+        assert fine[role] == pytest.approx(ref[role], rel=GRID_TOL)
+
+
+def test_rebound_cuts_the_peak_window():
+    s = summary(1, "design1")
+    assert 0 < s["t_rebound_s"] < 0.25
+    assert all(t <= s["t_rebound_s"] + 1e-12 for t in s["t_peak_s"].values())
