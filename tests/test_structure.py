@@ -82,3 +82,29 @@ def test_negative_peak_refined_between_samples():
     assert when == pytest.approx(0.43, abs=1e-9) and value == pytest.approx(-5, abs=1e-9)
     value, when = negative_peak(t, x, t_end=0.3)
     assert when == pytest.approx(0.3)
+
+
+def test_beam_load_limit_caps_the_axial_force():
+    """Two masses pulled apart: the axial force saturates at the load limit and
+    the plastic work appears in the balance."""
+    from crashdae.solve.idas import IdasSolver
+    dae = DAE("pull")
+    fr = Frame(dae)
+    fr.add_node("a", [0, 0, 0], 1e6, 1e3, 0.0)
+    b = fr.add_node("b", [0, 0, 1.0], 10.0, 1.0, 5.0)        # moving away at 5 m/s
+    N = fr.add_beam("a", "b", 1e7, 1e5, 1e5, 0.0, load_limit=2e4, plastic_time_s=1e-5)
+    dae.output("N", N)
+    U = sum(fr.strain_energy)
+    W = dae.integral("plastic_work", sum(fr.plastic_power), scale=1.0)
+    dae.output("total", U + W + 10.0 * b.dw**2 / 2 + 1e6 * fr.nodes["a"].dw**2 / 2)
+    fr.close(0.0)
+    m = dae.build()
+    r = IdasSolver(m, 1e-8, 1e-10, None, 50, 2e-3).solve(m.parameter_vector(), 0.004, set())
+    # elastic, the force would peak at sqrt(k m) v0 = 5e4 N; the Perzyna
+    # regularisation lets it exceed the limit by at most k tau v0 = 500 N
+    assert 2e4 < r["N"].max() <= 2e4 + 1e7 * 1e-5 * 5.0
+    plateau = r.t[r["N"] > 0.97 * 2e4]
+    assert plateau[-1] - plateau[0] > 1e-3            # yielding for over a millisecond
+    assert r["plastic_work"][-1] > 0
+    total = r["total"]
+    assert abs(total[-1] - total[0]) < 1e-6 * total[0]
