@@ -121,21 +121,17 @@ def peak(results, test, design, rep, role):
     return results[_key(test, design, rep)]["summary"]["peaks_g"][role]
 
 
-def _table(results, test, rep) -> tuple[list[str], list[float]]:
+def _table(results, test, rep) -> list[str]:
     lines = [f"| Test {test}, {rep} | pilot | paper | dev | passenger | paper | dev | "
              "engine | paper | dev |", "|---|" + "---:|" * 9]
-    devs = []
     for design in DESIGNS:
         r = "none" if design == "none" else rep
         cells = []
         for j, role in enumerate(ROLES):
             ours, ref = peak(results, test, design, r, role), PAPER[test][design][j]
-            dev = _dev(ours, ref)
-            if design != "none" or test != 1:
-                devs.append(dev)
-            cells += [f"{ours:.1f} g", f"{ref} g", f"{100 * dev:+.0f}%"]
+            cells += [f"{ours:.1f} g", f"{ref} g", f"{100 * _dev(ours, ref):+.0f}%"]
         lines.append(f"| {design} | " + " | ".join(cells) + " |")
-    return lines, devs
+    return lines
 
 
 def _filtered_table(results, test, rep):
@@ -222,11 +218,8 @@ def _report(out, results, bag_report, elapsed) -> str:
     # tables 6, 7
     for rep in REPRESENTATIONS:
         L += [f"### Tables 6 and 7, airbags as `{rep}`", ""]
-        all_devs = []
         for test in (1, 2):
-            lines, devs = _table(results, test, rep)
-            L += lines + [""]
-            all_devs += devs[3 if test == 2 else 0:] if False else devs
+            L += _table(results, test, rep) + [""]
         airbag_devs = []
         for test in (1, 2):
             for design in DESIGNS[1:]:
@@ -237,10 +230,15 @@ def _report(out, results, bag_report, elapsed) -> str:
             peak(results, test, d, rep, role) for d in ("design1", "design3"))
             for test in (1, 2) for role in ROLES)
         t2_none = [peak(results, 2, "none", "none", r) for r in ROLES]
+        all24 = airbag_devs + [_dev(peak(results, t, "none", "none", r), PAPER[t]["none"][j])
+                               for t in (1, 2) for j, r in enumerate(ROLES)]
         L += [f"- Airbag peaks (18 of Tables 6-7) within {TABLE_TOL:.0%} of the paper: "
               f"**{within} of {len(airbag_devs)}**; max |deviation| "
               f"{100 * max(abs(d) for d in airbag_devs):.0f}%, mean |deviation| "
               f"{100 * np.mean(np.abs(airbag_devs)):.0f}%.",
+              f"- All 24 peaks of Tables 6-7 (with the calibrated Test 1 and the Test 2 "
+              f"no-airbag rows): **{sum(abs(d) <= TABLE_TOL for d in all24)} of 24** within "
+              f"{TABLE_TOL:.0%}.",
               f"- Test 2 without airbags (a prediction: calibration used Test 1 only): "
               + ", ".join(f"{r} {v:.1f} g ({100 * _dev(v, PAPER[2]['none'][j]):+.0f}%)"
                           for j, (r, v) in enumerate(zip(ROLES, t2_none))) + ".",
