@@ -19,7 +19,6 @@ from .model.airbag import add_airbag, declare_bag_parameters
 from .model.ellipsoid import AREA_MODELS
 from .model.impactor import add_impactor
 from .model.vent import VENT_MODELS
-from .solve.idas import idas_solver
 from .solve.result import Result
 
 G0 = 9.80665  # m/s^2, standard gravity for accelerations in g
@@ -150,17 +149,21 @@ def bag_model(vent_model: str = "constant_rate", area_model: str = "exact") -> M
     return dae.build()
 
 
-def simulate(case: BagCase, rtol: float | None = None, atol: float | None = None) -> "BagRun":
-    """Solve the case with adaptive IDAS; Fig 3 criteria end the run."""
+def simulate(case: BagCase, rtol: float | None = None, atol: float | None = None,
+             solver: str = "idas", dt: float = 1e-5) -> "BagRun":
+    """Solve the case (backend ``solver``: idas, ida or fixed with step ``dt``);
+    Fig 3 criteria end the run."""
+    from .solve import make_solver
     v = case.values
     model = bag_model(case.vent_model, case.area_model)
-    solver = idas_solver(model, rtol or v["simulation.rtol"], atol or v["simulation.atol"],
-                         v["simulation.max_step_s"] or None,
-                         chunk_s=50 * v["simulation.output_step_s"], chunk_points=50)
+    backend = make_solver(solver, model, rtol=rtol or v["simulation.rtol"],
+                          atol=atol or v["simulation.atol"],
+                          output_step_s=v["simulation.output_step_s"], dt=dt,
+                          max_step_s=v["simulation.max_step_s"] or None)
     terminal = set(FIG3_EVENTS)
     if v["simulation.stop_at_max_compression"]:
         terminal.add("max_compression")
-    result = solver.solve(case.parameters(model), v["simulation.t_end_s"], terminal)
+    result = backend.solve(case.parameters(model), v["simulation.t_end_s"], terminal)
     return BagRun(case, model, result)
 
 

@@ -18,6 +18,20 @@ def _add_set(p):
                         "typed as in TOML (e.g. --set bag.stretch_m2_per_N=0)")
 
 
+def _add_solver(p, default_rtol: str):
+    p.add_argument("--solver", default="idas", choices=["idas", "ida", "fixed"],
+                   help="adaptive IDAS via CasADi (default), adaptive IDA via scikits-odes, "
+                        "or KRASH-like fixed-step BDF2")
+    p.add_argument("--dt", type=float, default=1e-5, help="fixed step (s), --solver fixed only")
+    p.add_argument("--rtol", type=float, help=f"relative tolerance, adaptive solvers ({default_rtol})")
+    p.add_argument("--atol", type=float, help="absolute tolerance on scaled unknowns, adaptive solvers")
+
+
+def _check_dt(args):
+    if not args.dt > 0:
+        raise ConfigError("--dt", "", f"must be > 0 (got {args.dt:g})")
+
+
 def _tolerance_overrides(args) -> list[str]:
     """--rtol/--atol become simulation.* overrides, checked here first."""
     from .solve.idas import MIN_ATOL, MIN_RTOL
@@ -31,8 +45,9 @@ def _tolerance_overrides(args) -> list[str]:
 
 def _cmd_bag(args) -> int:
     from . import bag
+    _check_dt(args)
     case = bag.load_case(args.case, args.overrides + _tolerance_overrides(args))
-    run = bag.simulate(case)
+    run = bag.simulate(case, solver=args.solver, dt=args.dt)
     if args.out:
         run.write(args.out)
     summary = run.summary()
@@ -43,7 +58,8 @@ def _cmd_bag(args) -> int:
               f"{summary['displacement_at_peak_force_m']:.4f} m, max displacement "
               f"{summary['max_displacement_m']:.4f} m, peak deceleration "
               f"{summary['peak_deceleration_g']:.2f} g; end: {summary['end_reason']} at "
-              f"t = {summary['end_time_s']:.6f} s ({summary['solver']['steps']} steps)")
+              f"t = {summary['end_time_s']:.6f} s ({summary['solver']['name']}, "
+              f"{summary['solver']['steps']} steps)")
         if args.out:
             print(f"wrote {args.out}/history.csv and {args.out}/summary.json")
     return 0
@@ -67,8 +83,11 @@ def _cmd_springs(args) -> int:
 
 def _cmd_crash(args) -> int:
     from . import crash
-    case = crash.load(args.aircraft, args.test, args.airbags, args.airbag_model, args.overrides)
-    run = crash.simulate(case)
+    _check_dt(args)
+    tol = [o.replace("simulation.", "scenario.") for o in _tolerance_overrides(args)]
+    case = crash.load(args.aircraft, args.test, args.airbags, args.airbag_model,
+                      args.overrides + tol)
+    run = crash.simulate(case, solver=args.solver, dt=args.dt)
     if args.out:
         run.write(args.out)
     summary = run.summary()
@@ -117,8 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_set(p)
     p.add_argument("--out", metavar="DIR", help="write DIR/history.csv and DIR/summary.json")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
-    p.add_argument("--rtol", type=float, help="relative tolerance (default: file or 1e-8)")
-    p.add_argument("--atol", type=float, help="absolute tolerance on scaled states (default 1e-10)")
+    _add_solver(p, "default: file or 1e-8")
     p.set_defaults(func=_cmd_bag)
 
     p = sub.add_parser("springs", help="fit the paper's KRASH three-region spring to a bag",
@@ -144,6 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_set(p)
     p.add_argument("--out", metavar="DIR", help="write DIR/history.csv and DIR/summary.json")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    _add_solver(p, "default: scenario file or 1e-6")
     p.set_defaults(func=_cmd_crash)
 
     p = sub.add_parser("study", help="run a study and write report.md with figures",

@@ -16,7 +16,6 @@ from .analysis.energy import EnergyAudit, energy_audit
 from .analysis.filters import cfc_filter
 from .analysis.peaks import negative_peak, window
 from .dae import Model
-from .solve.idas import idas_solver
 from .solve.result import Result
 
 ROLES = ("pilot", "passenger", "engine")
@@ -31,15 +30,18 @@ def load(aircraft_file="models/eh101.toml", test=1, airbags="none", airbag_model
     return aircraft.load_case(aircraft_file, test, airbags, airbag_model, overrides)
 
 
-def simulate(case: aircraft.CrashCase) -> "CrashRun":
-    """Adaptive IDAS from first contact (t = 0) to scenario.t_end_s."""
+def simulate(case: aircraft.CrashCase, solver: str = "idas", dt: float = 1e-5,
+             rtol: float | None = None, atol: float | None = None) -> "CrashRun":
+    """From first contact (t = 0) to scenario.t_end_s with the chosen backend."""
+    from .solve import make_solver
     sc = case.scenario
     model = aircraft.crash_model(case)
-    solver = idas_solver(model, sc["scenario.rtol"], sc["scenario.atol"], None,
-                         chunk_s=CHUNK_POINTS * sc["scenario.output_step_s"],
-                         chunk_points=CHUNK_POINTS, record=recorded_outputs(model),
-                         keep_every=KEEP_EVERY)
-    result = solver.solve(case.parameters(model), sc["scenario.t_end_s"], terminal=set())
+    backend = make_solver(solver, model, rtol=rtol or sc["scenario.rtol"],
+                          atol=atol or sc["scenario.atol"],
+                          output_step_s=sc["scenario.output_step_s"], dt=dt,
+                          record=recorded_outputs(model), keep_every=KEEP_EVERY,
+                          chunk_points=CHUNK_POINTS)
+    result = backend.solve(case.parameters(model), sc["scenario.t_end_s"], terminal=set())
     return CrashRun(case, model, result)
 
 

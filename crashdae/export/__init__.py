@@ -1,0 +1,1 @@
+"""Export of the symbolic model: C code generation and compiled evaluation."""

@@ -1,0 +1,24 @@
+"""Solver backends, interchangeable: every one takes the same Model and returns
+the same Result (signals, events, statistics)."""
+from __future__ import annotations
+
+BACKENDS = ("idas", "ida", "fixed")
+
+
+def make_solver(backend: str, model, *, rtol: float, atol: float, output_step_s: float,
+                dt: float = 1e-5, record=None, keep_every: int = 1, max_step_s=None,
+                chunk_points: int = 50):
+    """The named backend for ``model`` (IDAS and the fixed step are cached per model)."""
+    if backend == "idas":
+        from .idas import idas_solver
+        return idas_solver(model, rtol, atol, max_step_s, chunk_points * output_step_s,
+                           chunk_points, record=record, keep_every=keep_every)
+    if backend == "ida":
+        from .ida import IdaSolver
+        return IdaSolver(model, rtol, atol, max_step_s, output_step_s, record=record,
+                         keep_every=keep_every)
+    if backend == "fixed":
+        from .fixed import FixedStepSolver
+        return FixedStepSolver(model, dt, record=record,
+                               keep_every=max(1, round(keep_every * output_step_s / dt)))
+    raise ValueError(f"unknown solver {backend!r} (expected one of {', '.join(BACKENDS)})")

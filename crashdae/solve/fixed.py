@@ -1,0 +1,143 @@
+"""KRASH-like fixed-step integration (the paper: 1e-5 s), built in CasADi.
+
+One step is variable-coefficient-free BDF2 on the model's implicit residual,
+
+    F(t_{n+1}, y_{n+1}, (3 y_{n+1} - 4 y_n + y_{n-1}) / (2 dt), p) = 0,
+
+solved by a fixed number K of Newton iterations from the linear predictor
+2 y_n - y_{n-1}, each with the model's iteration matrix dF/dy + cj dF/dy'
+(cj = 3 / (2 dt), ``Model.residual_jac_fn``) and a sparse LU (CSparse).  The
+step is a CasADi Function (MX), so it can be code-generated; it is looped with
+``mapaccum`` over CHUNK steps per call, not a Python loop per step.  The
+first step starts from y_{-1} = y_0 - dt y'_0.  Second order, L-stable: the
+stiff structural modes are damped, not rung.
+
+After the K iterations the residual norm is checked at every step; a step
+whose scaled residual exceeds NEWTON_TOL ends the run with a SolverError
+naming the time.  Events are evaluated at every step; their time is the
+linear interpolation between the two steps that bracket the crossing.
+"""
+from __future__ import annotations
+
+import time
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from ..dae import Model
+from .result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
+
+NEWTON_ITERS = 3
+#: max |F_i| / (1 + |y'_i|) after the Newton iterations: catches a diverging or stalled
+#: Newton (smooth steps reach < 1e-8; the kinks of contact and unloading slow it)
+NEWTON_TOL = 1e-4
+CHUNK = 500
+
+
+@lru_cache(maxsize=16)
+def step_functions(model: Model, newton_iters: int, record: tuple, chunk: int):
+    """The BDF2 step as a CasADi Function and its mapaccum over ``chunk`` steps."""
+    ny = model.nx + model.nz
+    acc = ca.MX.sym("y_pair", 2 * ny)            # [y_n; y_{n-1}]
+    t = ca.MX.sym("t_next")
+    dt = ca.MX.sym("dt")
+    p = ca.MX.sym("p", model.np)
+    y_n, y_nm1 = acc[:ny], acc[ny:]
+    y = 2 * y_n - y_nm1
+    cj = 3 / (2 * dt)
+    for _ in range(newton_iters):
+        yp = (3 * y - 4 * y_n + y_nm1) / (2 * dt)
+        r = model.residual_fn(t, y, yp, p)
+        J = model.residual_jac_fn(t, y, yp, p, cj)
+        y = y - ca.solve(J, r, "csparse")
+    yp = (3 * y - 4 * y_n + y_nm1) / (2 * dt)
+    # relative to the rates: an ODE row x' - f is an acceleration of up to 1e4 m/s^2
+    res_norm = ca.norm_inf(model.residual_fn(t, y, yp, p) / (1 + ca.fabs(yp)))
+    x, z = y[:model.nx], y[model.nx:]
+    outs = model._subset_fn(record)(t, x, z, p) if record else ca.MX(0, 1)
+    ev = model.event_fn(t, x, z, p)
+    step = ca.Function("bdf2_step", [acc, t, dt, p], [ca.vertcat(y, y_n), outs, ev, res_norm],
+                       ["y_pair", "t_next", "dt", "p"], ["y_pair_next", "outputs", "events",
+                                                          "residual_norm"])
+    return step, step.mapaccum("bdf2_steps", chunk)
+
+
+class FixedStepSolver:
+    name = "fixed"
+
+    def __init__(self, model: Model, dt: float = 1e-5, newton_iters: int = NEWTON_ITERS,
+                 record: tuple[str, ...] | None = None, keep_every: int = 1, chunk: int = CHUNK):
+        if not dt > 0:
+            raise ValueError(f"dt must be > 0 (got {dt})")
+        self.model, self.dt, self.newton_iters, self.chunk = model, dt, newton_iters, chunk
+        self.record = tuple(model.output_names if record is None else record)
+        self.keep_every = keep_every
+        self._step, self._steps = step_functions(model, newton_iters, self.record, chunk)
+
+    def solve(self, p, t_end: float, terminal: set[str] | None = None, t0: float = 0.0) -> Result:
+        m, dt = self.model, self.dt
+        p = np.asarray(p, float)
+        if terminal is None:
+            terminal = {e.name for e in m.events if e.terminal}
+        wall0 = time.perf_counter()
+        x0, z0 = m.initial_state(p, t0)
+        y0 = np.concatenate([x0, z0])
+        yp0 = np.concatenate([np.array(m.dae_fn(t0, x0, z0, p)[0]).ravel(), np.zeros(m.nz)])
+        pair = ca.DM(np.concatenate([y0, y0 - dt * yp0]))
+        n_total = int(np.ceil((t_end - t0) / dt - 1e-9))
+        T, REC = [np.array([t0])], [np.array(m._subset_fn(self.record)(t0, x0, z0, p)).reshape(1, -1)]
+        TS, YS = [np.array([t0])], [y0[None]]
+        ev_prev = np.array(m.event_fn(t0, x0, z0, p)).ravel()
+        armed = ev_prev > 0
+        seen: set[str] = set()
+        hits, end_reason, done = [], "t_end", 0
+        while done < n_total and end_reason == "t_end":
+            tn = t0 + dt * (done + 1 + np.arange(self.chunk))
+            pairs, recs, evs, norms = self._steps(pair, ca.DM(tn).T, dt, p)
+            evs = np.array(evs).T.reshape(self.chunk, -1)
+            norms = np.array(norms).ravel()
+            n_use = min(self.chunk, n_total - done)
+            cut = n_use
+            for k in range(n_use):
+                fired = armed & (evs[k] <= 0)
+                armed = (armed | (evs[k] > 0)) & ~fired     # each event fires once
+                for i in np.flatnonzero(fired):
+                    e = m.events[i]
+                    if e.name in seen:
+                        continue
+                    seen.add(e.name)
+                    before = ev_prev[i] if k == 0 else evs[k - 1, i]
+                    frac = before / (before - evs[k, i]) if before != evs[k, i] else 1.0
+                    hits.append(EventHit(e.name, float(tn[k] - dt + frac * dt), e.name in terminal, e.doc))
+                    if e.name in terminal:
+                        end_reason = e.name
+                if end_reason != "t_end":
+                    cut = k + 1
+                    break
+            bad = np.flatnonzero(~(norms[:cut] <= NEWTON_TOL))
+            if len(bad):
+                k = bad[0]
+                y_bad = np.array(pairs[:m.nx + m.nz, k]).ravel()
+                raise SolverError(self.name, float(tn[k]),
+                                  dict(zip(m.state_names + m.alg_names, y_bad)),
+                                  f"Newton ({self.newton_iters} iterations) left |F| = "
+                                  f"{norms[k]:.3g} > {NEWTON_TOL:g}: step dt = {dt:g} s too large")
+            ev_prev = evs[n_use - 1]
+            T.append(tn[:cut])
+            REC.append(np.array(recs).T.reshape(self.chunk, -1)[:cut])
+            idx = [j for j in range(cut) if (done + j + 1) % self.keep_every == 0 or j == cut - 1]
+            TS.append(tn[idx])
+            YS.append(np.array(pairs[:m.nx + m.nz, idx]).T.reshape(len(idx), -1))
+            pair = pairs[:, cut - 1]
+            done += cut
+        T, REC = np.concatenate(T), np.concatenate(REC)
+        TS, YS = np.concatenate(TS), np.concatenate(YS)
+        states = StateTrajectory(m, TS, YS[:, :m.nx], YS[:, m.nx:], p)
+        signals = RecordedSignals({n: REC[:, j] for j, n in enumerate(self.record)}, states,
+                                  same_grid=self.keep_every == 1)
+        K = self.newton_iters
+        stats = {"steps": done, "residual_evals": done * (K + 1), "jacobian_evals": done * K,
+                 "newton_iters": done * K, "wall_s": time.perf_counter() - wall0}
+        return Result(m.name, self.name, T, signals, sorted(hits, key=lambda h: h.t), end_reason,
+                      stats, dict(zip(m.param_names, map(float, p))), states)

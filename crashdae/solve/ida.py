@@ -1,0 +1,192 @@
+"""Adaptive SUNDIALS IDA through scikits-odes, on the system SUNDIALS.
+
+The residual F(t, y, y', p) and its iteration matrix dF/dy + cj dF/dy' are the
+model's CasADi Functions (``Model.residual_fn``, ``Model.residual_jac_fn``),
+compiled to C once (``export.ccode``) and called on numpy buffers; nothing is
+written twice.  IDA's own root finding (``rootfn``) locates the model's events
+on the fly.  The solver runs in one-step mode: every internal step (t, y, y')
+is kept, which gives the step statistics scikits-odes does not expose and a
+cubic Hermite dense output on the requested output grid.
+
+Algebraic variables are declared to IDA; initial values come from
+``Model.initial_state`` (consistent z) and y' from the semi-explicit right-hand
+side, refined by IDACalcIC ('yp0').  No model event changes the equations
+(crash elements are regularised), so a root only records the event or, if
+terminal, ends the run.
+"""
+from __future__ import annotations
+
+import time
+from functools import lru_cache
+
+import numpy as np
+from scikits.odes import dae as odes_dae
+
+from ..dae import Model
+from ..export.ccode import CompiledFunction
+from .result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
+from .idas import MIN_ATOL, MIN_RTOL
+
+#: internal steps before the run is given up as too much work
+MAX_STEPS = 200_000
+#: outputs on the dense grid are evaluated by compiled code in blocks of points
+OUTPUT_BLOCK = 1000
+
+
+@lru_cache(maxsize=16)
+def compiled(model: Model):
+    """Residual, iteration matrix and events of a model as compiled C (cached)."""
+    jac = CompiledFunction(model.residual_jac_fn)
+    sp = model.residual_jac_fn.sparsity_out(0)
+    rows, cols = sp.get_triplet()
+    return (CompiledFunction(model.residual_fn), jac, np.array(rows), np.array(cols),
+            CompiledFunction(model.event_fn))
+
+
+@lru_cache(maxsize=16)
+def compiled_outputs(model: Model, names: tuple) -> CompiledFunction:
+    """The named outputs mapped over OUTPUT_BLOCK points, compiled."""
+    return CompiledFunction(model._subset_fn(names).map(OUTPUT_BLOCK))
+
+
+class IdaSolver:
+    name = "ida"
+
+    def __init__(self, model: Model, rtol: float = 1e-8, atol: float = 1e-8,
+                 max_step_s: float | None = None, output_step_s: float = 1e-4,
+                 record: tuple[str, ...] | None = None, keep_every: int = 1):
+        if not (MIN_RTOL <= rtol < 1) or not (MIN_ATOL <= atol):
+            raise ValueError(f"tolerances must satisfy {MIN_RTOL:g} <= rtol < 1 and atol >= "
+                             f"{MIN_ATOL:g} (got rtol {rtol:g}, atol {atol:g})")
+        self.model, self.rtol, self.atol = model, rtol, atol
+        self.max_step_s, self.output_step_s = max_step_s, output_step_s
+        self.record = tuple(model.output_names if record is None else record)
+        self.keep_every = keep_every
+        self._res, self._jac, self._rows, self._cols, self._ev = compiled(model)
+        self._rec = compiled_outputs(model, self.record)
+
+    def solve(self, p, t_end: float, terminal: set[str] | None = None, t0: float = 0.0) -> Result:
+        m = self.model
+        p = np.asarray(p, float)
+        if terminal is None:
+            terminal = {e.name for e in m.events if e.terminal}
+        wall0 = time.perf_counter()
+        counts = {"residual_evals": 0, "jacobian_evals": 0}
+        res_c, jac_c, rows, cols, ev_c = self._res, self._jac, self._rows, self._cols, self._ev
+        nx = m.nx
+
+        def residual(t, y, yp, out):
+            counts["residual_evals"] += 1
+            out[:] = res_c(t, y, yp, p)[0]
+            return 0
+
+        def jacobian(t, y, yp, r, cj, J):
+            counts["jacobian_evals"] += 1
+            J[:, :] = 0.0
+            J[rows, cols] = jac_c(t, y, yp, p, cj)[0]
+            return 0
+
+        def roots(t, y, yp, g):
+            g[:] = ev_c(t, y[:nx], y[nx:], p)[0]
+            return 0
+
+        x0, z0 = m.initial_state(p, t0)
+        f0 = np.array(m.dae_fn(t0, x0, z0, p)[0]).ravel()
+        y0 = np.concatenate([x0, z0])
+        yp0 = np.concatenate([f0, np.zeros(m.nz)])
+        atol = self.atol * np.concatenate([m.x_scale, m.z_scale])
+        opts = dict(rtol=self.rtol, atol=atol, jacfn=jacobian, old_api=False,
+                    algebraic_vars_idx=list(range(nx, nx + m.nz)) or None,
+                    compute_initcond="yp0" if m.nz else None,
+                    compute_initcond_t0=min(1e-6, t_end / 10),
+                    one_step_compute=True, max_steps=MAX_STEPS, tstop=t_end)
+        if m.events:
+            opts.update(rootfn=roots, nr_rootfns=len(m.events))
+        if self.max_step_s:
+            opts["max_step_size"] = self.max_step_s
+        solver = odes_dae("ida", residual, **opts)
+        first = solver.init_step(t0, y0, yp0)
+        if first.flag < 0:
+            raise SolverError(self.name, t0, self._state(y0), f"SUNDIALS IDA {first.message}")
+        y_now = np.array(first.values.y, float)
+        T, Y, YP = [float(first.values.t)], [y_now], [np.array(first.values.ydot, float)]
+        g_prev = ev_c(t0, y_now[:nx], y_now[nx:], p)[0].copy()
+        armed = g_prev > 0
+        hits, end_reason, steps = [], "t_end", 0
+        while True:
+            out = solver.step(t_end)
+            steps += 1
+            if out.flag < 0:
+                t_err = out.errors.t if out.errors.t is not None else T[-1]
+                raise SolverError(self.name, float(t_err), self._state(Y[-1]),
+                                  f"SUNDIALS IDA {out.message}", t_state=float(T[-1]))
+            t, y, yp = float(out.values.t), np.array(out.values.y, float), np.array(out.values.ydot, float)
+            if t > T[-1]:
+                T.append(t), Y.append(y), YP.append(yp)
+            g = ev_c(t, y[:nx], y[nx:], p)[0]
+            fired = armed & (g <= 1e-12 * np.maximum(1, np.abs(g_prev)))
+            armed = armed | (g > 0)
+            stop = None
+            for i in np.flatnonzero(fired):
+                e = m.events[i]
+                if e.name in {h.name for h in hits}:
+                    continue
+                hits.append(EventHit(e.name, t, e.name in terminal, e.doc))
+                if e.name in terminal:
+                    stop = e.name
+            armed &= ~fired
+            g_prev = g.copy()
+            if stop:
+                end_reason = stop
+                break
+            if t >= t_end * (1 - 1e-14):
+                break
+            if steps >= MAX_STEPS:
+                raise SolverError(self.name, t, self._state(y),
+                                  f"{MAX_STEPS} internal steps before t_end = {t_end:g} s "
+                                  "(too much work: a stiff or singular region)")
+        stats = {"steps": steps, **counts, "newton_iters": None, "wall_s": 0.0}
+        result = self._dense_output(np.array(T), np.array(Y), np.array(YP), p, hits, end_reason)
+        stats["wall_s"] = time.perf_counter() - wall0
+        result.stats = stats
+        return result
+
+    def _evaluate_record(self, grid, X, Z, p) -> np.ndarray:
+        """Recorded outputs at every grid point, OUTPUT_BLOCK points per C call."""
+        n, out = len(grid), []
+        P = np.repeat(p[:, None], OUTPUT_BLOCK, axis=1).ravel(order="F")
+        for start in range(0, n, OUTPUT_BLOCK):
+            stop = min(n, start + OUTPUT_BLOCK)
+            pad = OUTPUT_BLOCK - (stop - start)
+            block = lambda a: np.pad(a[start:stop], ((0, pad), (0, 0)), mode="edge")
+            tb = np.pad(grid[start:stop], (0, pad), mode="edge")
+            y = self._rec(tb, block(X).ravel(), block(Z).ravel(), P)[0]
+            out.append(y.reshape(OUTPUT_BLOCK, -1)[:stop - start].copy())
+        return np.concatenate(out)
+
+    def _state(self, y):
+        names = self.model.state_names + self.model.alg_names
+        return dict(zip(names, np.asarray(y, float)))
+
+    def _dense_output(self, T, Y, YP, p, hits, end_reason) -> Result:
+        """Cubic Hermite interpolation of the steps onto the output grid."""
+        m = self.model
+        t_end = T[-1]
+        n = int(np.floor((t_end - T[0]) / self.output_step_s + 1e-9))
+        grid = T[0] + self.output_step_s * np.arange(n + 1)
+        grid = np.append(grid[grid < t_end - 1e-15], t_end)
+        k = np.clip(np.searchsorted(T, grid, side="right") - 1, 0, len(T) - 2)
+        h = T[k + 1] - T[k]
+        s = ((grid - T[k]) / h)[:, None]
+        h = h[:, None]
+        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+        Yg = h00 * Y[k] + h10 * h * YP[k] + h01 * Y[k + 1] + h11 * h * YP[k + 1]
+        Xg, Zg = Yg[:, :m.nx], Yg[:, m.nx:]
+        states = StateTrajectory(m, grid[::self.keep_every], Xg[::self.keep_every],
+                                 Zg[::self.keep_every], p)
+        rec = self._evaluate_record(grid, Xg, Zg, p)
+        signals = RecordedSignals({n_: rec[:, j] for j, n_ in enumerate(self.record)}, states,
+                                  same_grid=self.keep_every == 1)
+        return Result(m.name, self.name, grid, signals, hits, end_reason, {},
+                      dict(zip(m.param_names, map(float, p))), states)

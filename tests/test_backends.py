@@ -1,0 +1,63 @@
+"""Three backends on one model: IDAS (CasADi), IDA (scikits-odes), fixed-step BDF2."""
+import numpy as np
+import pytest
+
+from crashdae import bag, crash
+from crashdae.solve.result import SolverError
+
+#: issue bounds: all backends within 2% (fixed step 1e-5 s), IDAS vs IDA within 0.5%
+FIXED_TOL, ADAPTIVE_TOL = 0.02, 0.005
+DESIGNS = ["design1", "design2", "design3"]
+
+
+def bag_summary(name, solver, dt=1e-5):
+    case = bag.load_case(f"models/airbags/{name}.toml")
+    return bag.simulate(case, solver=solver, dt=dt).summary()
+
+
+@pytest.mark.parametrize("name", DESIGNS)
+def test_bag_backends_agree(name):
+    ref = bag_summary(name, "idas")
+    for solver, tol in (("ida", ADAPTIVE_TOL), ("fixed", FIXED_TOL)):
+        s = bag_summary(name, solver)
+        assert s["solver"]["name"] == solver
+        for key in ("peak_force_N", "max_displacement_m", "end_time_s"):
+            assert s[key] == pytest.approx(ref[key], rel=tol), (solver, key)
+    # all three report the same statistics
+    for key in ("steps", "residual_evals", "jacobian_evals", "wall_s"):
+        assert bag_summary(name, "ida")["solver"][key] > 0
+
+
+def test_fixed_step_converges_at_second_order():
+    """BDF2: the error of the maximum displacement falls ~4x per halving of dt."""
+    exact = bag.simulate(bag.load_case("models/airbags/design1.toml",
+                                       ["simulation.rtol=1e-10", "simulation.atol=1e-12"])).summary()
+    errs = []
+    for dt in (4e-4, 2e-4, 1e-4):
+        s = bag_summary("design1", "fixed", dt)
+        errs.append(abs(s["max_displacement_m"] - exact["max_displacement_m"]))
+    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all((1.5 < orders) & (orders < 2.6)), orders
+
+
+def test_crash_backends_agree_on_the_first_peak():
+    """Test 1 without airbags to 30 ms (past the peaks and the rebound)."""
+    case = lambda: crash.load("models/eh101.toml", 1, overrides=["scenario.t_end_s=0.03"])
+    runs = {s: crash.simulate(case(), solver=s).summary() for s in ("idas", "ida", "fixed")}
+    for role, ref in runs["idas"]["peaks_g"].items():
+        assert runs["ida"]["peaks_g"][role] == pytest.approx(ref, rel=ADAPTIVE_TOL)
+        assert runs["fixed"]["peaks_g"][role] == pytest.approx(ref, rel=FIXED_TOL)
+    assert runs["ida"]["t_rebound_s"] == pytest.approx(runs["idas"]["t_rebound_s"], abs=1e-5)
+    # adaptive needs far fewer residual evaluations than the 1e-5 s fixed step
+    assert runs["fixed"]["solver"]["residual_evals"] > 10 * runs["ida"]["solver"]["residual_evals"]
+
+
+def test_failures_name_backend_time_and_cause():
+    case = bag.load_case("models/airbags/design1.toml", ["impactor.velocity_mps=30"])
+    with pytest.raises(SolverError) as err:
+        bag.simulate(case, solver="ida")
+    assert err.value.backend == "ida" and 0.03 < err.value.t < 0.04
+    with pytest.raises(SolverError) as err:     # 1 ms steps cannot follow belly contact
+        crash.simulate(crash.load("models/eh101.toml", 1, overrides=["scenario.t_end_s=0.03"]),
+                       solver="fixed", dt=1e-3)
+    assert err.value.backend == "fixed" and "Newton" in err.value.cause and err.value.t < 0.03
