@@ -115,10 +115,19 @@ def _cmd_study(args) -> int:
     if args.name == "bag":
         from .study import bag_validation
         path = bag_validation.run(args.out, progress=not args.quiet)
+    elif args.name == "steps":
+        from .study import steps
+        path = steps.run(args.out, quick=args.quick, progress=not args.quiet)
     else:
         from .study import paper
         path = paper.run(args.out, progress=not args.quiet, jobs=args.jobs)
     print(f"wrote {path}")
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    from . import bench
+    bench.run(quick=args.quick)
     return 0
 
 
@@ -168,12 +177,21 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("study", help="run a study and write report.md with figures",
                        description="bag: Nieboer validation (Figs 4-5), spring fits "
                                    "(Tables 2-4, Fig 10), energy audit. paper: everything "
-                                   "the paper shows, bag and crash, with report.md.")
-    p.add_argument("name", choices=["bag", "paper"], help="which study")
+                                   "the paper shows, bag and crash, with report.md. steps: "
+                                   "adaptive vs fixed-step backends side by side.")
+    p.add_argument("name", choices=["bag", "paper", "steps"], help="which study")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.add_argument("--jobs", type=int, default=2, help="parallel processes (paper study)")
+    p.add_argument("--quick", action="store_true",
+                   help="steps study: the bag designs and one crash case, no 1e-6 s crash run")
     p.set_defaults(func=_cmd_study)
+    p = sub.add_parser("bench", help="time the backends side by side and print ratios",
+                       description="IDAS, IDA and the 1e-5 s fixed step on the same cases, "
+                                   "plus scipy solve_ivp with an inner Newton iteration; "
+                                   "medians of repeated runs, ratios printed.")
+    p.add_argument("--quick", action="store_true", help="one bag and a short crash run, once")
+    p.set_defaults(func=_cmd_bench)
     return parser
 
 

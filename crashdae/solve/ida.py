@@ -149,6 +149,7 @@ class IdaSolver:
         result = self._dense_output(np.array(T), np.array(Y), np.array(YP), p, hits, end_reason)
         stats["wall_s"] = time.perf_counter() - wall0
         result.stats = stats
+        result.step_times = np.array(T)         # IDA's own steps (step-size studies)
         return result
 
     def _evaluate_record(self, grid, X, Z, p) -> np.ndarray:

@@ -1,0 +1,124 @@
+"""`crashdae bench`: the same cases through every backend, side by side, as ratios.
+
+Also times what a Python user would otherwise write: scipy's solve_ivp (Radau
+and BDF) on the bag's differential states, with volume and pressure found by
+an inner Newton iteration on the stretch and gas constraints at every
+right-hand-side evaluation (the paper's Fig 3 iteration).  It uses the
+model's own CasADi Functions for f, g and dg/dz, so the equations are the
+same and nothing is written twice.  Medians of repeated runs.
+"""
+from __future__ import annotations
+
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from . import bag, crash
+
+MODELS = Path(__file__).resolve().parents[1] / "models"
+
+
+def _versions() -> str:
+    import scipy
+    import scikits.odes as so
+    return (f"python {platform.python_version()}, numpy {np.__version__}, casadi {ca.__version__}, "
+            f"scipy {scipy.__version__}, scikits.odes {getattr(so, '__version__', '3.0.0')}")
+
+
+def _median(fn, repeats):
+    runs = [fn() for _ in range(repeats)]
+    return statistics.median(r[0] for r in runs), runs[-1][1]
+
+
+def solve_ivp_bag(case: bag.BagCase, method: str):
+    """solve_ivp on x' = f(x, z(x)), z(x) by Newton on g(x, z) = 0 per evaluation."""
+    from scipy.integrate import solve_ivp
+    m = bag.bag_model(case.vent_model, case.area_model)
+    p = case.parameters(m)
+    g_z = ca.Function("g_z", [m.t_sym, m.x_sym, m.z_sym, m.p_sym],
+                      [m.g_expr, ca.jacobian(m.g_expr, m.z_sym)])
+    counts = {"rhs": 0, "newton": 0}
+    z_last = [m.initial_state(p)[1]]
+
+    def z_of(t, x):
+        z = z_last[0].copy()
+        for _ in range(50):
+            g, J = g_z(t, x, z, p)
+            dz = np.linalg.solve(np.array(J), np.array(g).ravel())
+            z -= dz
+            counts["newton"] += 1
+            if np.max(np.abs(dz)) < 1e-12:
+                break
+        z_last[0] = z
+        return z
+
+    def rhs(t, x):
+        counts["rhs"] += 1
+        return np.array(m.dae_fn(t, x, z_of(t, x), p)[0]).ravel()
+
+    idx = m.event_fn  # maximum compression: velocity crosses zero (index in model.events)
+    k = [e.name for e in m.events].index("max_compression")
+
+    def max_compression(t, x):
+        return float(idx(t, x, z_of(t, x), p)[k])
+    max_compression.terminal, max_compression.direction = True, -1
+    x0, _ = m.initial_state(p)
+    t0 = time.perf_counter()
+    sol = solve_ivp(rhs, (0, 1.0), x0, method=method, rtol=1e-8, atol=1e-10 * m.x_scale,
+                    events=max_compression)
+    wall = time.perf_counter() - t0
+    return wall, {"steps": int(len(sol.t) - 1), "residual_evals": counts["rhs"],
+                  "newton_iters": counts["newton"], "t_end": float(sol.t[-1])}
+
+
+def run(quick: bool = False, out=sys.stdout) -> None:
+    repeats = 1 if quick else 3
+    say = lambda s="": print(s, file=out, flush=True)
+    say(f"crashdae bench ({'quick' if quick else 'full'}; median of {repeats})")
+    say(f"machine: {platform.machine()}, {platform.system()} {platform.release()}, "
+        f"{__import__('os').cpu_count()} cores; {_versions()}")
+    designs = ("design1",) if quick else ("design1", "design2", "design3")
+    for design in designs:
+        case = bag.load_case(MODELS / "airbags" / f"{design}.toml")
+        row = {}
+        for solver, dt in (("idas", None), ("ida", None), ("fixed", 1e-5)):
+            def once():
+                r = bag.simulate(case, solver=solver, dt=dt or 1e-5).result
+                return r.stats["wall_s"], r.stats
+            row[solver] = _median(once, repeats)
+        for method in ("Radau", "BDF"):
+            row[method] = _median(lambda: solve_ivp_bag(case, method), repeats)
+        _print_rows(say, f"bag {design}", row)
+    crash_cases = [(1, "none")] if quick else [(1, "none"), (1, "design1"), (3, "none")]
+    for test, design in crash_cases:
+        c = crash.load(MODELS / "eh101.toml", test, design, "spring",
+                       ["scenario.t_end_s=0.05"] if quick else [])
+        row = {}
+        for solver in ("idas", "ida", "fixed"):
+            def once():
+                r = crash.simulate(c, solver=solver).result
+                return r.stats["wall_s"], r.stats
+            row[solver] = _median(once, repeats)
+        _print_rows(say, f"crash test {test} {design}{' (to 0.05 s)' if quick else ''}", row)
+
+
+def _print_rows(say, title, row):
+    say()
+    say(f"{title}")
+    say(f"  {'backend':10s} {'wall (s)':>10s} {'steps':>8s} {'res evals':>10s}")
+    for name, (wall, st) in row.items():
+        say(f"  {name:10s} {wall:10.4f} {st['steps']:8d} {st['residual_evals']:10d}")
+    ref = row["idas"]
+    fx = row["fixed"]
+    say(f"  fixed 1e-5 s / idas: wall {fx[0] / ref[0]:.1f}x, residual evals "
+        f"{fx[1]['residual_evals'] / ref[1]['residual_evals']:.1f}x;  fixed / ida: wall "
+        f"{fx[0] / row['ida'][0]:.1f}x, residual evals "
+        f"{fx[1]['residual_evals'] / row['ida'][1]['residual_evals']:.1f}x")
+    for method in ("Radau", "BDF"):
+        if method in row:
+            say(f"  solve_ivp {method} + inner Newton / idas: wall {row[method][0] / ref[0]:.1f}x")
