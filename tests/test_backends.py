@@ -61,3 +61,22 @@ def test_failures_name_backend_time_and_cause():
         crash.simulate(crash.load("models/eh101.toml", 1, overrides=["scenario.t_end_s=0.03"]),
                        solver="fixed", dt=1e-3)
     assert err.value.backend == "fixed" and "Newton" in err.value.cause and err.value.t < 0.03
+
+
+def test_solve_ivp_with_inner_newton_solves_the_same_equations():
+    """The bench's scipy baseline reaches the same maximum compression time."""
+    from crashdae.bench import solve_ivp_bag
+    case = bag.load_case("models/airbags/design1.toml")
+    wall, st = solve_ivp_bag(case, "BDF")
+    ref = bag.simulate(case).summary()
+    assert st["t_end"] == pytest.approx(ref["end_time_s"], rel=1e-5)
+    assert st["newton_iters"] >= st["residual_evals"]     # one inner solve per evaluation
+
+
+def test_bench_and_steps_commands_have_help():
+    import subprocess
+    import sys
+    for sub in (["bench"], ["study", "steps"]):
+        out = subprocess.run([sys.executable, "-m", "crashdae.cli", *sub, "--help"],
+                             capture_output=True, text=True)
+        assert out.returncode == 0 and "usage:" in out.stdout
