@@ -26,8 +26,15 @@ MODELS = Path(__file__).resolve().parents[1] / "models"
 def _versions() -> str:
     import scipy
     import scikits.odes as so
+    import subprocess
+    try:
+        sundials = subprocess.run(["dpkg-query", "-W", "-f=${Version}", "libsundials-dev"],
+                                  capture_output=True, text=True).stdout or "unknown"
+    except FileNotFoundError:
+        sundials = "unknown"
     return (f"python {platform.python_version()}, numpy {np.__version__}, casadi {ca.__version__}, "
-            f"scipy {scipy.__version__}, scikits.odes {getattr(so, '__version__', '3.0.0')}")
+            f"scipy {scipy.__version__}, scikits.odes {getattr(so, '__version__', '3.0.0')}, "
+            f"system SUNDIALS {sundials}")
 
 
 def _median(fn, repeats):

@@ -25,7 +25,7 @@ from scikits.odes import dae as odes_dae
 from ..dae import Model
 from ..export.ccode import CompiledFunction
 from .result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
-from .idas import MIN_ATOL, MIN_RTOL
+from .idas import check_tolerances
 
 #: internal steps before the run is given up as too much work
 MAX_STEPS = 200_000
@@ -55,9 +55,7 @@ class IdaSolver:
     def __init__(self, model: Model, rtol: float = 1e-8, atol: float = 1e-8,
                  max_step_s: float | None = None, output_step_s: float = 1e-4,
                  record: tuple[str, ...] | None = None, keep_every: int = 1):
-        if not (MIN_RTOL <= rtol < 1) or not (MIN_ATOL <= atol):
-            raise ValueError(f"tolerances must satisfy {MIN_RTOL:g} <= rtol < 1 and atol >= "
-                             f"{MIN_ATOL:g} (got rtol {rtol:g}, atol {atol:g})")
+        check_tolerances(rtol, atol)
         self.model, self.rtol, self.atol = model, rtol, atol
         self.max_step_s, self.output_step_s = max_step_s, output_step_s
         self.record = tuple(model.output_names if record is None else record)

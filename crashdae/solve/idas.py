@@ -29,6 +29,15 @@ from .result import EventHit, RecordedSignals, Result, SolverError, StateTraject
 #: Newton iteration and error test then stall or loop in IDACalcIC).
 MIN_RTOL, MIN_ATOL = 1e-14, 1e-20
 LINEAR_SOLVER = "csparse"
+
+
+def check_tolerances(rtol: float, atol: float) -> None:
+    """Reject tolerances double precision cannot meet (shared by the adaptive backends)."""
+    if not (MIN_RTOL <= rtol < 1) or not (MIN_ATOL <= atol):
+        raise ValueError(f"tolerances must satisfy {MIN_RTOL:g} <= rtol < 1 and atol >= "
+                         f"{MIN_ATOL:g} (got rtol {rtol:g}, atol {atol:g})")
+
+
 #: Event times are located to this (s): far below any physical time scale.
 EVENT_TIME_TOL_S = 1e-12
 #: SUNDIALS IDA return flags, as its documentation explains them
@@ -62,9 +71,7 @@ class IdasSolver:
                  max_step_s: float | None = None, chunk_points: int = 50,
                  chunk_s: float = 5e-3, max_steps_per_chunk: int = 50000,
                  record: tuple[str, ...] | None = None, keep_every: int = 1):
-        if not (MIN_RTOL <= rtol < 1) or not (MIN_ATOL <= atol):
-            raise ValueError(f"tolerances must satisfy {MIN_RTOL:g} <= rtol < 1 and atol >= "
-                             f"{MIN_ATOL:g} (got rtol {rtol:g}, atol {atol:g})")
+        check_tolerances(rtol, atol)
         self.model, self.rtol, self.atol = model, rtol, atol
         self.chunk_s, self.chunk_points = chunk_s, chunk_points
         t0, h = ca.SX.sym("t0"), ca.SX.sym("h")
