@@ -17,7 +17,6 @@ model's structure, and models are cached per structure.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 
 import casadi as ca
@@ -28,7 +27,7 @@ from . import config as cfg
 from .config import ConfigError, Field, REQUIRED
 from .dae import DAE, Model
 from .model.airbag import add_airbag, declare_bag_parameters
-from .model.crush import crush_force, piecewise_linear, smooth_ramp, smooth_ramp_slope
+from .model.crush import crush_force, smooth_ramp, smooth_ramp_slope
 from .model.frame import Frame
 from .model.gear import GEAR_KEYS, add_gear
 
@@ -263,26 +262,16 @@ def load_case(aircraft_path, test, airbags: str = "none", airbag_model: str = "g
 
 
 # ---------------------------------------------------------------------------------
+#: built models by structure: parameter values never enter the key
+_MODELS: dict[tuple, Model] = {}
+
+
 def crash_model(case: CrashCase) -> Model:
-    return _build(case.structure_key(), _CaseDefaults(case))
-
-
-class _CaseDefaults:
-    """Hash-transparent carrier of a case's values (defaults of the parameters)."""
-
-    def __init__(self, case):
-        self.case = case
-
-    def __hash__(self):
-        return 0
-
-    def __eq__(self, other):
-        return True
-
-
-@lru_cache(maxsize=16)
-def _build(key: tuple, defaults: _CaseDefaults) -> Model:
-    return _assemble(defaults.case)
+    """The case's DAE, built once per structure (the case's values are defaults)."""
+    key = case.structure_key()
+    if key not in _MODELS:
+        _MODELS[key] = _assemble(case)
+    return _MODELS[key]
 
 
 def _assemble(case: CrashCase) -> Model:

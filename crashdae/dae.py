@@ -17,7 +17,7 @@ for implicit backends (IDA, fixed-step BDF).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np

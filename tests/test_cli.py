@@ -1,7 +1,6 @@
 """Command line: outputs, and one-line errors with exit code 2 for bad input."""
 import csv
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path

@@ -1,5 +1,4 @@
 """The DAE container: symbolic parameters, one build, consistent ICs, residual form."""
-import casadi as ca
 import numpy as np
 import pytest
 

@@ -28,7 +28,6 @@ def test_volume_derivative_is_minus_contact_area():
 
 
 def test_linearised_area_is_first_order_of_exact():
-    A = ca.Function("A", [ca.SX.sym("s")], [0])
     s = ca.SX.sym("s")
     exact = ca.Function("e", [s], [ellipsoid.contact_area(X, Y, s, "exact")])
     lin = ca.Function("l", [s], [ellipsoid.contact_area(X, Y, s, "linearised")])

@@ -1,5 +1,4 @@
 """Orifice flow law: regimes, continuity, limits."""
-import casadi as ca
 import numpy as np
 import pytest
 

@@ -239,7 +239,7 @@ def _report(out, results, bag_report, elapsed) -> str:
               f"- All 24 peaks of Tables 6-7 (with the calibrated Test 1 and the Test 2 "
               f"no-airbag rows): **{sum(abs(d) <= TABLE_TOL for d in all24)} of 24** within "
               f"{TABLE_TOL:.0%}.",
-              f"- Test 2 without airbags (a prediction: calibration used Test 1 only): "
+              "- Test 2 without airbags (a prediction: calibration used Test 1 only): "
               + ", ".join(f"{r} {v:.1f} g ({100 * _dev(v, PAPER[2]['none'][j]):+.0f}%)"
                           for j, (r, v) in enumerate(zip(ROLES, t2_none))) + ".",
               f"- Design 2 gives the lowest peak at every point in tests 1 and 2 (paper): "
