@@ -228,10 +228,10 @@ class Model:
 
         ``names``: only these outputs (a Function of just them is built once
         and cached, so CasADi evaluates only what they depend on)."""
-        fn = self.output_fn if names is None else self._subset_fn(tuple(names))
+        fn = self.output_fn if names is None else self.output_subset_fn(tuple(names))
         return _on_trajectory(fn, t, x, z, p)
 
-    def _subset_fn(self, names: tuple) -> ca.Function:
+    def output_subset_fn(self, names: tuple) -> ca.Function:
         if names not in self._subsets:
             index = {n: i for i, n in enumerate(self.output_names)}
             unknown = [n for n in names if n not in index]
@@ -242,10 +242,6 @@ class Model:
                 "outputs_subset", [self.t_sym, self.x_sym, self.z_sym, self.p_sym],
                 [ca.vertcat(*[expr[index[n]] for n in names])])
         return self._subsets[names]
-
-    def evaluate_events(self, t, x, z, p) -> np.ndarray:
-        """Event functions on a trajectory -> (n, n_events)."""
-        return _on_trajectory(self.event_fn, t, x, z, p)
 
 
 def _on_trajectory(fn: ca.Function, t, x, z, p) -> np.ndarray:

@@ -57,10 +57,6 @@ class Node:
     def dq(self):
         return ca.vertcat(self.du, self.dw, self.dtheta)
 
-    def height(self, z0):
-        """Current height of the mass point above the ground, z0 its initial height."""
-        return z0 + self.w
-
 
 @dataclass
 class Frame:

@@ -55,7 +55,7 @@ def step_functions(model: Model, newton_iters: int, record: tuple, chunk: int):
     # relative to the rates: an ODE row x' - f is an acceleration of up to 1e4 m/s^2
     res_norm = ca.norm_inf(model.residual_fn(t, y, yp, p) / (1 + ca.fabs(yp)))
     x, z = y[:model.nx], y[model.nx:]
-    outs = model._subset_fn(record)(t, x, z, p) if record else ca.MX(0, 1)
+    outs = model.output_subset_fn(record)(t, x, z, p) if record else ca.MX(0, 1)
     ev = model.event_fn(t, x, z, p)
     step = ca.Function("bdf2_step", [acc, t, dt, p], [ca.vertcat(y, y_n), outs, ev, res_norm],
                        ["y_pair", "t_next", "dt", "p"], ["y_pair_next", "outputs", "events",
@@ -73,7 +73,7 @@ class FixedStepSolver:
         self.model, self.dt, self.newton_iters, self.chunk = model, dt, newton_iters, chunk
         self.record = tuple(model.output_names if record is None else record)
         self.keep_every = keep_every
-        self._step, self._steps = step_functions(model, newton_iters, self.record, chunk)
+        self.step_function, self._steps = step_functions(model, newton_iters, self.record, chunk)
 
     def solve(self, p, t_end: float, terminal: set[str] | None = None, t0: float = 0.0) -> Result:
         m, dt = self.model, self.dt
@@ -86,7 +86,7 @@ class FixedStepSolver:
         yp0 = np.concatenate([np.array(m.dae_fn(t0, x0, z0, p)[0]).ravel(), np.zeros(m.nz)])
         pair = ca.DM(np.concatenate([y0, y0 - dt * yp0]))
         n_total = int(np.ceil((t_end - t0) / dt - 1e-9))
-        T, REC = [np.array([t0])], [np.array(m._subset_fn(self.record)(t0, x0, z0, p)).reshape(1, -1)]
+        T, REC = [np.array([t0])], [np.array(m.output_subset_fn(self.record)(t0, x0, z0, p)).reshape(1, -1)]
         TS, YS = [np.array([t0])], [y0[None]]
         ev_prev = np.array(m.event_fn(t0, x0, z0, p)).ravel()
         armed = ev_prev > 0

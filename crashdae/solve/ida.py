@@ -46,7 +46,7 @@ def compiled(model: Model):
 @lru_cache(maxsize=16)
 def compiled_outputs(model: Model, names: tuple) -> CompiledFunction:
     """The named outputs mapped over OUTPUT_BLOCK points, compiled."""
-    return CompiledFunction(model._subset_fn(names).map(OUTPUT_BLOCK))
+    return CompiledFunction(model.output_subset_fn(names).map(OUTPUT_BLOCK))
 
 
 class IdaSolver:

@@ -98,7 +98,7 @@ class IdasSolver:
             raise ValueError("chunk_points must be a multiple of keep_every")
         self.record = tuple(model.output_names if record is None else record)
         self.keep_every = keep_every
-        self._record_fn = model._subset_fn(self.record)
+        self._record_fn = model.output_subset_fn(self.record)
 
     # ------------------------------------------------------------------------
     def _call(self, integ, t0, h, x, z, p):
