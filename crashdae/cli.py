@@ -117,7 +117,7 @@ def _cmd_study(args) -> int:
         path = bag_validation.run(args.out, progress=not args.quiet)
     elif args.name == "steps":
         from .study import steps
-        path = steps.run(args.out, quick=args.quick, progress=not args.quiet)
+        path = steps.run(args.out, quick=args.quick, progress=not args.quiet, jobs=args.jobs)
     else:
         from .study import paper
         path = paper.run(args.out, progress=not args.quiet, jobs=args.jobs)
@@ -182,7 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("name", choices=["bag", "paper", "steps"], help="which study")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress display")
-    p.add_argument("--jobs", type=int, default=2, help="parallel processes (paper study)")
+    p.add_argument("--jobs", type=int, default=2, help="parallel processes (paper and steps studies)")
     p.add_argument("--quick", action="store_true",
                    help="steps study: the bag designs and one crash case, no 1e-6 s crash run")
     p.set_defaults(func=_cmd_study)

@@ -48,8 +48,15 @@ def test_crash_backends_agree_on_the_first_peak():
         assert runs["ida"]["peaks_g"][role] == pytest.approx(ref, rel=ADAPTIVE_TOL)
         assert runs["fixed"]["peaks_g"][role] == pytest.approx(ref, rel=FIXED_TOL)
     assert runs["ida"]["t_rebound_s"] == pytest.approx(runs["idas"]["t_rebound_s"], abs=1e-5)
-    # adaptive needs far fewer residual evaluations than the 1e-5 s fixed step
-    assert runs["fixed"]["solver"]["residual_evals"] > 10 * runs["ida"]["solver"]["residual_evals"]
+
+
+def test_adaptive_needs_10x_fewer_residual_evals_over_a_crash_run():
+    """The issue's cost bound on a full 0.25 s crash run (test 1, no airbags)."""
+    case = crash.load("models/eh101.toml", 1)
+    evals = {s: crash.simulate(case, solver=s).result.stats["residual_evals"]
+             for s in ("idas", "ida", "fixed")}
+    assert evals["fixed"] >= 10 * evals["idas"], evals
+    assert evals["fixed"] >= 10 * evals["ida"], evals
 
 
 def test_failures_name_backend_time_and_cause():

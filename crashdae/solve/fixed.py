@@ -4,17 +4,21 @@ One step is variable-coefficient-free BDF2 on the model's implicit residual,
 
     F(t_{n+1}, y_{n+1}, (3 y_{n+1} - 4 y_n + y_{n-1}) / (2 dt), p) = 0,
 
-solved by a fixed number K of Newton iterations from the linear predictor
-2 y_n - y_{n-1}, each with the model's iteration matrix dF/dy + cj dF/dy'
+solved by Newton iterations from the linear predictor 2 y_n - y_{n-1}, each with the model's iteration matrix dF/dy + cj dF/dy'
 (cj = 3 / (2 dt), ``Model.residual_jac_fn``) and a sparse LU (CSparse).  The
 step is a CasADi Function (MX), so it can be code-generated; it is looped with
 ``mapaccum`` over CHUNK steps per call, not a Python loop per step.  The
 first step starts from y_{-1} = y_0 - dt y'_0.  Second order, L-stable: the
 stiff structural modes are damped, not rung.
 
-After the K iterations the residual norm is checked at every step; a step
-whose scaled residual exceeds NEWTON_TOL ends the run with a SolverError
-naming the time.  Events are evaluated at every step; their time is the
+The iteration count is fixed inside a compiled chunk (a CasADi Function has
+no data-dependent loop worth its overhead): NEWTON_ITERS = 2, and a chunk in
+which any step's scaled residual after them exceeds NEWTON_TOL is redone with
+NEWTON_ITERS_MAX = 3 (the rejected attempt counts in the statistics).  If a
+step still exceeds NEWTON_TOL, the run ends with a SolverError naming the
+time.  Two iterations leave the same peaks as three to 4 digits on the bag
+and crash cases; three are needed in a few chunks (e.g. gas bags venting in
+test 3 at 0.128 s).  Events are evaluated at every step; their time is the
 linear interpolation between the two steps that bracket the crossing.
 """
 from __future__ import annotations
@@ -28,7 +32,8 @@ import numpy as np
 from ..dae import Model
 from .result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
 
-NEWTON_ITERS = 3
+NEWTON_ITERS = 2
+NEWTON_ITERS_MAX = 3
 #: max |F_i| / (1 + |y'_i|) after the Newton iterations: catches a diverging or stalled
 #: Newton (smooth steps reach < 1e-8; the kinks of contact and unloading slow it)
 NEWTON_TOL = 1e-4
@@ -67,13 +72,16 @@ class FixedStepSolver:
     name = "fixed"
 
     def __init__(self, model: Model, dt: float = 1e-5, newton_iters: int = NEWTON_ITERS,
-                 record: tuple[str, ...] | None = None, keep_every: int = 1, chunk: int = CHUNK):
+                 record: tuple[str, ...] | None = None, keep_every: int = 1, chunk: int = CHUNK,
+                 newton_iters_max: int = NEWTON_ITERS_MAX):
         if not dt > 0:
             raise ValueError(f"dt must be > 0 (got {dt})")
-        self.model, self.dt, self.newton_iters, self.chunk = model, dt, newton_iters, chunk
+        self.model, self.dt, self.chunk = model, dt, chunk
+        self.newton_iters, self.newton_iters_max = newton_iters, max(newton_iters, newton_iters_max)
         self.record = tuple(model.output_names if record is None else record)
         self.keep_every = keep_every
         self.step_function, self._steps = step_functions(model, newton_iters, self.record, chunk)
+        self._steps_more = step_functions(model, self.newton_iters_max, self.record, chunk)[1]
 
     def solve(self, p, t_end: float, terminal: set[str] | None = None, t0: float = 0.0) -> Result:
         m, dt = self.model, self.dt
@@ -92,12 +100,19 @@ class FixedStepSolver:
         armed = ev_prev > 0
         seen: set[str] = set()
         hits, end_reason, done = [], "t_end", 0
+        work = {"residual_evals": 0, "newton_iters": 0, "redone_chunks": 0}
         while done < n_total and end_reason == "t_end":
             tn = t0 + dt * (done + 1 + np.arange(self.chunk))
-            pairs, recs, evs, norms = self._steps(pair, ca.DM(tn).T, dt, p)
-            evs = np.array(evs).T.reshape(self.chunk, -1)
-            norms = np.array(norms).ravel()
             n_use = min(self.chunk, n_total - done)
+            for K, steps in ((self.newton_iters, self._steps), (self.newton_iters_max, self._steps_more)):
+                pairs, recs, evs, norms = steps(pair, ca.DM(tn).T, dt, p)
+                norms = np.array(norms).ravel()
+                if np.all(norms[:n_use] <= NEWTON_TOL) or K == self.newton_iters_max:
+                    break
+                work["redone_chunks"] += 1      # the rejected attempt's work counts
+                work["residual_evals"] += n_use * (K + 1)
+                work["newton_iters"] += n_use * K
+            evs = np.array(evs).T.reshape(self.chunk, -1)
             cut = n_use
             for k in range(n_use):
                 fired = armed & (evs[k] <= 0)
@@ -121,7 +136,7 @@ class FixedStepSolver:
                 y_bad = np.array(pairs[:m.nx + m.nz, k]).ravel()
                 raise SolverError(self.name, float(tn[k]),
                                   dict(zip(m.state_names + m.alg_names, y_bad)),
-                                  f"Newton ({self.newton_iters} iterations) left |F| = "
+                                  f"Newton ({K} iterations) left |F| = "
                                   f"{norms[k]:.3g} > {NEWTON_TOL:g}: step dt = {dt:g} s too large")
             ev_prev = evs[n_use - 1]
             T.append(tn[:cut])
@@ -130,14 +145,15 @@ class FixedStepSolver:
             TS.append(tn[idx])
             YS.append(np.array(pairs[:m.nx + m.nz, idx]).T.reshape(len(idx), -1))
             pair = pairs[:, cut - 1]
+            work["residual_evals"] += cut * (K + 1)     # steps past a terminal event: not counted
+            work["newton_iters"] += cut * K
             done += cut
         T, REC = np.concatenate(T), np.concatenate(REC)
         TS, YS = np.concatenate(TS), np.concatenate(YS)
         states = StateTrajectory(m, TS, YS[:, :m.nx], YS[:, m.nx:], p)
         signals = RecordedSignals({n: REC[:, j] for j, n in enumerate(self.record)}, states,
                                   same_grid=self.keep_every == 1)
-        K = self.newton_iters
-        stats = {"steps": done, "residual_evals": done * (K + 1), "jacobian_evals": done * K,
-                 "newton_iters": done * K, "wall_s": time.perf_counter() - wall0}
+        stats = {"steps": done, **work, "jacobian_evals": work["newton_iters"],
+                 "wall_s": time.perf_counter() - wall0}
         return Result(m.name, self.name, T, signals, sorted(hits, key=lambda h: h.t), end_reason,
                       stats, dict(zip(m.param_names, map(float, p))), states)
