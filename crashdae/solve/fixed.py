@@ -34,9 +34,12 @@ from .result import EventHit, RecordedSignals, Result, SolverError, StateTraject
 
 NEWTON_ITERS = 2
 NEWTON_ITERS_MAX = 3
-#: max |F_i| / (1 + |y'_i|) after the Newton iterations: catches a diverging or stalled
+#: max (|F_i| - rounding floor_i) / (1 + |y'_i|) after the Newton iterations: catches a diverging or stalled
 #: Newton (smooth steps reach < 1e-8; the kinks of contact and unloading slow it)
 NEWTON_TOL = 1e-4
+#: the BDF2 difference quotient's rounding error is at most EPS (3|y| + 4|y_n| +
+#: |y_n-1|) / (2 dt); the residual's own arithmetic is given a factor 10 on that
+EPS, ROUNDING_MARGIN = float(np.finfo(float).eps), 10.0
 CHUNK = 500
 
 
@@ -57,8 +60,11 @@ def step_functions(model: Model, newton_iters: int, record: tuple, chunk: int):
         J = model.residual_jac_fn(t, y, yp, p, cj)
         y = y - ca.solve(J, r, "csparse")
     yp = (3 * y - 4 * y_n + y_nm1) / (2 * dt)
-    # relative to the rates: an ODE row x' - f is an acceleration of up to 1e4 m/s^2
-    res_norm = ca.norm_inf(model.residual_fn(t, y, yp, p) / (1 + ca.fabs(yp)))
+    # relative to the rates: an ODE row x' - f is an acceleration of up to 1e4 m/s^2;
+    # less the rounding floor of the difference quotient (it matters for large states
+    # at small dt: an energy integral of 6.5e5 J at 1e-6 s has a floor of 6e-4 W)
+    floor = ROUNDING_MARGIN * EPS * (3 * ca.fabs(y) + 4 * ca.fabs(y_n) + ca.fabs(y_nm1)) / (2 * dt)
+    res_norm = ca.mmax(ca.fmax(ca.fabs(model.residual_fn(t, y, yp, p)) - floor, 0) / (1 + ca.fabs(yp)))
     x, z = y[:model.nx], y[model.nx:]
     outs = model.output_subset_fn(record)(t, x, z, p) if record else ca.MX(0, 1)
     ev = model.event_fn(t, x, z, p)
