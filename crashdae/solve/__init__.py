@@ -20,5 +20,6 @@ def make_solver(backend: str, model, *, rtol: float, atol: float, output_step_s:
     if backend == "fixed":
         from .fixed import FixedStepSolver
         return FixedStepSolver(model, dt, record=record,
-                               keep_every=max(1, round(keep_every * output_step_s / dt)))
+                               keep_every=max(1, round(keep_every * output_step_s / dt)),
+                               record_every=max(1, round(output_step_s / dt)))
     raise ValueError(f"unknown solver {backend!r} (expected one of {', '.join(BACKENDS)})")

@@ -79,13 +79,16 @@ class FixedStepSolver:
 
     def __init__(self, model: Model, dt: float = 1e-5, newton_iters: int = NEWTON_ITERS,
                  record: tuple[str, ...] | None = None, keep_every: int = 1, chunk: int = CHUNK,
+                 record_every: int = 1,
                  newton_iters_max: int = NEWTON_ITERS_MAX):
         if not dt > 0:
             raise ValueError(f"dt must be > 0 (got {dt})")
         self.model, self.dt, self.chunk = model, dt, chunk
         self.newton_iters, self.newton_iters_max = newton_iters, max(newton_iters, newton_iters_max)
         self.record = tuple(model.output_names if record is None else record)
-        self.keep_every = keep_every
+        # signals on every record_every-th step: steps finer than the output grid are
+        # recorded on it, so that peaks are sampled as the adaptive backends sample them
+        self.keep_every, self.record_every = keep_every, record_every
         self.step_function, self._steps = step_functions(model, newton_iters, self.record, chunk)
         self._steps_more = step_functions(model, self.newton_iters_max, self.record, chunk)[1]
 
@@ -145,8 +148,9 @@ class FixedStepSolver:
                                   f"Newton ({K} iterations) left |F| = "
                                   f"{norms[k]:.3g} > {NEWTON_TOL:g}: step dt = {dt:g} s too large")
             ev_prev = evs[n_use - 1]
-            T.append(tn[:cut])
-            REC.append(np.array(recs).T.reshape(self.chunk, -1)[:cut])
+            rec = [j for j in range(cut) if (done + j + 1) % self.record_every == 0 or j == cut - 1]
+            T.append(tn[rec])
+            REC.append(np.array(recs).T.reshape(self.chunk, -1)[rec])
             idx = [j for j in range(cut) if (done + j + 1) % self.keep_every == 0 or j == cut - 1]
             TS.append(tn[idx])
             YS.append(np.array(pairs[:m.nx + m.nz, idx]).T.reshape(len(idx), -1))
@@ -158,7 +162,7 @@ class FixedStepSolver:
         TS, YS = np.concatenate(TS), np.concatenate(YS)
         states = StateTrajectory(m, TS, YS[:, :m.nx], YS[:, m.nx:], p)
         signals = RecordedSignals({n: REC[:, j] for j, n in enumerate(self.record)}, states,
-                                  same_grid=self.keep_every == 1)
+                                  same_grid=self.keep_every == self.record_every == 1)
         stats = {"steps": done, **work, "jacobian_evals": work["newton_iters"],
                  "wall_s": time.perf_counter() - wall0}
         return Result(m.name, self.name, T, signals, sorted(hits, key=lambda h: h.t), end_reason,
