@@ -4,7 +4,8 @@ One step is variable-coefficient-free BDF2 on the model's implicit residual,
 
     F(t_{n+1}, y_{n+1}, (3 y_{n+1} - 4 y_n + y_{n-1}) / (2 dt), p) = 0,
 
-solved by Newton iterations from the linear predictor 2 y_n - y_{n-1}, each with the model's iteration matrix dF/dy + cj dF/dy'
+solved by Newton iterations from the linear predictor 2 y_n - y_{n-1}, each
+with the model's iteration matrix dF/dy + cj dF/dy'
 (cj = 3 / (2 dt), ``Model.residual_jac_fn``) and a sparse LU (CSparse).  The
 step is a CasADi Function (MX), so it can be code-generated; it is looped with
 ``mapaccum`` over CHUNK steps per call, not a Python loop per step.  The
@@ -34,8 +35,9 @@ from .result import EventHit, RecordedSignals, Result, SolverError, StateTraject
 
 NEWTON_ITERS = 2
 NEWTON_ITERS_MAX = 3
-#: max (|F_i| - rounding floor_i) / (1 + |y'_i|) after the Newton iterations: catches a diverging or stalled
-#: Newton (smooth steps reach < 1e-8; the kinks of contact and unloading slow it)
+#: max (|F_i| - rounding floor_i) / (1 + |y'_i|) after the Newton iterations: catches a
+#: diverging or stalled Newton (smooth steps reach < 1e-8; kinks of contact and unloading
+#: slow it)
 NEWTON_TOL = 1e-4
 #: the BDF2 difference quotient's rounding error is at most EPS (3|y| + 4|y_n| +
 #: |y_n-1|) / (2 dt); the residual's own arithmetic is given a factor 10 on that
