@@ -102,7 +102,7 @@ def run_variant(job):
 
 def _cost(job) -> float:
     """Rough relative cost, for a longest-first order in the pool."""
-    case, (solver, _, dt) = job
+    case, (_, _, dt) = job
     size = 1 if case[0] == "bag" else (4 if case[3] == "gas" else 2)
     return size * (0.25 / dt if dt else 300)
 
