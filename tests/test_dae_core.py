@@ -69,15 +69,15 @@ def test_scikits_odes_ida_importable():
     assert sol.values.y[-1][0] == pytest.approx(np.exp(-1), rel=1e-6)
 
 
-def test_recorded_events_are_timed_by_the_dense_outputs_cubic():
+def test_event_crossing_is_timed_by_the_cubic_through_the_grid():
     """A curved crossing on a 1e-5 s grid: the cubic's root is within 1e-10 s,
     where the linear crossing is off by ~h^2 a / 8 = 1.25e-8 s."""
-    from crashdae.solve.idas import _cubic_root
+    from crashdae.solve.events import crossing_time
     h, a, t_root = 1e-5, 1e3, 3.37e-5
     ts = h * np.arange(1, 9)
     values = 1.0 - np.exp(a * (ts - t_root))        # > 0 before, <= 0 after
     k = int(np.argmax(values <= 0))
-    t_cubic = _cubic_root(ts, values, k, 0.0, 1.0 - np.exp(-a * t_root))
+    t_cubic = crossing_time(ts, values, k, 0.0, 1.0 - np.exp(-a * t_root))
     assert abs(t_cubic - t_root) < 1e-10
     t_lin = ts[k - 1] + h * values[k - 1] / (values[k - 1] - values[k])
     assert abs(t_lin - t_root) > 1e-9                # the test can tell them apart

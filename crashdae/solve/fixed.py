@@ -20,7 +20,7 @@ step still exceeds NEWTON_TOL, the run ends with a SolverError naming the
 time.  Two iterations leave the same peaks as three to 4 digits on the bag
 and crash cases; three are needed in a few chunks (e.g. gas bags venting in
 test 3 at 0.128 s).  Events are evaluated at every step; their time is the
-linear interpolation between the two steps that bracket the crossing.
+root of the cubic through the steps around the crossing (``events.py``).
 """
 from __future__ import annotations
 
@@ -31,6 +31,7 @@ import casadi as ca
 import numpy as np
 
 from ..dae import Model
+from .events import crossing_time
 from .result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
 
 NEWTON_ITERS = 2
@@ -133,9 +134,8 @@ class FixedStepSolver:
                     if e.name in seen:
                         continue
                     seen.add(e.name)
-                    before = ev_prev[i] if k == 0 else evs[k - 1, i]
-                    frac = before / (before - evs[k, i]) if before != evs[k, i] else 1.0
-                    hits.append(EventHit(e.name, float(tn[k] - dt + frac * dt), e.name in terminal, e.doc))
+                    te = crossing_time(tn[:n_use], evs[:n_use, i], k, tn[0] - dt, ev_prev[i])
+                    hits.append(EventHit(e.name, te, e.name in terminal, e.doc))
                     if e.name in terminal:
                         end_reason = e.name
                 if end_reason != "t_end":

@@ -23,6 +23,7 @@ from scipy.optimize import brentq
 
 from ..dae import Model
 from .quiet import captured_c_output
+from .events import crossing_time
 from .result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
 
 #: Tolerances below these are not attainable in double precision (IDAS's
@@ -179,7 +180,7 @@ class IdasSolver:
                     stop = e.name in terminal
                     if not stop:
                         # recorded only: no restart, the root of the dense output's cubic
-                        hits.append(EventHit(e.name, _cubic_root(ts, ev[:, i], k, t, e_prev[i]),
+                        hits.append(EventHit(e.name, crossing_time(ts, ev[:, i], k, t, e_prev[i]),
                                              False, e.doc))
                         continue
                     tk0, (xk0, zk0) = ((t, (x, z)) if k == 0 else (ts[k - 1], column(k - 1)))
@@ -242,28 +243,6 @@ class IdasSolver:
             return t0, x0, z0
         xf, zf = self._call(self._step_int, t0, h, x0, z0, p)
         return t0 + h, np.array(xf).ravel(), np.array(zf).ravel()
-
-
-def _cubic_root(ts, values, k, t_before, value_before) -> float:
-    """Time where an event value crosses zero between output points k-1 and k.
-
-    Root of the cubic through the four output points around the crossing (the
-    dense output is accurate to the tolerances; the cubic adds O(h^4) on a grid
-    of h = 1e-5 s), falling back to the linear crossing if the cubic has none
-    in the bracket.
-    """
-    tt = np.concatenate([[t_before], ts])
-    vv = np.concatenate([[value_before], values])
-    j = k + 1                                    # bracket (tt[j-1], tt[j]]
-    lo = max(0, min(j - 2, len(tt) - 4))
-    t4, v4 = tt[lo:lo + 4], vv[lo:lo + 4]
-    a, b = tt[j - 1], tt[j]
-    linear = a + (b - a) * vv[j - 1] / (vv[j - 1] - vv[j]) if vv[j - 1] != vv[j] else b
-    if len(t4) < 4:
-        return float(linear)
-    roots = np.roots(np.polyfit((t4 - a) / (b - a), v4, 3))     # on the unit bracket
-    inside = [a + (b - a) * r.real for r in roots if abs(r.imag) < 1e-9 and 0 <= r.real <= 1]
-    return float(min(inside, key=lambda r: abs(r - linear))) if inside else float(linear)
 
 
 @lru_cache(maxsize=32)
