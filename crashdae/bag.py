@@ -19,6 +19,7 @@ from .model.airbag import add_airbag, declare_bag_parameters
 from .model.ellipsoid import AREA_MODELS
 from .model.impactor import add_impactor
 from .model.vent import VENT_MODELS
+from .solve.plan import AT_MAX_OF, MAX, NEG_MIN, RunPlan, SummaryRule
 from .solve.result import Result
 
 G0 = 9.80665  # m/s^2, standard gravity for accelerations in g
@@ -149,21 +150,41 @@ def bag_model(vent_model: str = "constant_rate", area_model: str = "exact") -> M
     return dae.build()
 
 
-def simulate(case: BagCase, rtol: float | None = None, atol: float | None = None,
-             solver: str = "idas", dt: float = 1e-5) -> "BagRun":
-    """Solve the case (backend ``solver``: idas, ida or fixed with step ``dt``);
-    Fig 3 criteria end the run."""
-    from .solve import make_solver
+#: summary.json values as the exported C program reads them (the same as BagRun.summary)
+SUMMARY_RULES = (
+    SummaryRule("", "peak_force_N", MAX, "bag.force_N"),
+    SummaryRule("", "displacement_at_peak_force_m", AT_MAX_OF, "displacement_m", of="bag.force_N"),
+    SummaryRule("", "max_displacement_m", MAX, "displacement_m"),
+    SummaryRule("", "peak_deceleration_g", NEG_MIN, "accel_g"),
+    SummaryRule("", "peak_pressure_gauge_Pa", MAX, "bag.pressure_gauge_Pa"),
+)
+SETTING_KEYS = ("simulation.t_end_s", "simulation.output_step_s", "simulation.rtol",
+                "simulation.atol", "simulation.max_step_s")
+
+
+def plan(case: BagCase, rtol: float | None = None, atol: float | None = None) -> RunPlan:
+    """Settings, recorded signals and terminal events of a bag run (Fig 3 criteria end it)."""
     v = case.values
-    model = bag_model(case.vent_model, case.area_model)
-    backend = make_solver(solver, model, rtol=rtol or v["simulation.rtol"],
-                          atol=atol or v["simulation.atol"],
-                          output_step_s=v["simulation.output_step_s"], dt=dt,
-                          max_step_s=v["simulation.max_step_s"] or None)
     terminal = set(FIG3_EVENTS)
     if v["simulation.stop_at_max_compression"]:
         terminal.add("max_compression")
-    result = backend.solve(case.parameters(model), v["simulation.t_end_s"], terminal)
+    return RunPlan(t_end_s=v["simulation.t_end_s"], rtol=rtol or v["simulation.rtol"],
+                   atol=atol or v["simulation.atol"], output_step_s=v["simulation.output_step_s"],
+                   max_step_s=v["simulation.max_step_s"], terminal=frozenset(terminal),
+                   setting_keys=SETTING_KEYS,
+                   terminal_keys={"max_compression": "simulation.stop_at_max_compression"},
+                   history=dict(HISTORY_COLUMNS), rules=SUMMARY_RULES)
+
+
+def simulate(case: BagCase, rtol: float | None = None, atol: float | None = None,
+             solver: str = "idas", dt: float = 1e-5) -> "BagRun":
+    """Solve the case (backend ``solver``: idas, ida, native or fixed with step ``dt``);
+    Fig 3 criteria end the run."""
+    from .solve import plan_solver
+    model = bag_model(case.vent_model, case.area_model)
+    run_plan = plan(case, rtol, atol)
+    backend = plan_solver(solver, model, run_plan, dt)
+    result = backend.solve(case.parameters(model), run_plan.t_end_s, set(run_plan.terminal))
     return BagRun(case, model, result)
 
 

@@ -16,6 +16,7 @@ from .analysis.energy import EnergyAudit, energy_audit
 from .analysis.filters import cfc_filter
 from .analysis.peaks import negative_peak, window
 from .dae import Model
+from .solve.plan import EVENT_TIME, MAX, MIN_REFINED, NULL, RunPlan, SummaryRule
 from .solve.result import Result
 
 ROLES = ("pilot", "passenger", "engine")
@@ -32,18 +33,42 @@ def load(aircraft_file="models/eh101.toml", test=1, airbags="none", airbag_model
     return aircraft.load_case(aircraft_file, test, airbags, airbag_model, overrides)
 
 
+SETTING_KEYS = ("scenario.t_end_s", "scenario.output_step_s", "scenario.rtol", "scenario.atol", "")
+
+
+def plan(case: aircraft.CrashCase, model: Model, rtol: float | None = None,
+         atol: float | None = None) -> RunPlan:
+    """Settings and recorded signals of a crash run; no event ends it (rebound is recorded)."""
+    sc = case.scenario
+    record = recorded_outputs(model)
+    return RunPlan(t_end_s=sc["scenario.t_end_s"], rtol=rtol or sc["scenario.rtol"],
+                   atol=atol or sc["scenario.atol"], output_step_s=sc["scenario.output_step_s"],
+                   record=record, keep_every=KEEP_EVERY, chunk_points=CHUNK_POINTS,
+                   setting_keys=SETTING_KEYS, history={n: n for n in record},
+                   rules=summary_rules(case))
+
+
+def summary_rules(case: aircraft.CrashCase) -> tuple[SummaryRule, ...]:
+    """The exported program's reading of CrashRun.summary's peaks (before rebound)."""
+    rules = [SummaryRule("peaks_g", role, MIN_REFINED, f"{role}_accel_g", before="rebound",
+                         time_group="t_peak_s") for role in ROLES]
+    rules.append(SummaryRule("", "t_rebound_s", EVENT_TIME, before="rebound"))
+    rules.append(SummaryRule("", "oleo_peak_N", MAX, "oleo_force_total_N", before="rebound")
+                 if case.gear_down else SummaryRule("", "oleo_peak_N", NULL))
+    rules.append(SummaryRule("", "cabin_airbag_peak_N", MAX, "cabin_airbag_force_N",
+                             before="rebound")
+                 if case.airbag_model != "none" else SummaryRule("", "cabin_airbag_peak_N", NULL))
+    return tuple(rules)
+
+
 def simulate(case: aircraft.CrashCase, solver: str = "idas", dt: float = 1e-5,
              rtol: float | None = None, atol: float | None = None) -> "CrashRun":
     """From first contact (t = 0) to scenario.t_end_s with the chosen backend."""
-    from .solve import make_solver
-    sc = case.scenario
+    from .solve import plan_solver
     model = aircraft.crash_model(case)
-    backend = make_solver(solver, model, rtol=rtol or sc["scenario.rtol"],
-                          atol=atol or sc["scenario.atol"],
-                          output_step_s=sc["scenario.output_step_s"], dt=dt,
-                          record=recorded_outputs(model), keep_every=KEEP_EVERY,
-                          chunk_points=CHUNK_POINTS)
-    result = backend.solve(case.parameters(model), sc["scenario.t_end_s"], terminal=set())
+    run_plan = plan(case, model, rtol, atol)
+    backend = plan_solver(solver, model, run_plan, dt)
+    result = backend.solve(case.parameters(model), run_plan.t_end_s, terminal=set())
     return CrashRun(case, model, result)
 
 

@@ -2,7 +2,7 @@
 the same Result (signals, events, statistics)."""
 from __future__ import annotations
 
-BACKENDS = ("idas", "ida", "fixed")
+BACKENDS = ("idas", "ida", "native", "fixed")
 
 
 def make_solver(backend: str, model, *, rtol: float, atol: float, output_step_s: float,
@@ -17,9 +17,21 @@ def make_solver(backend: str, model, *, rtol: float, atol: float, output_step_s:
         from .ida import IdaSolver
         return IdaSolver(model, rtol, atol, max_step_s, output_step_s, record=record,
                          keep_every=keep_every)
+    if backend == "native":
+        from .native import NativeSolver
+        return NativeSolver(model, rtol, atol, max_step_s, output_step_s, record=record,
+                            keep_every=keep_every)
     if backend == "fixed":
         from .fixed import FixedStepSolver
         return FixedStepSolver(model, dt, record=record,
                                keep_every=max(1, round(keep_every * output_step_s / dt)),
                                record_every=max(1, round(output_step_s / dt)))
     raise ValueError(f"unknown solver {backend!r} (expected one of {', '.join(BACKENDS)})")
+
+
+def plan_solver(backend: str, model, plan, dt: float = 1e-5):
+    """The named backend with the settings of a RunPlan (``solve/plan.py``)."""
+    return make_solver(backend, model, rtol=plan.rtol, atol=plan.atol,
+                       output_step_s=plan.output_step_s, dt=dt, record=plan.record,
+                       keep_every=plan.keep_every, max_step_s=plan.max_step_s or None,
+                       chunk_points=plan.chunk_points)

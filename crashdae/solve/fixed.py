@@ -46,31 +46,61 @@ EPS, ROUNDING_MARGIN = float(np.finfo(float).eps), 10.0
 CHUNK = 500
 
 
+def bdf2_pair(residual: ca.Function, jacobian: ca.Function, outputs: ca.Function | None,
+              events: ca.Function, nx: int, n_p: int, prefix: str = ""):
+    """The BDF2 step's two model-dependent parts, as CasADi Functions.
+
+    ``bdf2_system(y, y_n, y_nm1, t, dt, p) -> (r, J)``: the residual at the BDF2
+    difference quotient and its iteration matrix (cj = 3 / (2 dt)), the Newton
+    system of one step; ``bdf2_check(...) -> (residual_norm, outputs, events)``
+    at the accepted iterate.  The Python backend composes them with CSparse,
+    the exported C driver (``crashdae export``) with KLU: one definition of the
+    step for both.  They call the given model Functions (so that generated C
+    holds each of those once).
+    """
+    ny = residual.size1_out(0)
+    y, y_n, y_nm1 = (ca.MX.sym(n, ny) for n in ("y", "y_n", "y_nm1"))
+    t, dt, p = ca.MX.sym("t_next"), ca.MX.sym("dt"), ca.MX.sym("p", n_p)
+    yp = (3 * y - 4 * y_n + y_nm1) / (2 * dt)
+    args, names = [y, y_n, y_nm1, t, dt, p], ["y", "y_n", "y_nm1", "t_next", "dt", "p"]
+    r = residual(t, y, yp, p)
+    system = ca.Function(f"{prefix}bdf2_system", args, [r, jacobian(t, y, yp, p, 3 / (2 * dt))],
+                         names, ["r", "J"])
+    # relative to the rates: an ODE row x' - f is an acceleration of up to 1e4 m/s^2;
+    # less the rounding floor of the difference quotient (it matters for large states
+    # at small dt: an energy integral of 6.5e5 J at 1e-6 s has a floor of 6e-4 W)
+    floor = ROUNDING_MARGIN * EPS * (3 * ca.fabs(y) + 4 * ca.fabs(y_n) + ca.fabs(y_nm1)) / (2 * dt)
+    res_norm = ca.mmax(ca.fmax(ca.fabs(r) - floor, 0) / (1 + ca.fabs(yp)))
+    x, z = y[:nx], y[nx:]
+    outs = outputs(t, x, z, p) if outputs is not None else ca.MX(0, 1)
+    check = ca.Function(f"{prefix}bdf2_check", args, [res_norm, outs, events(t, x, z, p)],
+                        names, ["residual_norm", "outputs", "events"])
+    return system, check
+
+
+@lru_cache(maxsize=16)
+def bdf2_functions(model: Model, record: tuple):
+    """``bdf2_pair`` of the model's own Functions, recording ``record``."""
+    outputs = model.output_subset_fn(record) if record else None
+    return bdf2_pair(model.residual_fn, model.residual_jac_fn, outputs, model.event_fn,
+                     model.nx, model.np)
+
+
 @lru_cache(maxsize=16)
 def step_functions(model: Model, newton_iters: int, record: tuple, chunk: int):
     """The BDF2 step as a CasADi Function and its mapaccum over ``chunk`` steps."""
+    system, check = bdf2_functions(model, record)
     ny = model.nx + model.nz
     acc = ca.MX.sym("y_pair", 2 * ny)            # [y_n; y_{n-1}]
     t = ca.MX.sym("t_next")
     dt = ca.MX.sym("dt")
     p = ca.MX.sym("p", model.np)
     y_n, y_nm1 = acc[:ny], acc[ny:]
-    y = 2 * y_n - y_nm1
-    cj = 3 / (2 * dt)
+    y = 2 * y_n - y_nm1                          # linear predictor
     for _ in range(newton_iters):
-        yp = (3 * y - 4 * y_n + y_nm1) / (2 * dt)
-        r = model.residual_fn(t, y, yp, p)
-        J = model.residual_jac_fn(t, y, yp, p, cj)
+        r, J = system(y, y_n, y_nm1, t, dt, p)
         y = y - ca.solve(J, r, "csparse")
-    yp = (3 * y - 4 * y_n + y_nm1) / (2 * dt)
-    # relative to the rates: an ODE row x' - f is an acceleration of up to 1e4 m/s^2;
-    # less the rounding floor of the difference quotient (it matters for large states
-    # at small dt: an energy integral of 6.5e5 J at 1e-6 s has a floor of 6e-4 W)
-    floor = ROUNDING_MARGIN * EPS * (3 * ca.fabs(y) + 4 * ca.fabs(y_n) + ca.fabs(y_nm1)) / (2 * dt)
-    res_norm = ca.mmax(ca.fmax(ca.fabs(model.residual_fn(t, y, yp, p)) - floor, 0) / (1 + ca.fabs(yp)))
-    x, z = y[:model.nx], y[model.nx:]
-    outs = model.output_subset_fn(record)(t, x, z, p) if record else ca.MX(0, 1)
-    ev = model.event_fn(t, x, z, p)
+    res_norm, outs, ev = check(y, y_n, y_nm1, t, dt, p)
     step = ca.Function("bdf2_step", [acc, t, dt, p], [ca.vertcat(y, y_n), outs, ev, res_norm],
                        ["y_pair", "t_next", "dt", "p"], ["y_pair_next", "outputs", "events",
                                                           "residual_norm"])

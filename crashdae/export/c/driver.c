@@ -1,0 +1,615 @@
+/* crashdae's driver for an exported model (see driver.h).
+ *
+ * Adaptive: SUNDIALS IDA, BDF of variable order, the iteration matrix
+ * dF/dy + cj dF/dy' from the generated cd_jacobian (compressed sparse
+ * columns, filled straight into SUNDIALS' sparse matrix) factored by KLU;
+ * events by IDA's root finding (decreasing crossings, each event once);
+ * outputs on the output grid from IDA's interpolating polynomial.
+ *
+ * Fixed step: BDF2 from the linear predictor, NEWTON_ITERS Newton iterations
+ * on the generated cd_bdf2_system solved by KLU; a chunk of CHUNK steps in
+ * which any step's cd_bdf2_check norm exceeds NEWTON_TOL is redone with
+ * NEWTON_ITERS_MAX.  The same rule as the Python fixed-step backend
+ * (crashdae/solve/fixed.py); event times are the root of the cubic through
+ * the steps around the crossing, as crashdae/solve/events.py.
+ *
+ * Initial values: x0 from cd_x0, z0 by Newton on g(t0, x0, z, p) = 0 from
+ * cd_z_guess (KLU on dg/dz), y'0 = [f(t0, x0, z0); 0]; IDA then refines
+ * z0 and y'0 with IDACalcIC (IDA_YA_YDP_INIT), as the Python `ida` backend.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include <ida/ida.h>
+#include <nvector/nvector_serial.h>
+#include <sunlinsol/sunlinsol_klu.h>
+#include <sunmatrix/sunmatrix_sparse.h>
+
+#include "crashdae_model.h"
+#include "driver.h"
+
+/* the same limits and rules as crashdae/solve/ida.py and fixed.py */
+#define MAX_STEPS 200000L
+#define IC_ABSTOL 1e-12
+#define IC_MAX_ITER 100
+#define IC_RESIDUAL_OK 1e-8
+#define NEWTON_ITERS 2
+#define NEWTON_ITERS_MAX 3
+#define NEWTON_TOL 1e-4
+#define CHUNK 500
+
+/* ---- calling a generated Function ------------------------------------------- */
+typedef struct {
+  cd_eval_fn eval;
+  const double **arg; double **res; cd_int *iw; double *w;
+} fun;
+
+static void fun_init(fun *f, cd_eval_fn eval, cd_work_fn work) {
+  cd_int na, nr, niw, nw;
+  work(&na, &nr, &niw, &nw);
+  f->eval = eval;
+  f->arg = calloc(na > 0 ? na : 1, sizeof(double *));
+  f->res = calloc(nr > 0 ? nr : 1, sizeof(double *));
+  f->iw = calloc(niw > 0 ? niw : 1, sizeof(cd_int));
+  f->w = calloc(nw > 0 ? nw : 1, sizeof(double));
+}
+
+static void fun_free(fun *f) { free(f->arg); free(f->res); free(f->iw); free(f->w); }
+
+static int fun_call(fun *f, const double **in, int n_in, double **out, int n_out) {
+  for (int i = 0; i < n_in; i++) f->arg[i] = in[i];
+  for (int i = 0; i < n_out; i++) f->res[i] = out[i];
+  return f->eval(f->arg, f->res, f->iw, f->w, 0);
+}
+
+/* compressed-column pattern [nrow, ncol, colind..., row...]; dense ones are [nrow, ncol, 1] */
+static int is_dense(const cd_int *sp) { return sp[1] > 0 && sp[2] == 1; }
+
+static long pattern_nnz(const cd_int *sp) { return is_dense(sp) ? sp[0] * sp[1] : sp[2 + sp[1]]; }
+
+/* a SUNDIALS CSC matrix with the pattern of a generated Function's output */
+static SUNMatrix csc_matrix(const cd_int *sp, SUNContext ctx) {
+  long n = sp[1], nnz = pattern_nnz(sp);
+  SUNMatrix A = SUNSparseMatrix(sp[0], n, nnz, CSC_MAT, ctx);
+  sunindextype *colptr = SM_INDEXPTRS_S(A), *rowval = SM_INDEXVALS_S(A);
+  if (is_dense(sp)) {
+    for (long j = 0; j <= n; j++) colptr[j] = j * sp[0];
+    for (long k = 0; k < nnz; k++) rowval[k] = k % sp[0];
+  } else {
+    for (long j = 0; j <= n; j++) colptr[j] = sp[2 + j];
+    for (long k = 0; k < nnz; k++) rowval[k] = sp[3 + n + k];
+  }
+  return A;
+}
+
+/* ---- growing arrays ------------------------------------------------------ */
+typedef struct { double *v; long n, cap; } dbuf;
+
+static void dbuf_push(dbuf *b, const double *x, long m) {
+  if (b->n + m > b->cap) {
+    b->cap = 2 * (b->n + m) + 1024;
+    b->v = realloc(b->v, b->cap * sizeof(double));
+  }
+  memcpy(b->v + b->n, x, m * sizeof(double));
+  b->n += m;
+}
+
+static double now_s(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+/* ---- the run's shared state -------------------------------------------------- */
+typedef struct {
+  const double *p;
+  const cd_options *opt;
+  cd_result *res;
+  int ny;
+  fun residual, jacobian, rhs, outputs, events, bdf2_system, bdf2_check;
+  long residual_evals, jacobian_evals;
+  dbuf t, rec, t_keep, y_keep;
+  int *armed, *seen;
+  double *ev;                      /* event values at the current point */
+  int n_hits; int *hit_event; double *hit_t; int *hit_terminal;
+  sunindextype *jac_colptr, *jac_rowval; long jac_nnz;    /* the iteration matrix's pattern */
+} run;
+
+static void record(run *r, double t, const double *y, int keep) {
+  double *out = malloc((cd_nrec > 0 ? cd_nrec : 1) * sizeof(double));
+  const double *in[4] = {&t, y, y + cd_nx, r->p};
+  fun_call(&r->outputs, in, 4, &out, 1);
+  dbuf_push(&r->t, &t, 1);
+  dbuf_push(&r->rec, out, cd_nrec);
+  if (keep) {
+    dbuf_push(&r->t_keep, &t, 1);
+    dbuf_push(&r->y_keep, y, r->ny);
+  }
+  free(out);
+}
+
+static void evaluate_events(run *r, double t, const double *y, double *ev) {
+  const double *in[4] = {&t, y, y + cd_nx, r->p};
+  if (cd_nev) fun_call(&r->events, in, 4, &ev, 1);
+}
+
+static void add_hit(run *r, int i, double t) {
+  r->seen[i] = 1;
+  r->hit_event[r->n_hits] = i;
+  r->hit_t[r->n_hits] = t;
+  r->hit_terminal[r->n_hits] = r->opt->terminal[i];
+  r->n_hits++;
+}
+
+static int is_terminal(run *r, int i) {
+  return r->opt->terminal[i];
+}
+
+static void fail(run *r, const char *cause, double t_fail, double t_state, const double *y) {
+  r->res->status = 3;
+  r->res->t_fail = t_fail;
+  r->res->t_state = t_state;
+  if (y) memcpy(r->res->y_state, y, r->ny * sizeof(double));
+  snprintf(r->res->message, sizeof r->res->message, "%s", cause);
+}
+
+/* ---- consistent initial values: Newton on g(t0, x0, z, p) = 0 -------------- */
+static int initial_values(run *r, SUNContext ctx, double *y, double *yp) {
+  int nx = cd_nx, nz = cd_nz;
+  fun x0, zg, ic;
+  fun_init(&x0, cd_x0, cd_x0_work);
+  fun_init(&zg, cd_z_guess, cd_z_guess_work);
+  const double *pin[1] = {r->p};
+  double *xo = y, *zo = y + nx;
+  fun_call(&x0, pin, 1, &xo, 1);
+  fun_call(&zg, pin, 1, &zo, 1);
+  fun_free(&x0); fun_free(&zg);
+  int ok = 1;
+  if (nz > 0) {
+    fun_init(&ic, cd_ic_system, cd_ic_system_work);
+    SUNMatrix A = csc_matrix(cd_ic_system_sparsity_out(1), ctx);
+    N_Vector b = N_VNew_Serial(nz, ctx), dz = N_VNew_Serial(nz, ctx);
+    SUNLinearSolver LS = SUNLinSol_KLU(b, A, ctx);
+    SUNLinSolInitialize(LS);
+    double t0 = r->opt->t0, gmax = INFINITY;
+    for (int it = 0; it <= IC_MAX_ITER; it++) {
+      const double *in[4] = {zo, &t0, y, r->p};
+      double *out[2] = {N_VGetArrayPointer(b), SM_DATA_S(A)};
+      fun_call(&ic, in, 4, out, 2);
+      gmax = 0;
+      for (int i = 0; i < nz; i++) gmax = fmax(gmax, fabs(out[0][i]));
+      if (gmax <= IC_ABSTOL || it == IC_MAX_ITER) break;
+      if (SUNLinSolSetup(LS, A) || SUNLinSolSolve(LS, A, dz, b, 0.0)) { gmax = INFINITY; break; }
+      double step = 0, *d = N_VGetArrayPointer(dz);
+      for (int i = 0; i < nz; i++) { zo[i] -= d[i]; step = fmax(step, fabs(d[i])); }
+      if (step <= IC_ABSTOL) {           /* converged in the step: final residual below */
+        const double *in2[4] = {zo, &t0, y, r->p};
+        fun_call(&ic, in2, 4, out, 2);
+        gmax = 0;
+        for (int i = 0; i < nz; i++) gmax = fmax(gmax, fabs(out[0][i]));
+        break;
+      }
+    }
+    SUNLinSolFree(LS); SUNMatDestroy(A); N_VDestroy(b); N_VDestroy(dz); fun_free(&ic);
+    if (!(gmax <= IC_RESIDUAL_OK)) {
+      char msg[160];
+      snprintf(msg, sizeof msg, "consistent initial values not found: max |g| = %.3g", gmax);
+      fail(r, msg, r->opt->t0, r->opt->t0, y);
+      ok = 0;
+    }
+  }
+  double t0 = r->opt->t0;
+  const double *in[4] = {&t0, y, y + nx, r->p};
+  fun_call(&r->rhs, in, 4, &yp, 1);
+  for (int i = 0; i < nz; i++) yp[nx + i] = 0.0;
+  return ok;
+}
+
+/* ---- IDA callbacks -------------------------------------------------------------- */
+static int ida_residual(realtype t, N_Vector yy, N_Vector yp, N_Vector rr, void *data) {
+  run *r = data;
+  double *out = N_VGetArrayPointer(rr);
+  const double *in[4] = {&t, N_VGetArrayPointer(yy), N_VGetArrayPointer(yp), r->p};
+  r->residual_evals++;
+  fun_call(&r->residual, in, 4, &out, 1);
+  for (int i = 0; i < r->ny; i++)
+    if (!isfinite(out[i])) return 1;        /* recoverable: IDA retries a shorter step */
+  return 0;
+}
+
+static int ida_jacobian(realtype t, realtype cj, N_Vector yy, N_Vector yp, N_Vector rr,
+                        SUNMatrix J, void *data, N_Vector t1, N_Vector t2, N_Vector t3) {
+  run *r = data;
+  double *out = SM_DATA_S(J);
+  /* IDA zeroes the sparse matrix, pattern included, before asking for it */
+  memcpy(SM_INDEXPTRS_S(J), r->jac_colptr, (r->ny + 1) * sizeof(sunindextype));
+  memcpy(SM_INDEXVALS_S(J), r->jac_rowval, r->jac_nnz * sizeof(sunindextype));
+  const double *in[5] = {&t, N_VGetArrayPointer(yy), N_VGetArrayPointer(yp), r->p, &cj};
+  (void)rr; (void)t1; (void)t2; (void)t3;
+  r->jacobian_evals++;
+  return fun_call(&r->jacobian, in, 5, &out, 1);
+}
+
+static int ida_roots(realtype t, N_Vector yy, N_Vector yp, realtype *g, void *data) {
+  run *r = data;
+  (void)yp;
+  evaluate_events(r, t, N_VGetArrayPointer(yy), g);
+  return 0;
+}
+
+/* the output grid: t0 + k step, k = 0..n, cut before the end, then the end (as ida.py) */
+static double grid_time(const cd_options *o, long k) { return o->t0 + o->output_step * (double)k; }
+
+static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
+  const cd_options *o = r->opt;
+  int ny = r->ny, status = 0;
+  N_Vector yy = N_VMake_Serial(ny, y0, ctx), yp = N_VMake_Serial(ny, yp0, ctx);
+  N_Vector atol = N_VNew_Serial(ny, ctx), id = N_VNew_Serial(ny, ctx);
+  for (int i = 0; i < ny; i++) {
+    NV_Ith_S(atol, i) = o->atol * cd_unknown_scales[i];
+    NV_Ith_S(id, i) = i < cd_nx ? 1.0 : 0.0;
+  }
+  void *mem = IDACreate(ctx);
+  IDAInit(mem, ida_residual, o->t0, yy, yp);
+  IDASVtolerances(mem, o->rtol, atol);
+  IDASetUserData(mem, r);
+  IDASetId(mem, id);
+  IDASetMaxNumSteps(mem, MAX_STEPS);
+  IDASetStopTime(mem, o->t_end);
+  if (o->max_step > 0) IDASetMaxStep(mem, o->max_step);
+  SUNMatrix A = csc_matrix(cd_jacobian_sparsity_out(0), ctx);
+  r->jac_nnz = SM_NNZ_S(A);
+  r->jac_colptr = malloc((ny + 1) * sizeof(sunindextype));
+  r->jac_rowval = malloc((r->jac_nnz > 0 ? r->jac_nnz : 1) * sizeof(sunindextype));
+  memcpy(r->jac_colptr, SM_INDEXPTRS_S(A), (ny + 1) * sizeof(sunindextype));
+  memcpy(r->jac_rowval, SM_INDEXVALS_S(A), r->jac_nnz * sizeof(sunindextype));
+  SUNLinearSolver LS = SUNLinSol_KLU(yy, A, ctx);
+  IDASetLinearSolver(mem, LS, A);
+  IDASetJacFn(mem, ida_jacobian);
+  int *dirs = malloc((cd_nev > 0 ? cd_nev : 1) * sizeof(int)), *found = malloc((cd_nev > 0 ? cd_nev : 1) * sizeof(int));
+  if (cd_nev) {
+    for (int i = 0; i < cd_nev; i++) dirs[i] = -1;     /* fires on > 0 -> <= 0 */
+    IDARootInit(mem, cd_nev, ida_roots);
+    IDASetRootDirection(mem, dirs);
+  }
+  double t = o->t0, t_last = o->t0;
+  if (cd_nz > 0) {
+    int flag = IDACalcIC(mem, IDA_YA_YDP_INIT, o->t0 + fmin(1e-6, (o->t_end - o->t0) / 10));
+    if (flag < 0) {
+      char msg[200];
+      snprintf(msg, sizeof msg, "SUNDIALS IDA IDACalcIC returned %s", IDAGetReturnFlagName(flag));
+      fail(r, msg, o->t0, o->t0, y0);
+      status = 3;
+    } else {
+      IDAGetConsistentIC(mem, yy, yp);
+    }
+  }
+  /* one step at a time: each grid point the step passed is the cubic Hermite
+   * interpolant of (y, y') at the step's ends (as crashdae/solve/ida.py), events are
+   * checked once per step */
+  long k = 1, n_grid = (long)floor((o->t_end - o->t0) / o->output_step + 1e-9);
+  double *yk = malloc(ny * sizeof(double)), *y_prev = malloc(ny * sizeof(double));
+  double *yp_prev = malloc(ny * sizeof(double));
+  memcpy(y_prev, y0, ny * sizeof(double));
+  memcpy(yp_prev, yp0, ny * sizeof(double));
+  if (!status) {
+    evaluate_events(r, t, y0, r->ev);
+    for (int i = 0; i < cd_nev; i++) r->armed[i] = r->ev[i] > 0;
+    record(r, t, y0, 1);
+  }
+  long returns = 0;
+  while (!status) {
+    double tret;
+    int flag = IDASolve(mem, o->t_end, &tret, yy, yp, IDA_ONE_STEP);
+    if (flag >= 0 && ++returns > MAX_STEPS) {
+      char msg[200];
+      snprintf(msg, sizeof msg, "%ld internal steps before t_end = %g s (too much work: a stiff "
+               "or singular region)", MAX_STEPS, o->t_end);
+      fail(r, msg, tret, tret, y0);
+      status = 3;
+      break;
+    }
+    if (flag < 0) {
+      char msg[240];
+      IDAGetCurrentTime(mem, &tret);
+      snprintf(msg, sizeof msg, "SUNDIALS IDA %s", IDAGetReturnFlagName(flag));
+      fail(r, msg, tret, t_last, y0);
+      status = 3;
+      break;
+    }
+    int stop = 0;
+    if (flag == IDA_ROOT_RETURN) {
+      IDAGetRootInfo(mem, found);
+      for (int i = 0; i < cd_nev; i++) {
+        if (found[i] < 0 && r->armed[i] && !r->seen[i]) {
+          add_hit(r, i, tret);
+          r->armed[i] = 0;
+          if (is_terminal(r, i) && !stop) { stop = 1; r->res->end_event = i; }
+        }
+      }
+    }
+    double t_stop = stop ? tret : o->t_end, h = tret - t_last;
+    for (; k <= n_grid; k++) {
+      double tk = grid_time(o, k);
+      if (tk > tret || !(tk < t_stop - 1e-15)) break;
+      double s = (tk - t_last) / h, s2 = s * s, s3 = s2 * s;
+      double h00 = 2 * s3 - 3 * s2 + 1, h10 = (s3 - 2 * s2 + s) * h;
+      double h01 = -2 * s3 + 3 * s2, h11 = (s3 - s2) * h;
+      for (int i = 0; i < ny; i++)
+        yk[i] = h00 * y_prev[i] + h10 * yp_prev[i] + h01 * y0[i] + h11 * yp0[i];
+      record(r, tk, yk, (k % o->keep_every) == 0);
+    }
+    if (tret > t_last) {
+      memcpy(y_prev, y0, ny * sizeof(double));
+      memcpy(yp_prev, yp0, ny * sizeof(double));
+    }
+    t_last = tret;
+    evaluate_events(r, tret, y0, r->ev);
+    for (int i = 0; i < cd_nev; i++) r->armed[i] |= r->ev[i] > 0 && !r->seen[i];
+    if (stop || tret >= o->t_end * (1 - 1e-14)) {
+      record(r, stop ? tret : o->t_end, y0, 1);
+      break;
+    }
+  }
+  free(yk); free(y_prev); free(yp_prev);
+  long v;
+  IDAGetNumSteps(mem, &v); r->res->steps = v;
+  IDAGetNumErrTestFails(mem, &v); r->res->error_test_fails = v;
+  IDAGetNumNonlinSolvIters(mem, &v); r->res->newton_iters = v;
+  IDAGetNumNonlinSolvConvFails(mem, &v); r->res->newton_conv_fails = v;
+  free(dirs); free(found); free(r->jac_colptr); free(r->jac_rowval);
+  IDAFree(&mem); SUNLinSolFree(LS); SUNMatDestroy(A);
+  N_VDestroy(yy); N_VDestroy(yp); N_VDestroy(atol); N_VDestroy(id);
+  return status;
+}
+
+/* ---- event time between two fixed steps (crashdae/solve/events.py) ------------- */
+/* all real roots of c0 + c1 s + c2 s^2 + c3 s^3 in [0, 1], by bisection between the
+ * stationary points of the cubic */
+static int cubic_roots_unit(const double c[4], double *roots) {
+  double cuts[4] = {0.0, 0.0, 0.0, 1.0};
+  int nc = 1;
+  double a = 3 * c[3], b = 2 * c[2], cc = c[1];       /* derivative a s^2 + b s + cc */
+  if (a != 0) {
+    double disc = b * b - 4 * a * cc;
+    if (disc > 0) {
+      double q = -0.5 * (b + copysign(sqrt(disc), b));
+      double s1 = q / a, s2 = q != 0 ? cc / q : s1;
+      if (s1 > s2) { double tmp = s1; s1 = s2; s2 = tmp; }
+      if (s1 > 0 && s1 < 1) cuts[nc++] = s1;
+      if (s2 > 0 && s2 < 1 && s2 != s1) cuts[nc++] = s2;
+    }
+  } else if (b != 0) {
+    double s1 = -cc / b;
+    if (s1 > 0 && s1 < 1) cuts[nc++] = s1;
+  }
+  cuts[nc++] = 1.0;
+  int n = 0;
+#define CUBIC(s) (((c[3] * (s) + c[2]) * (s) + c[1]) * (s) + c[0])
+  for (int i = 0; i + 1 < nc; i++) {
+    double lo = cuts[i], hi = cuts[i + 1], flo = CUBIC(lo), fhi = CUBIC(hi);
+    if (flo == 0) { if (n == 0 || roots[n - 1] != lo) roots[n++] = lo; continue; }
+    if (fhi == 0) { roots[n++] = hi; continue; }
+    if ((flo < 0) == (fhi < 0)) continue;
+    for (int it = 0; it < 200 && hi - lo > 4e-16; it++) {
+      double mid = 0.5 * (lo + hi), fm = CUBIC(mid);
+      if ((fm < 0) == (flo < 0)) { lo = mid; flo = fm; } else hi = mid;
+    }
+    roots[n++] = 0.5 * (lo + hi);
+  }
+#undef CUBIC
+  return n;
+}
+
+/* root in (tt[j-1], tt[j]] of the cubic through the 4 points around it, tt/vv of length m */
+static double crossing_time(const double *tt, const double *vv, long m, long j) {
+  double a = tt[j - 1], b = tt[j];
+  double linear = vv[j - 1] != vv[j] ? a + (b - a) * vv[j - 1] / (vv[j - 1] - vv[j]) : b;
+  if (m < 4) return linear;
+  long lo = j - 2 < m - 4 ? j - 2 : m - 4;
+  if (lo < 0) lo = 0;
+  /* interpolating cubic in s = (t - a) / (b - a): Newton's divided differences */
+  double s[4], d[4], c[4] = {0, 0, 0, 0};
+  for (int i = 0; i < 4; i++) { s[i] = (tt[lo + i] - a) / (b - a); d[i] = vv[lo + i]; }
+  for (int l = 1; l < 4; l++)
+    for (int i = 3; i >= l; i--) d[i] = (d[i] - d[i - 1]) / (s[i] - s[i - l]);
+  /* expand d0 + d1 (s-s0) + d2 (s-s0)(s-s1) + d3 (s-s0)(s-s1)(s-s2) */
+  double basis[4] = {1, 0, 0, 0};
+  for (int l = 0; l < 4; l++) {
+    for (int q = 0; q < 4; q++) c[q] += d[l] * basis[q];
+    double nb[4] = {0, 0, 0, 0};
+    for (int q = 0; q < 3; q++) { nb[q + 1] += basis[q]; nb[q] -= s[l] * basis[q]; }
+    memcpy(basis, nb, sizeof nb);
+  }
+  double roots[4];
+  int n = cubic_roots_unit(c, roots);
+  if (n == 0) return linear;
+  double best = a + (b - a) * roots[0];
+  for (int i = 1; i < n; i++) {
+    double cand = a + (b - a) * roots[i];
+    if (fabs(cand - linear) < fabs(best - linear)) best = cand;
+  }
+  return best;
+}
+
+/* ---- fixed-step BDF2 ------------------------------------------------------------ */
+typedef struct {
+  SUNMatrix A; SUNLinearSolver LS; N_Vector rhs, dy;
+  double *y_steps, *norms, *outs, *evs;
+} fixed_work;
+
+/* n steps from the pair (y_n, y_n-1) with K Newton iterations; per step: y, norm, outputs, events */
+static void fixed_chunk(run *r, fixed_work *w, const double *pair0, const double *tn, long n,
+                        int K, double dt) {
+  int ny = r->ny;
+  double *y_n = malloc(ny * sizeof(double)), *y_nm1 = malloc(ny * sizeof(double));
+  memcpy(y_n, pair0, ny * sizeof(double));
+  memcpy(y_nm1, pair0 + ny, ny * sizeof(double));
+  for (long s = 0; s < n; s++) {
+    double *y = w->y_steps + s * ny, t = tn[s];
+    for (int i = 0; i < ny; i++) y[i] = 2 * y_n[i] - y_nm1[i];
+    for (int it = 0; it < K; it++) {
+      const double *in[6] = {y, y_n, y_nm1, &t, &dt, r->p};
+      double *out[2] = {N_VGetArrayPointer(w->rhs), SM_DATA_S(w->A)};
+      fun_call(&r->bdf2_system, in, 6, out, 2);
+      int bad = SUNLinSolSetup(w->LS, w->A) || SUNLinSolSolve(w->LS, w->A, w->dy, w->rhs, 0.0);
+      double *d = N_VGetArrayPointer(w->dy);
+      for (int i = 0; i < ny; i++) y[i] -= bad ? NAN : d[i];
+    }
+    const double *in[6] = {y, y_n, y_nm1, &t, &dt, r->p};
+    double *out[3] = {w->norms + s, w->outs + s * cd_nrec, w->evs + s * cd_nev};
+    fun_call(&r->bdf2_check, in, 6, out, 3);
+    memcpy(y_nm1, y_n, ny * sizeof(double));
+    memcpy(y_n, y, ny * sizeof(double));
+  }
+  free(y_n); free(y_nm1);
+}
+
+static int solve_fixed(run *r, SUNContext ctx, const double *y0, const double *yp0) {
+  const cd_options *o = r->opt;
+  int ny = r->ny, nev = cd_nev;
+  double dt = o->fixed_dt, t0 = o->t0;
+  long record_every = lround(o->output_step / dt), keep_every = lround(o->keep_every * o->output_step / dt);
+  if (record_every < 1) record_every = 1;
+  if (keep_every < 1) keep_every = 1;
+  fixed_work w;
+  w.A = csc_matrix(cd_bdf2_system_sparsity_out(1), ctx);
+  w.rhs = N_VNew_Serial(ny, ctx);
+  w.dy = N_VNew_Serial(ny, ctx);
+  w.LS = SUNLinSol_KLU(w.rhs, w.A, ctx);
+  SUNLinSolInitialize(w.LS);
+  w.y_steps = malloc(CHUNK * ny * sizeof(double));
+  w.norms = malloc(CHUNK * sizeof(double));
+  w.outs = malloc(CHUNK * (cd_nrec > 0 ? cd_nrec : 1) * sizeof(double));
+  w.evs = malloc(CHUNK * (nev > 0 ? nev : 1) * sizeof(double));
+  double *pair = malloc(2 * ny * sizeof(double)), *tn = malloc(CHUNK * sizeof(double));
+  double *ev_prev = malloc((nev > 0 ? nev : 1) * sizeof(double));
+  double *tt = malloc((CHUNK + 1) * sizeof(double)), *vv = malloc((CHUNK + 1) * sizeof(double));
+  for (int i = 0; i < ny; i++) { pair[i] = y0[i]; pair[ny + i] = y0[i] - dt * yp0[i]; }
+  long n_total = (long)ceil((o->t_end - t0) / dt - 1e-9), done = 0;
+  record(r, t0, y0, 1);
+  evaluate_events(r, t0, y0, ev_prev);
+  for (int i = 0; i < nev; i++) r->armed[i] = ev_prev[i] > 0;
+  int status = 0, ended = 0;
+  while (done < n_total && !ended) {
+    long n_use = n_total - done < CHUNK ? n_total - done : CHUNK;
+    for (long j = 0; j < n_use; j++) tn[j] = t0 + dt * (double)(done + 1 + j);
+    int K = NEWTON_ITERS;
+    for (;;) {
+      fixed_chunk(r, &w, pair, tn, n_use, K, dt);
+      int ok = 1;
+      for (long j = 0; j < n_use; j++) ok &= w.norms[j] <= NEWTON_TOL;
+      if (ok || K == NEWTON_ITERS_MAX) break;
+      r->res->redone_chunks++;                /* the rejected attempt's work counts */
+      r->residual_evals += n_use * (K + 1);
+      r->res->newton_iters += n_use * K;
+      K = NEWTON_ITERS_MAX;
+    }
+    long cut = n_use;
+    for (long k = 0; k < n_use && !ended; k++) {
+      const double *ev = w.evs + k * nev;
+      for (int i = 0; i < nev; i++) {
+        int fired = r->armed[i] && ev[i] <= 0;
+        r->armed[i] = (r->armed[i] || ev[i] > 0) && !fired;
+        if (!fired || r->seen[i]) continue;
+        tt[0] = tn[0] - dt; vv[0] = ev_prev[i];
+        for (long q = 0; q < n_use; q++) { tt[q + 1] = tn[q]; vv[q + 1] = w.evs[q * nev + i]; }
+        add_hit(r, i, crossing_time(tt, vv, n_use + 1, k + 1));
+        if (is_terminal(r, i) && !ended) { ended = 1; r->res->end_event = i; }
+      }
+      if (ended) cut = k + 1;
+    }
+    for (long k = 0; k < cut; k++) {
+      if (!(w.norms[k] <= NEWTON_TOL)) {
+        char msg[200];
+        snprintf(msg, sizeof msg, "Newton (%d iterations) left |F| = %.3g > %g: step dt = %g s too large",
+                 K, w.norms[k], NEWTON_TOL, dt);
+        fail(r, msg, tn[k], tn[k], w.y_steps + k * ny);
+        status = 3;
+        break;
+      }
+    }
+    if (status) break;
+    for (int i = 0; i < nev; i++) ev_prev[i] = w.evs[(n_use - 1) * nev + i];
+    for (long k = 0; k < cut; k++) {
+      int rec = (done + k + 1) % record_every == 0 || k == cut - 1;
+      int keep = (done + k + 1) % keep_every == 0 || k == cut - 1;
+      if (rec) {
+        dbuf_push(&r->t, tn + k, 1);
+        dbuf_push(&r->rec, w.outs + k * cd_nrec, cd_nrec);
+      }
+      if (keep) {
+        dbuf_push(&r->t_keep, tn + k, 1);
+        dbuf_push(&r->y_keep, w.y_steps + k * ny, ny);
+      }
+    }
+    /* the next pair (y_n, y_n-1): the last two accepted steps */
+    memcpy(pair + ny, cut >= 2 ? w.y_steps + (cut - 2) * ny : pair, ny * sizeof(double));
+    memcpy(pair, w.y_steps + (cut - 1) * ny, ny * sizeof(double));
+    r->residual_evals += cut * (K + 1);
+    r->res->newton_iters += cut * K;
+    done += cut;
+    r->res->steps = done;
+  }
+  r->jacobian_evals = r->res->newton_iters;
+  free(pair); free(tn); free(ev_prev); free(tt); free(vv);
+  free(w.y_steps); free(w.norms); free(w.outs); free(w.evs);
+  SUNLinSolFree(w.LS); SUNMatDestroy(w.A); N_VDestroy(w.rhs); N_VDestroy(w.dy);
+  return status;
+}
+
+/* ---- entry points -------------------------------------------------------------- */
+int cd_dimensions(int *nx, int *nz, int *np, int *nrec, int *nev) {
+  *nx = cd_nx; *nz = cd_nz; *np = cd_np; *nrec = cd_nrec; *nev = cd_nev;
+  return 0;
+}
+
+int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
+  double wall0 = now_s();
+  run r;
+  memset(&r, 0, sizeof r);
+  memset(res, 0, sizeof *res);
+  r.p = p; r.opt = opt; r.res = res; r.ny = cd_nx + cd_nz;
+  res->end_event = -1;
+  res->y_state = calloc(r.ny, sizeof(double));
+  int nev1 = cd_nev > 0 ? cd_nev : 1;
+  r.armed = calloc(nev1, sizeof(int)); r.seen = calloc(nev1, sizeof(int));
+  r.ev = calloc(nev1, sizeof(double));
+  r.hit_event = calloc(nev1, sizeof(int)); r.hit_t = calloc(nev1, sizeof(double));
+  r.hit_terminal = calloc(nev1, sizeof(int));
+  fun_init(&r.residual, cd_residual, cd_residual_work);
+  fun_init(&r.jacobian, cd_jacobian, cd_jacobian_work);
+  fun_init(&r.rhs, cd_rhs, cd_rhs_work);
+  fun_init(&r.outputs, cd_outputs, cd_outputs_work);
+  fun_init(&r.events, cd_events, cd_events_work);
+  fun_init(&r.bdf2_system, cd_bdf2_system, cd_bdf2_system_work);
+  fun_init(&r.bdf2_check, cd_bdf2_check, cd_bdf2_check_work);
+  SUNContext ctx;
+  SUNContext_Create(NULL, &ctx);
+  double *y0 = calloc(r.ny, sizeof(double)), *yp0 = calloc(r.ny, sizeof(double));
+  int status = initial_values(&r, ctx, y0, yp0) ? 0 : 3;
+  if (!status)
+    status = opt->fixed_dt > 0 ? solve_fixed(&r, ctx, y0, yp0) : solve_ida(&r, ctx, y0, yp0);
+  res->status = status;
+  res->n_out = r.t.n; res->t = r.t.v; res->rec = r.rec.v;
+  res->n_keep = r.t_keep.n; res->t_keep = r.t_keep.v; res->y_keep = r.y_keep.v;
+  res->n_hits = r.n_hits; res->hit_event = r.hit_event; res->hit_t = r.hit_t;
+  res->hit_terminal = r.hit_terminal;
+  res->residual_evals = r.residual_evals;
+  res->jacobian_evals = r.jacobian_evals;
+  free(y0); free(yp0); free(r.armed); free(r.seen); free(r.ev);
+  fun_free(&r.residual); fun_free(&r.jacobian); fun_free(&r.rhs); fun_free(&r.outputs);
+  fun_free(&r.events); fun_free(&r.bdf2_system); fun_free(&r.bdf2_check);
+  SUNContext_Free(&ctx);
+  res->wall_s = now_s() - wall0;
+  return status;
+}
+
+void cd_free(cd_result *res) {
+  free(res->t); free(res->rec); free(res->t_keep); free(res->y_keep);
+  free(res->hit_event); free(res->hit_t); free(res->hit_terminal); free(res->y_state);
+  memset(res, 0, sizeof *res);
+}

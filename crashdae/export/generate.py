@@ -1,0 +1,189 @@
+"""Export a model's symbolic DAE as C: CasADi-generated Functions, tables, a driver.
+
+``write_sources`` writes into a folder
+
+* ``model.c``: CasADi's C for the model Functions the driver calls (see
+  ``c/crashdae_model.h``): residual F(t, y, y', p), iteration matrix
+  dF/dy + cj dF/dy' (compressed sparse columns), right-hand side, recorded
+  outputs, event functions, initial-value expressions and the algebraic
+  system for consistent initial values, and the fixed-step BDF2 step's
+  Newton system and check (``solve/fixed.py``'s ``bdf2_pair``).  One
+  CodeGenerator, so that each Function's code is there once;
+* ``model_info.c``: names, units and scales (the structure);
+* with ``values``: ``model_run.c`` (defaults, settings, terminal events,
+  history columns, summary rules) and ``parameters.txt``;
+* the driver (``driver.c``, ``main.c``, headers), ``Makefile``, ``README.md``.
+
+The ``native`` backend builds the same folder without values into a shared
+library, so that a new parameter value never recompiles anything.
+"""
+from __future__ import annotations
+
+import os
+import re
+import shutil
+from pathlib import Path
+
+import casadi as ca
+
+from ..dae import Model
+from ..solve.fixed import bdf2_pair
+from ..solve.plan import RunPlan
+
+C_DIR = Path(__file__).with_name("c")
+DRIVER_FILES = ("crashdae_model.h", "driver.h", "driver.c", "main.c", "Makefile")
+#: files whose content decides a native library (values are not among them)
+STRUCTURE_FILES = ("model.c", "model_info.c") + DRIVER_FILES
+
+
+def _renamed(fn: ca.Function, name: str, dense: bool = True) -> ca.Function:
+    """``fn`` under another name, vector outputs densified (the driver's convention)."""
+    ins = fn.sx_in()
+    outs = fn.call(ins)
+    if dense:
+        outs = [ca.densify(o) if o.size2() == 1 else o for o in outs]
+    return ca.Function(name, ins, outs, fn.name_in(), fn.name_out())
+
+
+def model_functions(model: Model, record: tuple[str, ...]) -> list[ca.Function]:
+    """The cd_* Functions of ``c/crashdae_model.h`` for ``model``."""
+    m = model
+    residual = _renamed(m.residual_fn, "cd_residual")
+    jacobian = _renamed(m.residual_jac_fn, "cd_jacobian", dense=False)
+    outputs = _renamed(m.output_subset_fn(tuple(record)), "cd_outputs")
+    events = _renamed(m.event_fn, "cd_events")
+    z = m.z_sym if m.nz else ca.SX.sym("z", 0)
+    f = m.dae_fn(m.t_sym, m.x_sym, z, m.p_sym)[0]
+    rhs = ca.Function("cd_rhs", [m.t_sym, m.x_sym, z, m.p_sym], [ca.densify(f)],
+                      ["t", "x", "z", "p"], ["f"])
+    g = ca.SX(m.g_expr) if m.nz else ca.SX(0, 1)
+    ic = ca.Function("cd_ic_system", [z, m.t_sym, m.x_sym, m.p_sym],
+                     [ca.densify(g), ca.jacobian(g, m.z_sym) if m.nz else ca.SX(0, 0)],
+                     ["z", "t", "x", "p"], ["g", "dg_dz"])
+    system, check = bdf2_pair(residual, jacobian, outputs, events, m.nx, m.np, prefix="cd_")
+    return [residual, jacobian, rhs, outputs, events, _renamed(m.x0_fn, "cd_x0"),
+            _renamed(m.z_guess_fn, "cd_z_guess"), ic, system, check]
+
+
+def _c_string(s: str) -> str:
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _c_array(ctype: str, name: str, items: list[str]) -> str:
+    """A C array; an empty one gets one unused entry (C has no empty arrays)."""
+    body = ",\n  ".join(items or (["0"] if "char" not in ctype else ['""']))
+    return f"{ctype} {name}[] = {{\n  {body}\n}};\n"
+
+
+def _num(v: float) -> str:
+    return repr(float(v)) if abs(v) != float("inf") else ("INFINITY" if v > 0 else "-INFINITY")
+
+
+def model_info_c(model: Model, record: tuple[str, ...]) -> str:
+    m = model
+    names = m.state_names + m.alg_names
+    scales = list(m.x_scale) + list(m.z_scale)
+    return "\n".join([
+        f"/* {m.name}: structure of the exported model (written by crashdae export) */",
+        '#include "crashdae_model.h"', "",
+        f"const char *cd_model_name = {_c_string(m.name)};",
+        f"const int cd_nx = {m.nx}, cd_nz = {m.nz}, cd_np = {m.np}, "
+        f"cd_nrec = {len(record)}, cd_nev = {len(m.events)};",
+        _c_array("const char *", "cd_param_names", [_c_string(n) for n in m.param_names]),
+        _c_array("const char *", "cd_param_units", [_c_string(q.unit) for q in m.parameters]),
+        _c_array("const char *", "cd_unknown_names", [_c_string(n) for n in names]),
+        _c_array("const double", "cd_unknown_scales", [_num(s) for s in scales]),
+        _c_array("const char *", "cd_record_names", [_c_string(n) for n in record]),
+        _c_array("const char *", "cd_event_names", [_c_string(e.name) for e in m.events]),
+    ])
+
+
+def model_run_c(model: Model, plan: RunPlan, p, record: tuple[str, ...]) -> str:
+    m = model
+    index = {n: i for i, n in enumerate(record)}
+    ev_index = {e.name: i for i, e in enumerate(m.events)}
+    for col, sig in plan.history.items():
+        if sig not in index:
+            raise ValueError(f"history column {col!r}: signal {sig!r} is not recorded")
+    rules = []
+    for r in plan.rules:
+        rules.append("{%s, %s, %d, %d, %d, %d, %s}" % (
+            _c_string(r.group), _c_string(r.key), r.kind, index.get(r.signal, -1),
+            index.get(r.of, -1), ev_index.get(r.before, -1), _c_string(r.time_group)))
+    return "\n".join([
+        f"/* {m.name}: values and reporting of one run (written by crashdae export) */",
+        "#include <math.h>", '#include "crashdae_model.h"', "",
+        _c_array("const double", "cd_param_defaults", [_num(v) for v in p]),
+        _c_array("const int", "cd_event_terminal",
+                 [str(int(e.name in plan.terminal)) for e in m.events]),
+        _c_array("const char *", "cd_event_terminal_keys",
+                 [_c_string(plan.terminal_keys.get(e.name, "")) for e in m.events]),
+        f"const int cd_nhist = {len(plan.history)}, cd_nrules = {len(rules)};",
+        _c_array("const char *", "cd_history_names", [_c_string(c) for c in plan.history]),
+        _c_array("const int", "cd_history_signals", [str(index[s]) for s in plan.history.values()]),
+        _c_array("const cd_rule", "cd_rules", rules) if rules else
+        'const cd_rule cd_rules[] = {{"", "", CD_NULL, -1, -1, -1, ""}};\n',
+        "const char *cd_setting_keys[CD_NSETTINGS] = {%s};" % ", ".join(
+            _c_string(k) for k in plan.setting_keys),
+        "const double cd_setting_defaults[CD_NSETTINGS] = {%s};" % ", ".join(
+            _num(v) for v in plan.settings),
+        f"const int cd_keep_every = {plan.keep_every};", ""])
+
+
+def parameter_file(model: Model, plan: RunPlan, p, origin: str) -> str:
+    """Every parameter by its --set key, with value and unit; then the run settings."""
+    lines = [f"# {model.name}", f"# exported by crashdae from {origin}",
+             "# KEY = VALUE    # unit: meaning   (crashdae's --set keys; list entries as KEY[i])",
+             "# Edit a value or pass KEY=VALUE to simulate: nothing is regenerated.", ""]
+    for prm, value in zip(model.parameters, p):
+        note = ": ".join(x for x in (prm.unit, prm.doc) if x)
+        lines.append(f"{prm.name} = {float(value)!r}" + (f"    # {note}" if note else ""))
+    lines += ["", "# run settings"]
+    what = ("end time (s)", "output grid step (s)", "relative tolerance (IDA)",
+            "absolute tolerance on scaled unknowns (IDA)", "largest IDA step (s), 0 = none")
+    for key, value, doc in zip(plan.setting_keys, plan.settings, what):
+        if key:
+            lines.append(f"{key} = {float(value)!r}    # {doc}")
+    for event, key in plan.terminal_keys.items():
+        lines.append(f"{key} = {'true' if event in plan.terminal else 'false'}"
+                     f"    # event {event} ends the run")
+    return "\n".join(lines) + "\n"
+
+
+def write_sources(model: Model, record: tuple[str, ...], directory, plan: RunPlan | None = None,
+                  p=None, origin: str = "") -> Path:
+    """Write the exported model into ``directory``; with a ``plan`` also its values
+    (``model_run.c``, ``parameters.txt``, ``README.md``) for the standalone program."""
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    cg = ca.CodeGenerator("model.c", {"with_header": False, "casadi_real": "double",
+                                      "casadi_int": "long long int"})
+    for fn in model_functions(model, record):
+        cg.add(fn)
+    cg.generate(str(out) + os.sep)
+    source = out / "model.c"
+    source.write_text(_inline_helpers(source.read_text()))
+    (out / "model_info.c").write_text(model_info_c(model, record))
+    for name in DRIVER_FILES:
+        shutil.copyfile(C_DIR / name, out / name)
+    if plan is not None:
+        p = model.parameter_vector() if p is None else p
+        (out / "model_run.c").write_text(model_run_c(model, plan, p, record))
+        (out / "parameters.txt").write_text(parameter_file(model, plan, p, origin))
+        (out / "README.md").write_text(readme(model, plan, origin))
+    return out
+
+
+def _inline_helpers(code: str) -> str:
+    """Make CasADi's scalar helpers (casadi_sq, casadi_fmax, ...) static inline: as
+    plain external functions gcc calls them 2,700 times per residual instead of
+    inlining them (12% of a crash run)."""
+    return re.sub(r"^(casadi_real casadi_\w+\(casadi_real x[^)]*\) \{)", r"static inline \1",
+                  code, flags=re.M)
+
+
+def readme(model: Model, plan: RunPlan, origin: str) -> str:
+    return (C_DIR / "README.template.md").read_text().format(
+        model=model.name, origin=origin, nx=model.nx, nz=model.nz, np=model.np,
+        nev=len(model.events), nrec=len(plan.recorded(model)),
+        columns=", ".join(["t_s", *plan.history]))

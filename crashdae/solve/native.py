@@ -1,0 +1,161 @@
+"""The compiled model as a backend: the exported C (``crashdae export``) in-process.
+
+The model's CasADi Functions and crashdae's C driver (SUNDIALS IDA with the
+KLU sparse direct solver, ``export/c/driver.c``) are built once per model
+structure into a shared library, cached by the content of the generated
+sources (so a changed generator or model rebuilds it), and called through
+ctypes with the parameter vector as input: a new parameter value never
+recompiles.  The same library serves the ``ida`` backend's residual,
+iteration matrix, events and outputs (one generated code for both).
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from ..dae import Model
+from ..export.ccode import CACHE_DIR
+from ..export.generate import STRUCTURE_FILES, write_sources
+from .idas import check_tolerances
+from .result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
+
+LIBRARY = "libcrashdae_model.so"
+_dp, _ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
+
+
+class _Options(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_double) for n in ("t0", "t_end", "output_step", "rtol", "atol",
+                                                 "max_step", "fixed_dt")] + [
+        ("keep_every", ctypes.c_int), ("terminal", _ip)]
+
+
+class _Result(ctypes.Structure):
+    _fields_ = [("n_out", ctypes.c_long), ("t", _dp), ("rec", _dp),
+                ("n_keep", ctypes.c_long), ("t_keep", _dp), ("y_keep", _dp),
+                ("n_hits", ctypes.c_int), ("hit_event", _ip), ("hit_t", _dp),
+                ("hit_terminal", _ip), ("end_event", ctypes.c_int)] + [
+        (n, ctypes.c_long) for n in ("steps", "residual_evals", "jacobian_evals", "newton_iters",
+                                     "error_test_fails", "newton_conv_fails", "redone_chunks")] + [
+        ("wall_s", ctypes.c_double), ("status", ctypes.c_int), ("t_fail", ctypes.c_double),
+        ("t_state", ctypes.c_double), ("y_state", _dp), ("message", ctypes.c_char * 512)]
+
+
+def _build(directory: Path) -> None:
+    """``make libcrashdae_model.so`` in ``directory`` with the exported Makefile."""
+    if shutil.which("make") is None or shutil.which("cc") is None:
+        raise RuntimeError("the native backend needs make and a C compiler "
+                           "(apt-get install make gcc)")
+    out = subprocess.run(["make", "-C", str(directory), "-s", LIBRARY],
+                         capture_output=True, text=True)
+    if out.returncode:
+        raise RuntimeError(f"building the native model failed: {out.stderr.strip()[-800:]}")
+
+
+class NativeLibrary:
+    """The shared library of one model structure and recorded-output set."""
+
+    def __init__(self, model: Model, record: tuple[str, ...], cache_dir: Path = CACHE_DIR):
+        self.model, self.record = model, record
+        with tempfile.TemporaryDirectory(dir=_tmp_root(cache_dir)) as tmp:
+            src = write_sources(model, record, Path(tmp) / "src")
+            digest = hashlib.sha1()
+            for name in STRUCTURE_FILES:
+                digest.update(name.encode() + b"\0" + (src / name).read_bytes())
+            target = Path(cache_dir) / f"native-{digest.hexdigest()[:16]}"
+            if not (target / LIBRARY).exists():
+                _build(src)
+                try:
+                    src.rename(target)              # atomic: a finished build or nothing
+                except OSError:
+                    if not (target / LIBRARY).exists():
+                        raise
+        self.directory = target
+        self.dll = ctypes.CDLL(str(target / LIBRARY))
+        self.dll.cd_simulate.argtypes = [_dp, ctypes.POINTER(_Options), ctypes.POINTER(_Result)]
+        self.dll.cd_free.argtypes = [ctypes.POINTER(_Result)]
+        dims = [ctypes.c_int() for _ in range(5)]
+        self.dll.cd_dimensions(*[ctypes.byref(d) for d in dims])
+        got = tuple(d.value for d in dims)
+        want = (model.nx, model.nz, model.np, len(record), len(model.events))
+        if got != want:
+            raise RuntimeError(f"native library {target} has dimensions {got}, expected {want}")
+
+
+def _tmp_root(cache_dir) -> str:
+    Path(cache_dir).mkdir(parents=True, exist_ok=True)
+    return str(cache_dir)
+
+
+@lru_cache(maxsize=32)
+def native_library(model: Model, record: tuple[str, ...]) -> NativeLibrary:
+    return NativeLibrary(model, record)
+
+
+class NativeSolver:
+    """Adaptive IDA + KLU on the compiled model (or its fixed-step BDF2 with ``fixed_dt``)."""
+
+    name = "native"
+
+    def __init__(self, model: Model, rtol: float = 1e-8, atol: float = 1e-8,
+                 max_step_s: float | None = None, output_step_s: float = 1e-4,
+                 record: tuple[str, ...] | None = None, keep_every: int = 1,
+                 fixed_dt: float = 0.0):
+        check_tolerances(rtol, atol)
+        self.model, self.rtol, self.atol = model, rtol, atol
+        self.max_step_s, self.output_step_s, self.fixed_dt = max_step_s or 0.0, output_step_s, fixed_dt
+        self.record = tuple(model.output_names if record is None else record)
+        self.keep_every = keep_every
+        self.lib = native_library(model, self.record)
+
+    def solve(self, p, t_end: float, terminal: set[str] | None = None, t0: float = 0.0) -> Result:
+        m = self.model
+        wall0 = time.perf_counter()
+        p = np.ascontiguousarray(p, dtype=float)
+        if terminal is None:
+            terminal = {e.name for e in m.events if e.terminal}
+        term = (ctypes.c_int * max(1, len(m.events)))(*[int(e.name in terminal) for e in m.events])
+        opt = _Options(t0, t_end, self.output_step_s, self.rtol, self.atol, self.max_step_s,
+                       self.fixed_dt, self.keep_every, term)
+        res = _Result()
+        self.lib.dll.cd_simulate(p.ctypes.data_as(_dp), ctypes.byref(opt), ctypes.byref(res))
+        try:
+            if res.status:
+                names = m.state_names + m.alg_names
+                state = dict(zip(names, np.ctypeslib.as_array(res.y_state, (len(names),)).copy()))
+                raise SolverError(self.name, res.t_fail, state, res.message.decode(),
+                                  t_state=res.t_state)
+            result = self._result(res, p)
+        finally:
+            self.lib.dll.cd_free(ctypes.byref(res))
+        result.stats["wall_s"] = time.perf_counter() - wall0
+        return result
+
+    def _result(self, res: _Result, p) -> Result:
+        m, ny = self.model, self.model.nx + self.model.nz
+        arr = lambda ptr, shape: np.ctypeslib.as_array(ptr, shape).copy()
+        t = arr(res.t, (res.n_out,))
+        rec = arr(res.rec, (res.n_out, len(self.record))) if self.record else np.zeros((res.n_out, 0))
+        t_keep = arr(res.t_keep, (res.n_keep,))
+        y_keep = arr(res.y_keep, (res.n_keep, ny))
+        hits = [EventHit(m.events[res.hit_event[i]].name, float(res.hit_t[i]),
+                         bool(res.hit_terminal[i]), m.events[res.hit_event[i]].doc)
+                for i in range(res.n_hits)]
+        end = "t_end" if res.end_event < 0 else m.events[res.end_event].name
+        states = StateTrajectory(m, t_keep, y_keep[:, :m.nx], y_keep[:, m.nx:], p)
+        signals = RecordedSignals({n: rec[:, j] for j, n in enumerate(self.record)}, states,
+                                  same_grid=self.keep_every == 1 and len(t_keep) == len(t))
+        stats = {k: int(getattr(res, k)) for k in ("steps", "residual_evals", "jacobian_evals",
+                                                     "newton_iters", "error_test_fails",
+                                                     "newton_conv_fails")}
+        stats["solver_wall_s"] = float(res.wall_s)
+        return Result(m.name, self.name, t, signals, sorted(hits, key=lambda h: h.t), end, stats,
+                      dict(zip(m.param_names, map(float, p))), states)
