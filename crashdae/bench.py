@@ -112,6 +112,59 @@ def run(quick: bool = False, out=sys.stdout) -> None:
                 return r.stats["wall_s"], r.stats
             row[solver] = _median(once, repeats)
         _print_rows(say, f"crash test {test} {design}{' (to 0.05 s)' if quick else ''}", row)
+    compiled_model(say, repeats, quick)
+
+
+#: the compiled-model comparison (issue 8): no airbags, design-1 springs, design-1 gas bags
+COMPILED_CASES = ((1, "none", "gas"), (1, "design1", "spring"), (3, "design1", "gas"))
+
+
+def _standalone(folder: Path, overrides) -> tuple[float, dict]:
+    """One run of the exported program; its own solver time and statistics."""
+    import json
+    import subprocess
+    t0 = time.perf_counter()
+    subprocess.run([str(folder / "simulate"), "--out", str(folder), *overrides], check=True,
+                   capture_output=True)
+    process = time.perf_counter() - t0
+    st = json.loads((folder / "summary.json").read_text())["solver"]
+    return st["wall_s"], {**st, "process_s": process}
+
+
+def compiled_model(say, repeats: int, quick: bool) -> None:
+    """idas, ida, native and the standalone exported program on the same crash runs."""
+    import subprocess
+    import tempfile
+    from .export.case import export_case
+    cases = COMPILED_CASES[:1] if quick else COMPILED_CASES
+    overrides = ["scenario.t_end_s=0.05"] if quick else []
+    for test, design, model in cases:
+        c = crash.load(MODELS / "eh101.toml", test, design, model, overrides)
+        row = {}
+        for solver in ("idas", "ida", "native"):
+            crash.simulate(c, solver=solver)            # builds/loads compiled code once
+            def once():
+                r = crash.simulate(c, solver=solver).result
+                return r.stats["wall_s"], r.stats
+            row[solver] = _median(once, repeats)
+        with tempfile.TemporaryDirectory() as tmp:
+            folder = export_case(MODELS / "eh101.toml", Path(tmp) / "export", test=test,
+                                 airbags=design, airbag_model=model, overrides=overrides)
+            subprocess.run(["make", "-C", str(folder), "-s"], check=True, capture_output=True)
+            row["C program"] = _median(lambda: _standalone(folder, overrides), repeats)
+        title = f"compiled model: crash test {test} {design}" + (
+            f" ({model})" if design != "none" else "") + (" (to 0.05 s)" if quick else "")
+        say()
+        say(title)
+        say(f"  {'backend':10s} {'wall (s)':>10s} {'steps':>8s} {'res evals':>10s} {'jac evals':>10s}")
+        for name, (wall, st) in row.items():
+            say(f"  {name:10s} {wall:10.4f} {st['steps']:8d} {st['residual_evals']:10d} "
+                f"{st['jacobian_evals']:10d}")
+        nat = row["native"][0]
+        say(f"  idas / native: wall {row['idas'][0] / nat:.1f}x;  ida / native: wall "
+            f"{row['ida'][0] / nat:.1f}x;  native / C program: wall {nat / row['C program'][0]:.2f}x "
+            f"(C program's solver time; whole process incl. history.csv "
+            f"{row['C program'][1]['process_s']:.3f} s)")
 
 
 def _print_rows(say, title, row):

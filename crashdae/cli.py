@@ -19,9 +19,10 @@ def _add_set(p):
 
 
 def _add_solver(p, default_rtol: str):
-    p.add_argument("--solver", default="idas", choices=["idas", "ida", "fixed"],
+    p.add_argument("--solver", default="idas", choices=["idas", "ida", "native", "fixed"],
                    help="adaptive IDAS via CasADi (default), adaptive IDA via scikits-odes, "
-                        "or KRASH-like fixed-step BDF2")
+                        "the compiled model on IDA + KLU (native; built once per model "
+                        "structure), or KRASH-like fixed-step BDF2")
     p.add_argument("--dt", type=float, default=1e-5, help="fixed step (s), --solver fixed only")
     p.add_argument("--rtol", type=float, help=f"relative tolerance, adaptive solvers ({default_rtol})")
     p.add_argument("--atol", type=float, help="absolute tolerance on scaled unknowns, adaptive solvers")
@@ -125,6 +126,18 @@ def _cmd_study(args) -> int:
     return 0
 
 
+def _cmd_export(args) -> int:
+    from .export.case import export_case
+    if args.airbags is None and args.airbag_model is not None:
+        raise ConfigError("--airbag-model", "", "needs --airbags")
+    out = export_case(args.source, args.out, test=args.test, airbags=args.airbags,
+                      airbag_model=args.airbag_model or "gas", overrides=args.overrides,
+                      build=args.build)
+    print(f"wrote {out}/ (model.c, driver, parameters.txt, Makefile, README.md); "
+          + (f"built {out}/simulate" if args.build else f"build with: make -C {out}"))
+    return 0
+
+
 def _cmd_bench(args) -> int:
     from . import bench
     bench.run(quick=args.quick)
@@ -186,6 +199,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true",
                    help="steps study: the bag designs and one crash case, no 1e-6 s crash run")
     p.set_defaults(func=_cmd_study)
+    p = sub.add_parser("export", help="the model as C: a standalone simulator on SUNDIALS IDA + KLU",
+                       description="Write the case's symbolic model as CasADi-generated C with "
+                                   "a driver (SUNDIALS IDA + KLU, or fixed-step BDF2), a "
+                                   "parameter file, a Makefile and a README into DIR; "
+                                   "`make -C DIR` builds DIR/simulate.")
+    p.add_argument("source", help="aircraft file (models/eh101.toml) or single-bag case file "
+                                  "(models/airbags/design1.toml)")
+    p.add_argument("--test", default=None, help="crash: paper Table 5 test 1, 2, 3 or a scenario file")
+    p.add_argument("--airbags", default=None, help="crash: none, design1-3 or an airbag design file")
+    p.add_argument("--airbag-model", default=None, choices=["spring", "gas"],
+                   help="crash: KRASH springs or gas-dynamic bags (default gas)")
+    _add_set(p)
+    p.add_argument("--out", metavar="DIR", required=True, help="folder to write (new or empty)")
+    p.add_argument("--build", action="store_true", help="also run make in DIR")
+    p.set_defaults(func=_cmd_export)
     p = sub.add_parser("bench", help="time the backends side by side and print ratios",
                        description="IDAS, IDA and the 1e-5 s fixed step on the same cases, "
                                    "plus scipy solve_ivp with an inner Newton iteration; "

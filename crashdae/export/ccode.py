@@ -1,74 +1,61 @@
-"""Generate C for a CasADi Function, compile it with gcc, call it without copies.
+"""Calling a Function of a compiled model library from Python without copies.
 
-CasADi's code generator writes the model's Functions (residual, Jacobian,
-outputs, a fixed step) as plain C.  ``CompiledFunction`` compiles that once per
-content hash into a cache folder and calls it through ctypes on numpy buffers,
-so a backend that calls the model from Python (scikits-odes IDA) pays neither
-CasADi's virtual machine nor a numpy <-> DM conversion per call.
+The model library (``solve/native.py``: the CasADi-generated C of ``crashdae
+export`` built once per model structure) exports every model Function under its
+cd_* name with CasADi's calling convention.  ``LibraryFunction`` binds one of
+them and calls it on numpy buffers: the ``ida`` backend evaluates residual,
+iteration matrix and events this way, with neither CasADi's virtual machine nor
+a numpy <-> DM conversion per call.
 """
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import os
-import subprocess
-import tempfile
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
 CACHE_DIR = Path(os.environ.get("CRASHDAE_CACHE", Path.home() / ".cache" / "crashdae"))
-CFLAGS = ["-O1", "-fPIC", "-shared"]
+_int_p = ctypes.POINTER(ctypes.c_longlong)
 
 
-def generate_c(fn: ca.Function, directory: Path) -> Path:
-    """Write ``fn`` as a self-contained C file (CasADi code generation)."""
-    cg = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False, "casadi_real": "double",
-                                              "casadi_int": "long long int"})
-    cg.add(fn)
-    directory.mkdir(parents=True, exist_ok=True)
-    return Path(cg.generate(str(directory) + os.sep))
+def _nnz(sparsity: _int_p) -> int:
+    """Nonzeros of CasADi's compressed pattern [nrow, ncol, colind..., row...] (dense: [.., 1])."""
+    nrow, ncol = sparsity[0], sparsity[1]
+    return nrow * ncol if ncol > 0 and sparsity[2] == 1 else sparsity[2 + ncol]
 
 
-def compile_c(source: Path, library: Path) -> None:
-    try:
-        subprocess.run(["gcc", *CFLAGS, "-o", str(library), str(source), "-lm"], check=True,
-                       capture_output=True, text=True)
-    except FileNotFoundError:
-        raise RuntimeError("gcc not found: install it (apt-get install gcc) to compile models") from None
-    except subprocess.CalledProcessError as exc:
-        raise RuntimeError(f"gcc failed on {source.name}: {exc.stderr.strip()[-500:]}") from None
+def _pattern(dll, name: str, kind: str, i: int) -> _int_p:
+    fn = getattr(dll, f"{name}_sparsity_{kind}")
+    fn.restype = _int_p
+    return fn(ctypes.c_longlong(i))
 
 
-class CompiledFunction:
-    """A CasADi Function compiled to a shared library, called on numpy arrays.
+def _call_int(dll, name: str) -> int:
+    fn = getattr(dll, name)
+    fn.restype = ctypes.c_longlong
+    return int(fn())
+
+
+class LibraryFunction:
+    """Function ``name`` of a loaded library, called on numpy arrays.
 
     Inputs are passed dense (column-major, as CasADi stores them); outputs come
     back as their structural nonzeros (CasADi's compressed-column order).
     """
 
-    def __init__(self, fn: ca.Function, cache_dir: Path = CACHE_DIR):
-        self.fn = fn
-        with tempfile.TemporaryDirectory() as tmp:
-            src = generate_c(fn, Path(tmp))
-            code = src.read_bytes()
-            digest = hashlib.sha1(code + " ".join(CFLAGS).encode()).hexdigest()[:16]
-            lib = Path(cache_dir) / f"{fn.name()}_{digest}.so"
-            if not lib.exists():
-                lib.parent.mkdir(parents=True, exist_ok=True)
-                part = lib.with_suffix(f".{os.getpid()}.tmp")
-                compile_c(src, part)
-                part.replace(lib)
-        self.library = lib
-        self._dll = ctypes.CDLL(str(lib))
-        self._eval = getattr(self._dll, fn.name())
+    def __init__(self, dll: ctypes.CDLL, name: str):
+        self.name = name
+        self._eval = getattr(dll, name)
         self._eval.restype = ctypes.c_int
-        sz_arg, sz_res, sz_iw, sz_w = fn.sz_arg(), fn.sz_res(), fn.sz_iw(), fn.sz_w()
+        sizes = [ctypes.c_longlong() for _ in range(4)]
+        getattr(dll, f"{name}_work")(*[ctypes.byref(s) for s in sizes])
+        sz_arg, sz_res, sz_iw, sz_w = (s.value for s in sizes)
+        n_in, n_out = (_call_int(dll, f"{name}_n_{kind}") for kind in ("in", "out"))
+        self.inputs = [np.zeros(_nnz(_pattern(dll, name, "in", i))) for i in range(n_in)]
+        self.outputs = [np.zeros(_nnz(_pattern(dll, name, "out", i))) for i in range(n_out)]
         self._iw = np.zeros(max(sz_iw, 1), dtype=np.int64)
         self._w = np.zeros(max(sz_w, 1), dtype=np.float64)
-        self.inputs = [np.zeros(fn.sparsity_in(i).nnz()) for i in range(fn.n_in())]
-        self.outputs = [np.zeros(fn.sparsity_out(i).nnz()) for i in range(fn.n_out())]
         self._arg = (ctypes.c_void_p * max(sz_arg, 1))()
         self._res = (ctypes.c_void_p * max(sz_res, 1))()
         for i, a in enumerate(self.inputs):
@@ -84,5 +71,5 @@ class CompiledFunction:
             buf[:] = value
         flag = self._eval(self._arg, self._res, self._iw_p, self._w_p, ctypes.c_int(0))
         if flag:
-            raise RuntimeError(f"compiled {self.fn.name()} returned {flag}")
+            raise RuntimeError(f"compiled {self.name} returned {flag}")
         return self.outputs

@@ -1,9 +1,10 @@
 """Adaptive SUNDIALS IDA through scikits-odes, on the system SUNDIALS.
 
 The residual F(t, y, y', p) and its iteration matrix dF/dy + cj dF/dy' are the
-model's CasADi Functions (``Model.residual_fn``, ``Model.residual_jac_fn``),
-compiled to C once (``export.ccode``) and called on numpy buffers; nothing is
-written twice.  IDA's own root finding (``rootfn``) locates the model's events
+model's CasADi Functions (``Model.residual_fn``, ``Model.residual_jac_fn``) in
+the compiled model library that the ``native`` backend builds once per model
+structure (``solve/native.py``), called on numpy buffers; nothing is written
+or generated twice.  IDA's own root finding (``rootfn``) locates the model's events
 on the fly.  The solver runs in one-step mode: every internal step (t, y, y')
 is kept, which gives the step statistics scikits-odes does not expose and a
 cubic Hermite dense output on the requested output grid.
@@ -16,6 +17,7 @@ terminal, ends the run.
 """
 from __future__ import annotations
 
+import ctypes
 import time
 from functools import lru_cache
 
@@ -23,30 +25,23 @@ import numpy as np
 from scikits.odes import dae as odes_dae
 
 from ..dae import Model
-from ..export.ccode import CompiledFunction
+from ..export.ccode import LibraryFunction
 from .result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
 from .idas import check_tolerances
+from .native import native_library
 
 #: internal steps before the run is given up as too much work
 MAX_STEPS = 200_000
-#: outputs on the dense grid are evaluated by compiled code in blocks of points
-OUTPUT_BLOCK = 1000
 
 
 @lru_cache(maxsize=16)
-def compiled(model: Model):
-    """Residual, iteration matrix and events of a model as compiled C (cached)."""
-    jac = CompiledFunction(model.residual_jac_fn)
-    sp = model.residual_jac_fn.sparsity_out(0)
-    rows, cols = sp.get_triplet()
-    return (CompiledFunction(model.residual_fn), jac, np.array(rows), np.array(cols),
-            CompiledFunction(model.event_fn))
-
-
-@lru_cache(maxsize=16)
-def compiled_outputs(model: Model, names: tuple) -> CompiledFunction:
-    """The named outputs mapped over OUTPUT_BLOCK points, compiled."""
-    return CompiledFunction(model.output_subset_fn(names).map(OUTPUT_BLOCK))
+def compiled(model: Model, record: tuple):
+    """Residual, iteration matrix (with its triplet pattern) and events of the model's
+    compiled library (the native backend's, built once per structure and record)."""
+    dll = native_library(model, record).dll
+    rows, cols = model.residual_jac_fn.sparsity_out(0).get_triplet()
+    return (LibraryFunction(dll, "cd_residual"), LibraryFunction(dll, "cd_jacobian"),
+            np.array(rows), np.array(cols), LibraryFunction(dll, "cd_events"), dll)
 
 
 class IdaSolver:
@@ -60,8 +55,7 @@ class IdaSolver:
         self.max_step_s, self.output_step_s = max_step_s, output_step_s
         self.record = tuple(model.output_names if record is None else record)
         self.keep_every = keep_every
-        self._res, self._jac, self._rows, self._cols, self._ev = compiled(model)
-        self._rec = compiled_outputs(model, self.record)
+        self._res, self._jac, self._rows, self._cols, self._ev, self._dll = compiled(model, self.record)
 
     def solve(self, p, t_end: float, terminal: set[str] | None = None, t0: float = 0.0) -> Result:
         m = self.model
@@ -151,17 +145,14 @@ class IdaSolver:
         return result
 
     def _evaluate_record(self, grid, X, Z, p) -> np.ndarray:
-        """Recorded outputs at every grid point, OUTPUT_BLOCK points per C call."""
-        n, out = len(grid), []
-        P = np.repeat(p[:, None], OUTPUT_BLOCK, axis=1).ravel(order="F")
-        for start in range(0, n, OUTPUT_BLOCK):
-            stop = min(n, start + OUTPUT_BLOCK)
-            pad = OUTPUT_BLOCK - (stop - start)
-            block = lambda a: np.pad(a[start:stop], ((0, pad), (0, 0)), mode="edge")
-            tb = np.pad(grid[start:stop], (0, pad), mode="edge")
-            y = self._rec(tb, block(X).ravel(), block(Z).ravel(), P)[0]
-            out.append(y.reshape(OUTPUT_BLOCK, -1)[:stop - start].copy())
-        return np.concatenate(out)
+        """Recorded outputs at every grid point, in one call of the compiled library."""
+        n = len(grid)
+        Y = np.ascontiguousarray(np.hstack([X, Z]))
+        out = np.zeros((n, len(self.record)))
+        ptr = lambda a: a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        self._dll.cd_outputs_on(ptr(np.ascontiguousarray(p, float)), ctypes.c_long(n),
+                                ptr(np.ascontiguousarray(grid, float)), ptr(Y), ptr(out))
+        return out
 
     def _state(self, y):
         names = self.model.state_names + self.model.alg_names

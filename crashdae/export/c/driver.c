@@ -613,3 +613,16 @@ void cd_free(cd_result *res) {
   free(res->hit_event); free(res->hit_t); free(res->hit_terminal); free(res->y_state);
   memset(res, 0, sizeof *res);
 }
+
+int cd_outputs_on(const double *p, long n, const double *t, const double *y, double *out) {
+  fun f;
+  int ny = cd_nx + cd_nz, flag = 0;
+  fun_init(&f, cd_outputs, cd_outputs_work);
+  for (long k = 0; k < n && !flag; k++) {
+    const double *in[4] = {t + k, y + k * ny, y + k * ny + cd_nx, p};
+    double *o = out + k * cd_nrec;
+    flag = fun_call(&f, in, 4, &o, 1);
+  }
+  fun_free(&f);
+  return flag;
+}

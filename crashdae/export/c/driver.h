@@ -32,6 +32,8 @@ typedef struct {
 /* Integrate from consistent initial values; res is filled (free it with cd_free). */
 int cd_simulate(const double *p, const cd_options *opt, cd_result *res);
 void cd_free(cd_result *res);
+/* the recorded outputs at n points t[k], y[k] (row-major n x (nx + nz)) into out (n x nrec) */
+int cd_outputs_on(const double *p, long n, const double *t, const double *y, double *out);
 /* sizes of the model, so that a caller can check it loaded what it expects */
 int cd_dimensions(int *nx, int *nz, int *np, int *nrec, int *nev);
 

@@ -1,0 +1,235 @@
+"""`crashdae export`: the generated C program and the native backend reproduce Python.
+
+Bounds (issue 8):
+* peaks of the exported program's IDA + KLU run within 1e-3 relative of the
+  Python idas run;
+* histories "within the solver tolerance": every recorded signal within 1e-3 of
+  its largest magnitude, and the largest such deviation shrinks at least 10x
+  when rtol and atol are both tightened 100x (so it is solver error, not a
+  model difference);
+* ``--fixed 1e-5`` within 1e-6 relative of the Python fixed step (the same
+  BDF2 rule; only the linear solver differs, KLU against CSparse);
+* the native backend's peaks within 1e-9 of the program's (the same code).
+"""
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from crashdae import bag, crash
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = ROOT / "models"
+PEAK_TOL, HISTORY_TOL, FIXED_TOL, NATIVE_TOL = 1e-3, 1e-3, 1e-6, 1e-9
+BAG_KEYS = ("peak_force_N", "displacement_at_peak_force_m", "max_displacement_m",
+            "peak_deceleration_g", "peak_pressure_gauge_Pa", "end_time_s")
+
+
+def cli(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "crashdae.cli", *args], capture_output=True,
+                          text=True, cwd=ROOT, timeout=600, **kw)
+
+
+def build(tmp, *args):
+    """Export and `make -C DIR`; returns the folder and make's stderr (warnings)."""
+    out = tmp / "export"
+    done = cli("export", *args, "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    made = subprocess.run(["make", "-C", str(out)], capture_output=True, text=True)
+    assert made.returncode == 0, made.stderr
+    return out, made.stderr
+
+
+def simulate(folder, *args, out=None):
+    out = out or folder / "run"
+    out.mkdir(exist_ok=True)
+    done = subprocess.run([str(folder / "simulate"), "--out", str(out), *args],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    with open(out / "history.csv") as fh:
+        rows = list(csv.reader(fh))
+    return json.loads((out / "summary.json").read_text()), rows[0], np.array(rows[1:], float)
+
+
+def history_deviation(result, header, table, skip_last=False):
+    """Largest deviation of any recorded signal, relative to its largest magnitude."""
+    n = len(table) - (1 if skip_last else 0)
+    py_t = result.t[:n]
+    assert np.max(np.abs(py_t - table[:n, 0])) < 1e-12
+    devs = {}
+    for j, name in enumerate(header[1:], 1):
+        py = result[name][:n]
+        devs[name] = np.max(np.abs(py - table[:n, j])) / max(np.max(np.abs(py)), 1e-300)
+    return devs
+
+
+# -- single bags ---------------------------------------------------------------
+@pytest.fixture(scope="module")
+def bag_exports(tmp_path_factory):
+    out = {}
+    for design in ("design1", "design2", "design3"):
+        out[design] = build(tmp_path_factory.mktemp(design), str(MODELS / "airbags" / f"{design}.toml"))
+    return out
+
+
+@pytest.mark.parametrize("design", ["design1", "design2", "design3"])
+def test_bag_program_reproduces_python(bag_exports, design):
+    folder, warnings = bag_exports[design]
+    assert "warning" not in warnings.lower(), warnings
+    case = bag.load_case(MODELS / "airbags" / f"{design}.toml")
+    summary, header, table = simulate(folder)
+    run = bag.simulate(case)
+    ref = run.summary()
+    for key in BAG_KEYS:
+        assert summary[key] == pytest.approx(ref[key], rel=PEAK_TOL), key
+    assert summary["end_reason"] == ref["end_reason"] == "max_compression"
+    # histories on the output grid (the last point is the event, timed by each solver)
+    cols = {c: s for c, s in bag.HISTORY_COLUMNS.items()}
+    named = [header[0]] + [cols[c] for c in header[1:]]
+    dev = history_deviation(run.result, named, table, skip_last=True)
+    assert max(dev.values()) < HISTORY_TOL, dev
+    tight = ["simulation.rtol=1e-10", "simulation.atol=1e-12"]
+    summary_t, _, table_t = simulate(folder, *tight, out=folder / "tight")
+    dev_t = history_deviation(bag.simulate(bag.load_case(MODELS / "airbags" / f"{design}.toml",
+                                                         tight)).result, named, table_t, True)
+    assert max(dev_t.values()) <= max(dev.values()) / 10, (dev, dev_t)
+
+
+@pytest.mark.parametrize("design", ["design1", "design2", "design3"])
+def test_bag_fixed_step_reproduces_python_fixed(bag_exports, design):
+    folder, _ = bag_exports[design]
+    summary, header, table = simulate(folder, "--fixed", "1e-5", out=folder / "fixed")
+    ref = bag.simulate(bag.load_case(MODELS / "airbags" / f"{design}.toml"), solver="fixed").summary()
+    for key in BAG_KEYS:
+        assert summary[key] == pytest.approx(ref[key], rel=FIXED_TOL), key
+    assert summary["solver"]["steps"] == ref["solver"]["steps"]
+
+
+def test_bag_native_matches_the_program(bag_exports):
+    folder, _ = bag_exports["design2"]
+    summary, _, _ = simulate(folder, out=folder / "native-ref")
+    native = bag.simulate(bag.load_case(MODELS / "airbags" / "design2.toml"), solver="native").summary()
+    for key in BAG_KEYS:
+        assert native[key] == pytest.approx(summary[key], rel=NATIVE_TOL), key
+    assert native["solver"]["steps"] == summary["solver"]["steps"]
+
+
+# -- crash cases ---------------------------------------------------------------
+CRASH = {"none": ("none", "gas"), "gas": ("design1", "gas")}
+
+
+@pytest.fixture(scope="module")
+def crash_exports(tmp_path_factory):
+    """Test 1 without airbags (gear up; test 2 runs on it by override) and test 3
+    with design-1 gas bags (gear down, 56 algebraic unknowns, 85 events)."""
+    return {"none": build(tmp_path_factory.mktemp("t1"), "models/eh101.toml", "--test", "1"),
+            "gas": build(tmp_path_factory.mktemp("t3"), "models/eh101.toml", "--test", "3",
+                         "--airbags", "design1", "--airbag-model", "gas")}
+
+
+def crash_peaks(s):
+    return {**s["peaks_g"], "t_rebound_s": s["t_rebound_s"], "oleo_peak_N": s["oleo_peak_N"],
+            "cabin_airbag_peak_N": s["cabin_airbag_peak_N"]}
+
+
+def assert_close(got, want, rel):
+    for key, value in want.items():
+        if value is None:
+            assert got[key] is None, key
+        else:
+            assert got[key] == pytest.approx(value, rel=rel), key
+
+
+@pytest.mark.parametrize("which, test, overrides", [
+    ("none", 1, []), ("none", 2, ["scenario.velocity_mps=15.0"]), ("gas", 3, [])])
+def test_crash_program_reproduces_python(crash_exports, which, test, overrides):
+    folder, warnings = crash_exports[which]
+    assert "warning" not in warnings.lower(), warnings
+    design, model = CRASH[which]
+    summary, header, table = simulate(folder, *overrides, out=folder / f"test{test}")
+    run = crash.simulate(crash.load("models/eh101.toml", test, design, model))
+    assert_close(crash_peaks(summary), crash_peaks(run.summary()), PEAK_TOL)
+    dev = history_deviation(run.result, header, table)
+    assert max(dev.values()) < HISTORY_TOL, sorted(dev.items(), key=lambda kv: -kv[1])[:3]
+    tight = ["scenario.rtol=1e-08", "scenario.atol=1e-10"]
+    _, _, table_t = simulate(folder, *overrides, *tight, out=folder / f"test{test}-tight")
+    run_t = crash.simulate(crash.load("models/eh101.toml", test, design, model, tight))
+    dev_t = history_deviation(run_t.result, header, table_t)
+    assert max(dev_t.values()) <= max(dev.values()) / 10
+
+
+def test_crash_fixed_step_reproduces_python_fixed(crash_exports):
+    """The first 30 ms of test 1 (impact, peaks and rebound) at 1e-5 s."""
+    folder, _ = crash_exports["none"]
+    window = ["scenario.t_end_s=0.03"]
+    summary, header, table = simulate(folder, "--fixed", "1e-5", *window, out=folder / "fixed")
+    run = crash.simulate(crash.load("models/eh101.toml", 1, overrides=window), solver="fixed")
+    assert_close(crash_peaks(summary), crash_peaks(run.summary()), FIXED_TOL)
+    dev = history_deviation(run.result, header, table)
+    assert max(dev.values()) < FIXED_TOL, dev
+
+
+@pytest.mark.parametrize("which, test", [("none", 1), ("gas", 3)])
+def test_crash_native_matches_the_program(crash_exports, which, test):
+    folder, _ = crash_exports[which]
+    summary, _, table = simulate(folder, out=folder / f"native-ref{test}")
+    design, model = CRASH[which]
+    run = crash.simulate(crash.load("models/eh101.toml", test, design, model), solver="native")
+    assert_close(crash_peaks(run.summary()), crash_peaks(summary), NATIVE_TOL)
+    assert run.result.stats["steps"] == summary["solver"]["steps"]
+    assert len(run.result.t) == len(table)
+
+
+# -- bad requests ----------------------------------------------------------------
+def test_export_refuses_bad_requests_and_touches_nothing(tmp_path):
+    out = tmp_path / "x"
+    done = cli("export", "models/eh101.toml", "--airbags", "design9", "--out", str(out))
+    assert done.returncode == 2 and done.stderr.startswith("error: ") and "design9" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1 and not out.exists()
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    done = cli("export", "models/airbags/design1.toml", "--out", str(out))
+    assert done.returncode == 2 and "holds other files" in done.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+    done = cli("export", "models/airbags/design1.toml", "--out", str(tmp_path / "y"),
+               env={"PATH": "", "HOME": str(tmp_path)})
+    assert done.returncode == 2 and "no cc found" in done.stderr and not (tmp_path / "y").exists()
+
+
+def test_missing_sundials_headers_are_named(tmp_path, monkeypatch):
+    from crashdae.config import ConfigError
+    from crashdae.export import case
+    monkeypatch.setitem(case.HEADERS, "SUNDIALS IDA", str(tmp_path / "nowhere" / "ida.h"))
+    with pytest.raises(ConfigError, match="SUNDIALS IDA headers missing"):
+        case.export_case("models/airbags/design1.toml", tmp_path / "z")
+    assert not (tmp_path / "z").exists()
+
+
+def test_simulate_refuses_bad_input_with_one_line(bag_exports, tmp_path):
+    folder, _ = bag_exports["design1"]
+    for args, words in ((["bag.semi_axis_y_m=abc"], "expected a number"),
+                        (["no.such_key=1"], "unknown key"),
+                        (["bag.p0_gauge_Pa=inf"], "must be finite"),
+                        (["simulation.rtol=1"], "simulation.rtol"),
+                        (["--fixed", "0"], "--fixed"),
+                        (["--params", str(tmp_path / "none.txt")], "none.txt")):
+        done = subprocess.run([str(folder / "simulate"), "--out", str(tmp_path), *args],
+                              capture_output=True, text=True)
+        assert done.returncode == 2, (args, done.stderr)
+        assert done.stderr.startswith("error: ") and words in done.stderr
+        assert len(done.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "history.csv").exists()
+
+
+def test_parameter_file_lists_every_parameter_with_its_unit(bag_exports):
+    folder, _ = bag_exports["design1"]
+    text = (folder / "parameters.txt").read_text()
+    model = bag.bag_model("constant_rate", "exact")
+    for prm in model.parameters:
+        line = next(ln for ln in text.splitlines() if ln.startswith(prm.name + " = "))
+        assert (prm.unit or "") in line
+    assert "simulation.rtol = " in text and "simulation.stop_at_max_compression = true" in text
