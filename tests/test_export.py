@@ -11,22 +11,19 @@ Bounds (issue 8):
   BDF2 rule; only the linear solver differs, KLU against CSparse);
 * the native backend's peaks within 1e-9 of the program's (the same code).
 """
-import csv
-import json
 import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from crashdae import bag, crash
+from crashdae.export import verify
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
 PEAK_TOL, HISTORY_TOL, FIXED_TOL, NATIVE_TOL = 1e-3, 1e-3, 1e-6, 1e-9
-BAG_KEYS = ("peak_force_N", "displacement_at_peak_force_m", "max_displacement_m",
-            "peak_deceleration_g", "peak_pressure_gauge_Pa", "end_time_s")
+BAG_KEYS = verify.BAG_KEYS
 
 
 def cli(*args, **kw):
@@ -39,32 +36,16 @@ def build(tmp, *args):
     out = tmp / "export"
     done = cli("export", *args, "--out", str(out))
     assert done.returncode == 0, done.stderr
-    made = subprocess.run(["make", "-C", str(out)], capture_output=True, text=True)
-    assert made.returncode == 0, made.stderr
-    return out, made.stderr
+    return out, verify.build(out)
 
 
 def simulate(folder, *args, out=None):
-    out = out or folder / "run"
-    out.mkdir(exist_ok=True)
-    done = subprocess.run([str(folder / "simulate"), "--out", str(out), *args],
-                          capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
-    with open(out / "history.csv") as fh:
-        rows = list(csv.reader(fh))
-    return json.loads((out / "summary.json").read_text()), rows[0], np.array(rows[1:], float)
+    run = verify.run_program(folder, *args, out=out)
+    return run.summary, run.header, run.table
 
 
 def history_deviation(result, header, table, skip_last=False):
-    """Largest deviation of any recorded signal, relative to its largest magnitude."""
-    n = len(table) - (1 if skip_last else 0)
-    py_t = result.t[:n]
-    assert np.max(np.abs(py_t - table[:n, 0])) < 1e-12
-    devs = {}
-    for j, name in enumerate(header[1:], 1):
-        py = result[name][:n]
-        devs[name] = np.max(np.abs(py - table[:n, j])) / max(np.max(np.abs(py)), 1e-300)
-    return devs
+    return verify.history_deviation(result, header[1:], table, skip_last)
 
 
 # -- single bags ---------------------------------------------------------------

@@ -36,33 +36,51 @@ DRIVER_FILES = ("crashdae_model.h", "driver.h", "driver.c", "main.c", "Makefile"
 STRUCTURE_FILES = ("model.c", "model_info.c") + DRIVER_FILES
 
 
-def _renamed(fn: ca.Function, name: str, dense: bool = True) -> ca.Function:
-    """``fn`` under another name, vector outputs densified (the driver's convention)."""
-    ins = fn.sx_in()
-    outs = fn.call(ins)
-    if dense:
-        outs = [ca.densify(o) if o.size2() == 1 else o for o in outs]
-    return ca.Function(name, ins, outs, fn.name_in(), fn.name_out())
-
-
 def model_functions(model: Model, record: tuple[str, ...]) -> list[ca.Function]:
-    """The cd_* Functions of ``c/crashdae_model.h`` for ``model``."""
+    """The cd_* Functions of ``c/crashdae_model.h`` for ``model``.
+
+    Subexpressions that depend on the parameters only (beam lengths and
+    directions, stiffness factors, ...) are evaluated once per run:
+    ``cd_derived(p) -> q``, and every other Function takes q after its own
+    inputs (CasADi's ``extract_parametric``; it halves the iteration matrix's
+    operations on the crash models)."""
     m = model
-    residual = _renamed(m.residual_fn, "cd_residual")
-    jacobian = _renamed(m.residual_jac_fn, "cd_jacobian", dense=False)
-    outputs = _renamed(m.output_subset_fn(tuple(record)), "cd_outputs")
-    events = _renamed(m.event_fn, "cd_events")
+    t, p = m.t_sym, m.p_sym
+    x = m.x_sym
     z = m.z_sym if m.nz else ca.SX.sym("z", 0)
-    f = m.dae_fn(m.t_sym, m.x_sym, z, m.p_sym)[0]
-    rhs = ca.Function("cd_rhs", [m.t_sym, m.x_sym, z, m.p_sym], [ca.densify(f)],
-                      ["t", "x", "z", "p"], ["f"])
+    ny = m.nx + m.nz
+    y, yp, cj = ca.SX.sym("y", ny), ca.SX.sym("yp", ny), ca.SX.sym("cj")
     g = ca.SX(m.g_expr) if m.nz else ca.SX(0, 1)
-    ic = ca.Function("cd_ic_system", [z, m.t_sym, m.x_sym, m.p_sym],
-                     [ca.densify(g), ca.jacobian(g, m.z_sym) if m.nz else ca.SX(0, 0)],
-                     ["z", "t", "x", "p"], ["g", "dg_dz"])
-    system, check = bdf2_pair(residual, jacobian, outputs, events, m.nx, m.np, prefix="cd_")
-    return [residual, jacobian, rhs, outputs, events, _renamed(m.x0_fn, "cd_x0"),
-            _renamed(m.z_guess_fn, "cd_z_guess"), ic, system, check]
+    exprs = {
+        "residual": ca.densify(m.residual_fn(t, y, yp, p)),
+        "jacobian": m.residual_jac_fn(t, y, yp, p, cj),
+        "rhs": ca.densify(m.dae_fn(t, x, z, p)[0]),
+        "outputs": ca.densify(m.output_subset_fn(tuple(record))(t, x, z, p)),
+        "events": ca.densify(m.event_fn(t, x, z, p)),
+        "g": ca.densify(g),
+        "dg_dz": ca.jacobian(g, z) if m.nz else ca.SX(0, 0),
+    }
+    hoisted, symbols, parametric = ca.extract_parametric(list(exprs.values()), p)
+    e = dict(zip(exprs, hoisted))
+    q = ca.vertcat(*symbols) if symbols else ca.SX.sym("q", 0)
+    fn = lambda name, ins, names, outs, out_names: ca.Function(
+        name, ins + [q], outs, names + ["q"], out_names)
+    residual = fn("cd_residual", [t, y, yp, p], ["t", "y", "yp", "p"], [e["residual"]], ["res"])
+    jacobian = fn("cd_jacobian", [t, y, yp, p, cj], ["t", "y", "yp", "p", "cj"], [e["jacobian"]],
+                  ["jac"])
+    txzp = ([t, x, z, p], ["t", "x", "z", "p"])
+    outputs = fn("cd_outputs", *txzp, [e["outputs"]], ["outputs"])
+    events = fn("cd_events", *txzp, [e["events"]], ["events"])
+    rhs = fn("cd_rhs", *txzp, [e["rhs"]], ["f"])
+    ic = fn("cd_ic_system", [z, t, x, p], ["z", "t", "x", "p"], [e["g"], e["dg_dz"]],
+            ["g", "dg_dz"])
+    derived = ca.Function("cd_derived", [p], [ca.vertcat(*parametric) if parametric
+                                             else ca.SX(0, 1)], ["p"], ["q"])
+    x0 = ca.Function("cd_x0", [p], [ca.densify(m.x0_fn(p))], ["p"], ["x0"])
+    z_guess = ca.Function("cd_z_guess", [p], [ca.densify(m.z_guess_fn(p))], ["p"], ["z"])
+    system, check = bdf2_pair(residual, jacobian, outputs, events, m.nx, m.np, prefix="cd_",
+                              n_q=q.numel())
+    return [derived, residual, jacobian, rhs, outputs, events, x0, z_guess, ic, system, check]
 
 
 def _c_string(s: str) -> str:
@@ -79,7 +97,7 @@ def _num(v: float) -> str:
     return repr(float(v)) if abs(v) != float("inf") else ("INFINITY" if v > 0 else "-INFINITY")
 
 
-def model_info_c(model: Model, record: tuple[str, ...]) -> str:
+def model_info_c(model: Model, record: tuple[str, ...], nq: int) -> str:
     m = model
     names = m.state_names + m.alg_names
     scales = list(m.x_scale) + list(m.z_scale)
@@ -87,7 +105,7 @@ def model_info_c(model: Model, record: tuple[str, ...]) -> str:
         f"/* {m.name}: structure of the exported model (written by crashdae export) */",
         '#include "crashdae_model.h"', "",
         f"const char *cd_model_name = {_c_string(m.name)};",
-        f"const int cd_nx = {m.nx}, cd_nz = {m.nz}, cd_np = {m.np}, "
+        f"const int cd_nx = {m.nx}, cd_nz = {m.nz}, cd_np = {m.np}, cd_nq = {nq}, "
         f"cd_nrec = {len(record)}, cd_nev = {len(m.events)};",
         _c_array("const char *", "cd_param_names", [_c_string(n) for n in m.param_names]),
         _c_array("const char *", "cd_param_units", [_c_string(q.unit) for q in m.parameters]),
@@ -158,12 +176,13 @@ def write_sources(model: Model, record: tuple[str, ...], directory, plan: RunPla
     out.mkdir(parents=True, exist_ok=True)
     cg = ca.CodeGenerator("model.c", {"with_header": False, "casadi_real": "double",
                                       "casadi_int": "long long int"})
-    for fn in model_functions(model, record):
+    functions = model_functions(model, record)
+    for fn in functions:
         cg.add(fn)
     cg.generate(str(out) + os.sep)
     source = out / "model.c"
     source.write_text(_inline_helpers(source.read_text()))
-    (out / "model_info.c").write_text(model_info_c(model, record))
+    (out / "model_info.c").write_text(model_info_c(model, record, functions[0].nnz_out(0)))
     for name in DRIVER_FILES:
         shutil.copyfile(C_DIR / name, out / name)
     if plan is not None:

@@ -41,7 +41,8 @@ def compiled(model: Model, record: tuple):
     dll = native_library(model, record).dll
     rows, cols = model.residual_jac_fn.sparsity_out(0).get_triplet()
     return (LibraryFunction(dll, "cd_residual"), LibraryFunction(dll, "cd_jacobian"),
-            np.array(rows), np.array(cols), LibraryFunction(dll, "cd_events"), dll)
+            np.array(rows), np.array(cols), LibraryFunction(dll, "cd_events"),
+            LibraryFunction(dll, "cd_derived"), dll)
 
 
 class IdaSolver:
@@ -55,7 +56,8 @@ class IdaSolver:
         self.max_step_s, self.output_step_s = max_step_s, output_step_s
         self.record = tuple(model.output_names if record is None else record)
         self.keep_every = keep_every
-        self._res, self._jac, self._rows, self._cols, self._ev, self._dll = compiled(model, self.record)
+        (self._res, self._jac, self._rows, self._cols, self._ev, self._derived,
+         self._dll) = compiled(model, self.record)
 
     def solve(self, p, t_end: float, terminal: set[str] | None = None, t0: float = 0.0) -> Result:
         m = self.model
@@ -65,21 +67,22 @@ class IdaSolver:
         wall0 = time.perf_counter()
         counts = {"residual_evals": 0, "jacobian_evals": 0}
         res_c, jac_c, rows, cols, ev_c = self._res, self._jac, self._rows, self._cols, self._ev
+        q = self._derived(p)[0].copy()      # the parameter-only subexpressions, once
         nx = m.nx
 
         def residual(t, y, yp, out):
             counts["residual_evals"] += 1
-            out[:] = res_c(t, y, yp, p)[0]
+            out[:] = res_c(t, y, yp, p, q)[0]
             return 0
 
         def jacobian(t, y, yp, r, cj, J):
             counts["jacobian_evals"] += 1
             J[:, :] = 0.0
-            J[rows, cols] = jac_c(t, y, yp, p, cj)[0]
+            J[rows, cols] = jac_c(t, y, yp, p, cj, q)[0]
             return 0
 
         def roots(t, y, yp, g):
-            g[:] = ev_c(t, y[:nx], y[nx:], p)[0]
+            g[:] = ev_c(t, y[:nx], y[nx:], p, q)[0]
             return 0
 
         x0, z0 = m.initial_state(p, t0)
@@ -102,7 +105,7 @@ class IdaSolver:
             raise SolverError(self.name, t0, self._state(y0), f"SUNDIALS IDA {first.message}")
         y_now = np.array(first.values.y, float)
         T, Y, YP = [float(first.values.t)], [y_now], [np.array(first.values.ydot, float)]
-        g_prev = ev_c(t0, y_now[:nx], y_now[nx:], p)[0].copy()
+        g_prev = ev_c(t0, y_now[:nx], y_now[nx:], p, q)[0].copy()
         armed = g_prev > 0
         hits, end_reason, steps = [], "t_end", 0
         while True:
@@ -115,7 +118,7 @@ class IdaSolver:
             t, y, yp = float(out.values.t), np.array(out.values.y, float), np.array(out.values.ydot, float)
             if t > T[-1]:
                 T.append(t), Y.append(y), YP.append(yp)
-            g = ev_c(t, y[:nx], y[nx:], p)[0]
+            g = ev_c(t, y[:nx], y[nx:], p, q)[0]
             fired = armed & (g <= 1e-12 * np.maximum(1, np.abs(g_prev)))
             armed = armed | (g > 0)
             stop = None

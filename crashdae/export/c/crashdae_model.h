@@ -21,16 +21,19 @@ typedef const cd_int *(*cd_sparsity_fn)(cd_int i);
   int name##_work(cd_int *sz_arg, cd_int *sz_res, cd_int *sz_iw, cd_int *sz_w); \
   const cd_int *name##_sparsity_out(cd_int i);
 
-CD_DECLARE(cd_residual)      /* (t, y, y', p) -> F                         */
-CD_DECLARE(cd_jacobian)      /* (t, y, y', p, cj) -> dF/dy + cj dF/dy'       */
-CD_DECLARE(cd_rhs)           /* (t, x, z, p) -> f of x' = f                  */
-CD_DECLARE(cd_outputs)       /* (t, x, z, p) -> recorded outputs             */
-CD_DECLARE(cd_events)        /* (t, x, z, p) -> event functions (> 0 valid)  */
+/* q = cd_derived(p): the parameter-only subexpressions, once per run; the
+ * functions below take it as their last input */
+CD_DECLARE(cd_derived)       /* (p) -> q                                     */
+CD_DECLARE(cd_residual)      /* (t, y, y', p, q) -> F                        */
+CD_DECLARE(cd_jacobian)      /* (t, y, y', p, cj, q) -> dF/dy + cj dF/dy'    */
+CD_DECLARE(cd_rhs)           /* (t, x, z, p, q) -> f of x' = f               */
+CD_DECLARE(cd_outputs)       /* (t, x, z, p, q) -> recorded outputs          */
+CD_DECLARE(cd_events)        /* (t, x, z, p, q) -> event functions (> 0 valid) */
 CD_DECLARE(cd_x0)            /* (p) -> initial differential states           */
 CD_DECLARE(cd_z_guess)       /* (p) -> guess of the algebraic variables      */
-CD_DECLARE(cd_ic_system)     /* (z, t, x, p) -> (g, dg/dz)                   */
-CD_DECLARE(cd_bdf2_system)   /* (y, y_n, y_n-1, t, dt, p) -> (F, iteration matrix) */
-CD_DECLARE(cd_bdf2_check)    /* (y, y_n, y_n-1, t, dt, p) -> (|F| norm, outputs, events) */
+CD_DECLARE(cd_ic_system)     /* (z, t, x, p, q) -> (g, dg/dz)                */
+CD_DECLARE(cd_bdf2_system)   /* (y, y_n, y_n-1, t, dt, p, q) -> (F, iteration matrix) */
+CD_DECLARE(cd_bdf2_check)    /* (y, y_n, y_n-1, t, dt, p, q) -> (|F| norm, outputs, events) */
 
 /* How a summary value is read from a recorded signal (model_info.c). */
 enum cd_rule_kind {
@@ -54,7 +57,7 @@ typedef struct {
 
 /* model_info.c: the model's structure (what the driver needs) */
 extern const char *cd_model_name;
-extern const int cd_nx, cd_nz, cd_np, cd_nrec, cd_nev;
+extern const int cd_nx, cd_nz, cd_np, cd_nq, cd_nrec, cd_nev;
 extern const char *cd_param_names[], *cd_param_units[];
 extern const char *cd_unknown_names[];       /* nx + nz */
 extern const double cd_unknown_scales[];     /* nx + nz: atol is atol * scale */

@@ -85,6 +85,17 @@ static SUNMatrix csc_matrix(const cd_int *sp, SUNContext ctx) {
   return A;
 }
 
+/* q = cd_derived(p): the model's parameter-only subexpressions, evaluated once */
+static double *derived_parameters(const double *p) {
+  fun d;
+  fun_init(&d, cd_derived, cd_derived_work);
+  double *q = calloc(cd_nq > 0 ? cd_nq : 1, sizeof(double));
+  const double *in[1] = {p};
+  fun_call(&d, in, 1, &q, 1);
+  fun_free(&d);
+  return q;
+}
+
 /* ---- growing arrays ------------------------------------------------------ */
 typedef struct { double *v; long n, cap; } dbuf;
 
@@ -106,6 +117,7 @@ static double now_s(void) {
 /* ---- the run's shared state -------------------------------------------------- */
 typedef struct {
   const double *p;
+  double *q;                       /* derived parameters: cd_derived(p), once per run */
   const cd_options *opt;
   cd_result *res;
   int ny;
@@ -120,8 +132,8 @@ typedef struct {
 
 static void record(run *r, double t, const double *y, int keep) {
   double *out = malloc((cd_nrec > 0 ? cd_nrec : 1) * sizeof(double));
-  const double *in[4] = {&t, y, y + cd_nx, r->p};
-  fun_call(&r->outputs, in, 4, &out, 1);
+  const double *in[5] = {&t, y, y + cd_nx, r->p, r->q};
+  fun_call(&r->outputs, in, 5, &out, 1);
   dbuf_push(&r->t, &t, 1);
   dbuf_push(&r->rec, out, cd_nrec);
   if (keep) {
@@ -132,8 +144,8 @@ static void record(run *r, double t, const double *y, int keep) {
 }
 
 static void evaluate_events(run *r, double t, const double *y, double *ev) {
-  const double *in[4] = {&t, y, y + cd_nx, r->p};
-  if (cd_nev) fun_call(&r->events, in, 4, &ev, 1);
+  const double *in[5] = {&t, y, y + cd_nx, r->p, r->q};
+  if (cd_nev) fun_call(&r->events, in, 5, &ev, 1);
 }
 
 static void add_hit(run *r, int i, double t) {
@@ -176,9 +188,9 @@ static int initial_values(run *r, SUNContext ctx, double *y, double *yp) {
     SUNLinSolInitialize(LS);
     double t0 = r->opt->t0, gmax = INFINITY;
     for (int it = 0; it <= IC_MAX_ITER; it++) {
-      const double *in[4] = {zo, &t0, y, r->p};
+      const double *in[5] = {zo, &t0, y, r->p, r->q};
       double *out[2] = {N_VGetArrayPointer(b), SM_DATA_S(A)};
-      fun_call(&ic, in, 4, out, 2);
+      fun_call(&ic, in, 5, out, 2);
       gmax = 0;
       for (int i = 0; i < nz; i++) gmax = fmax(gmax, fabs(out[0][i]));
       if (gmax <= IC_ABSTOL || it == IC_MAX_ITER) break;
@@ -186,8 +198,8 @@ static int initial_values(run *r, SUNContext ctx, double *y, double *yp) {
       double step = 0, *d = N_VGetArrayPointer(dz);
       for (int i = 0; i < nz; i++) { zo[i] -= d[i]; step = fmax(step, fabs(d[i])); }
       if (step <= IC_ABSTOL) {           /* converged in the step: final residual below */
-        const double *in2[4] = {zo, &t0, y, r->p};
-        fun_call(&ic, in2, 4, out, 2);
+        const double *in2[5] = {zo, &t0, y, r->p, r->q};
+        fun_call(&ic, in2, 5, out, 2);
         gmax = 0;
         for (int i = 0; i < nz; i++) gmax = fmax(gmax, fabs(out[0][i]));
         break;
@@ -202,19 +214,60 @@ static int initial_values(run *r, SUNContext ctx, double *y, double *yp) {
     }
   }
   double t0 = r->opt->t0;
-  const double *in[4] = {&t0, y, y + nx, r->p};
-  fun_call(&r->rhs, in, 4, &yp, 1);
+  const double *in[5] = {&t0, y, y + nx, r->p, r->q};
+  fun_call(&r->rhs, in, 5, &yp, 1);
   for (int i = 0; i < nz; i++) yp[nx + i] = 0.0;
   return ok;
+}
+
+/* ---- faster serial vector kernels for IDA's hottest operations ------------------ */
+/* z = sum_j c[j] X[j]: IDA's predictor and step completion */
+static int fast_linear_combination(int nvec, realtype *c, N_Vector *X, N_Vector z) {
+  sunindextype n = NV_LENGTH_S(z);
+  double *zd = NV_DATA_S(z);            /* may be X[0] */
+  const double *x0 = NV_DATA_S(X[0]);
+  if (nvec == 1) { for (sunindextype i = 0; i < n; i++) zd[i] = c[0] * x0[i]; return 0; }
+  const double *x1 = NV_DATA_S(X[1]);
+  if (X[0] == z) {
+    for (sunindextype i = 0; i < n; i++) zd[i] = c[0] * zd[i] + c[1] * x1[i];
+  } else {
+    for (sunindextype i = 0; i < n; i++) zd[i] = c[0] * x0[i] + c[1] * x1[i];
+  }
+  for (int j = 2; j < nvec; j++) {
+    const double *xj = NV_DATA_S(X[j]);
+    double cj = c[j];
+    for (sunindextype i = 0; i < n; i++) zd[i] += cj * xj[i];
+  }
+  return 0;
+}
+
+/* sum_i (x_i w_i)^2: IDA's weighted RMS norms */
+static realtype fast_wsqrsum(N_Vector x, N_Vector w) {
+  sunindextype n = NV_LENGTH_S(x);
+  const double *restrict xd = NV_DATA_S(x), *restrict wd = NV_DATA_S(w);
+  double s = 0;
+  for (sunindextype i = 0; i < n; i++) { double v = xd[i] * wd[i]; s += v * v; }
+  return s;
+}
+
+static realtype fast_wrmsnorm(N_Vector x, N_Vector w) {
+  return sqrt(fast_wsqrsum(x, w) / NV_LENGTH_S(x));
+}
+
+static void fast_vector_ops(N_Vector v) {
+  N_VEnableFusedOps_Serial(v, SUNTRUE);
+  v->ops->nvlinearcombination = fast_linear_combination;
+  v->ops->nvwsqrsumlocal = fast_wsqrsum;
+  v->ops->nvwrmsnorm = fast_wrmsnorm;
 }
 
 /* ---- IDA callbacks -------------------------------------------------------------- */
 static int ida_residual(realtype t, N_Vector yy, N_Vector yp, N_Vector rr, void *data) {
   run *r = data;
   double *out = N_VGetArrayPointer(rr);
-  const double *in[4] = {&t, N_VGetArrayPointer(yy), N_VGetArrayPointer(yp), r->p};
+  const double *in[5] = {&t, N_VGetArrayPointer(yy), N_VGetArrayPointer(yp), r->p, r->q};
   r->residual_evals++;
-  fun_call(&r->residual, in, 4, &out, 1);
+  fun_call(&r->residual, in, 5, &out, 1);
   for (int i = 0; i < r->ny; i++)
     if (!isfinite(out[i])) return 1;        /* recoverable: IDA retries a shorter step */
   return 0;
@@ -227,10 +280,10 @@ static int ida_jacobian(realtype t, realtype cj, N_Vector yy, N_Vector yp, N_Vec
   /* IDA zeroes the sparse matrix, pattern included, before asking for it */
   memcpy(SM_INDEXPTRS_S(J), r->jac_colptr, (r->ny + 1) * sizeof(sunindextype));
   memcpy(SM_INDEXVALS_S(J), r->jac_rowval, r->jac_nnz * sizeof(sunindextype));
-  const double *in[5] = {&t, N_VGetArrayPointer(yy), N_VGetArrayPointer(yp), r->p, &cj};
+  const double *in[6] = {&t, N_VGetArrayPointer(yy), N_VGetArrayPointer(yp), r->p, &cj, r->q};
   (void)rr; (void)t1; (void)t2; (void)t3;
   r->jacobian_evals++;
-  return fun_call(&r->jacobian, in, 5, &out, 1);
+  return fun_call(&r->jacobian, in, 6, &out, 1);
 }
 
 static int ida_roots(realtype t, N_Vector yy, N_Vector yp, realtype *g, void *data) {
@@ -247,6 +300,11 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
   const cd_options *o = r->opt;
   int ny = r->ny, status = 0;
   N_Vector yy = N_VMake_Serial(ny, y0, ctx), yp = N_VMake_Serial(ny, yp0, ctx);
+  /* IDA clones its work vectors from yy: with the fused operations enabled its
+   * linear combinations are one loop each, not a chain of N_VLinearSum calls
+   * (those were 18% of a crash run's instructions) */
+  fast_vector_ops(yy);
+  fast_vector_ops(yp);
   N_Vector atol = N_VNew_Serial(ny, ctx), id = N_VNew_Serial(ny, ctx);
   for (int i = 0; i < ny; i++) {
     NV_Ith_S(atol, i) = o->atol * cd_unknown_scales[i];
@@ -452,16 +510,16 @@ static void fixed_chunk(run *r, fixed_work *w, const double *pair0, const double
     double *y = w->y_steps + s * ny, t = tn[s];
     for (int i = 0; i < ny; i++) y[i] = 2 * y_n[i] - y_nm1[i];
     for (int it = 0; it < K; it++) {
-      const double *in[6] = {y, y_n, y_nm1, &t, &dt, r->p};
+      const double *in[7] = {y, y_n, y_nm1, &t, &dt, r->p, r->q};
       double *out[2] = {N_VGetArrayPointer(w->rhs), SM_DATA_S(w->A)};
-      fun_call(&r->bdf2_system, in, 6, out, 2);
+      fun_call(&r->bdf2_system, in, 7, out, 2);
       int bad = SUNLinSolSetup(w->LS, w->A) || SUNLinSolSolve(w->LS, w->A, w->dy, w->rhs, 0.0);
       double *d = N_VGetArrayPointer(w->dy);
       for (int i = 0; i < ny; i++) y[i] -= bad ? NAN : d[i];
     }
-    const double *in[6] = {y, y_n, y_nm1, &t, &dt, r->p};
+    const double *in[7] = {y, y_n, y_nm1, &t, &dt, r->p, r->q};
     double *out[3] = {w->norms + s, w->outs + s * cd_nrec, w->evs + s * cd_nev};
-    fun_call(&r->bdf2_check, in, 6, out, 3);
+    fun_call(&r->bdf2_check, in, 7, out, 3);
     memcpy(y_nm1, y_n, ny * sizeof(double));
     memcpy(y_n, y, ny * sizeof(double));
   }
@@ -572,7 +630,7 @@ int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
   run r;
   memset(&r, 0, sizeof r);
   memset(res, 0, sizeof *res);
-  r.p = p; r.opt = opt; r.res = res; r.ny = cd_nx + cd_nz;
+  r.p = p; r.q = derived_parameters(p); r.opt = opt; r.res = res; r.ny = cd_nx + cd_nz;
   res->end_event = -1;
   res->y_state = calloc(r.ny, sizeof(double));
   int nev1 = cd_nev > 0 ? cd_nev : 1;
@@ -600,7 +658,7 @@ int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
   res->hit_terminal = r.hit_terminal;
   res->residual_evals = r.residual_evals;
   res->jacobian_evals = r.jacobian_evals;
-  free(y0); free(yp0); free(r.armed); free(r.seen); free(r.ev);
+  free(y0); free(yp0); free(r.armed); free(r.seen); free(r.ev); free(r.q);
   fun_free(&r.residual); fun_free(&r.jacobian); fun_free(&r.rhs); fun_free(&r.outputs);
   fun_free(&r.events); fun_free(&r.bdf2_system); fun_free(&r.bdf2_check);
   SUNContext_Free(&ctx);
@@ -617,12 +675,14 @@ void cd_free(cd_result *res) {
 int cd_outputs_on(const double *p, long n, const double *t, const double *y, double *out) {
   fun f;
   int ny = cd_nx + cd_nz, flag = 0;
+  double *q = derived_parameters(p);
   fun_init(&f, cd_outputs, cd_outputs_work);
   for (long k = 0; k < n && !flag; k++) {
-    const double *in[4] = {t + k, y + k * ny, y + k * ny + cd_nx, p};
+    const double *in[5] = {t + k, y + k * ny, y + k * ny + cd_nx, p, q};
     double *o = out + k * cd_nrec;
-    flag = fun_call(&f, in, 4, &o, 1);
+    flag = fun_call(&f, in, 5, &o, 1);
   }
   fun_free(&f);
+  free(q);
   return flag;
 }
