@@ -197,8 +197,10 @@ def test_simulate_refuses_bad_input_with_one_line(bag_exports, tmp_path):
                         (["bag.p0_gauge_Pa=inf"], "must be finite"),
                         (["simulation.rtol=1"], "simulation.rtol"),
                         (["--fixed", "0"], "--fixed"),
-                        (["--params", str(tmp_path / "none.txt")], "none.txt")):
-        done = subprocess.run([str(folder / "simulate"), "--out", str(tmp_path), *args],
+                        (["--params", str(tmp_path / "none.txt")], "none.txt"),
+                        (["--out", str(folder / "parameters.txt")], "not a folder")):
+        out = [] if "--out" in args else ["--out", str(tmp_path)]
+        done = subprocess.run([str(folder / "simulate"), *out, *args],
                               capture_output=True, text=True)
         assert done.returncode == 2, (args, done.stderr)
         assert done.stderr.startswith("error: ") and words in done.stderr

@@ -9,6 +9,7 @@
  */
 #include <errno.h>
 #include <math.h>
+#include <sys/stat.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -96,6 +97,23 @@ static void read_parameters(inputs *in, const char *path) {
 }
 
 /* ---- outputs ---------------------------------------------------------------------- */
+/* mkdir -p, before the run: a folder that cannot be made is bad input, not a lost run */
+static void make_dirs(const char *dir) {
+  char path[4096];
+  snprintf(path, sizeof path, "%s", dir);
+  for (char *s = path + 1; ; s++) {
+    if (*s == '/' || *s == 0) {
+      char c = *s;
+      *s = 0;
+      if (mkdir(path, 0777) && errno != EEXIST) bad_input("--out: %s: %s", path, strerror(errno));
+      *s = c;
+      if (!c) break;
+    }
+  }
+  struct stat st;
+  if (stat(dir, &st) || !S_ISDIR(st.st_mode)) bad_input("--out: %s: %s", dir, "not a folder");
+}
+
 static FILE *open_tmp(const char *dir, const char *name, char *tmp, char *final) {
   snprintf(final, 4096, "%s/%s", dir, name);
   snprintf(tmp, 4096, "%s/.%s.tmp", dir, name);
@@ -284,6 +302,7 @@ int main(int argc, char **argv) {
     assign(&in, buf, "command line");
   }
   check_settings(&in, fixed_dt);
+  make_dirs(out_dir);
   cd_options o = {0};
   o.t0 = 0;
   o.t_end = in.settings[CD_T_END];
