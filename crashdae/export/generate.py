@@ -4,8 +4,7 @@
 
 * ``model.c``: CasADi's C for the model Functions the driver calls (see
   ``c/crashdae_model.h``): residual F(t, y, y', p), iteration matrix
-  dF/dy + cj dF/dy' (compressed sparse columns), right-hand side, recorded
-  outputs, event functions, initial-value expressions and the algebraic
+  dF/dy + cj dF/dy' (compressed sparse columns), recorded outputs, event functions, initial-value expressions and the algebraic
   system for consistent initial values, and the fixed-step BDF2 step's
   Newton system and check (``solve/fixed.py``'s ``bdf2_pair``).  One
   CodeGenerator, so that each Function's code is there once;
@@ -54,7 +53,6 @@ def model_functions(model: Model, record: tuple[str, ...]) -> list[ca.Function]:
     exprs = {
         "residual": ca.densify(m.residual_fn(t, y, yp, p)),
         "jacobian": m.residual_jac_fn(t, y, yp, p, cj),
-        "rhs": ca.densify(m.dae_fn(t, x, z, p)[0]),
         "outputs": ca.densify(m.output_subset_fn(tuple(record))(t, x, z, p)),
         "events": ca.densify(m.event_fn(t, x, z, p)),
         "g": ca.densify(g),
@@ -71,7 +69,6 @@ def model_functions(model: Model, record: tuple[str, ...]) -> list[ca.Function]:
     txzp = ([t, x, z, p], ["t", "x", "z", "p"])
     outputs = fn("cd_outputs", *txzp, [e["outputs"]], ["outputs"])
     events = fn("cd_events", *txzp, [e["events"]], ["events"])
-    rhs = fn("cd_rhs", *txzp, [e["rhs"]], ["f"])
     ic = fn("cd_ic_system", [z, t, x, p], ["z", "t", "x", "p"], [e["g"], e["dg_dz"]],
             ["g", "dg_dz"])
     derived = ca.Function("cd_derived", [p], [ca.vertcat(*parametric) if parametric
@@ -80,7 +77,7 @@ def model_functions(model: Model, record: tuple[str, ...]) -> list[ca.Function]:
     z_guess = ca.Function("cd_z_guess", [p], [ca.densify(m.z_guess_fn(p))], ["p"], ["z"])
     system, check = bdf2_pair(residual, jacobian, outputs, events, m.nx, m.np, prefix="cd_",
                               n_q=q.numel())
-    return [derived, residual, jacobian, rhs, outputs, events, x0, z_guess, ic, system, check]
+    return [derived, residual, jacobian, outputs, events, x0, z_guess, ic, system, check]
 
 
 def _c_string(s: str) -> str:

@@ -26,7 +26,6 @@ typedef const cd_int *(*cd_sparsity_fn)(cd_int i);
 CD_DECLARE(cd_derived)       /* (p) -> q                                     */
 CD_DECLARE(cd_residual)      /* (t, y, y', p, q) -> F                        */
 CD_DECLARE(cd_jacobian)      /* (t, y, y', p, cj, q) -> dF/dy + cj dF/dy'    */
-CD_DECLARE(cd_rhs)           /* (t, x, z, p, q) -> f of x' = f               */
 CD_DECLARE(cd_outputs)       /* (t, x, z, p, q) -> recorded outputs          */
 CD_DECLARE(cd_events)        /* (t, x, z, p, q) -> event functions (> 0 valid) */
 CD_DECLARE(cd_x0)            /* (p) -> initial differential states           */

@@ -14,7 +14,7 @@
  * the steps around the crossing, as crashdae/solve/events.py.
  *
  * Initial values: x0 from cd_x0, z0 by Newton on g(t0, x0, z, p) = 0 from
- * cd_z_guess (KLU on dg/dz), y'0 = [f(t0, x0, z0); 0]; IDA then refines
+ * cd_z_guess (KLU on dg/dz), y'0 = [f(t0, x0, z0); 0] from the residual; IDA then refines
  * z0 and y'0 with IDACalcIC (IDA_YA_YDP_INIT), as the Python `ida` backend.
  */
 #include <math.h>
@@ -121,7 +121,7 @@ typedef struct {
   const cd_options *opt;
   cd_result *res;
   int ny;
-  fun residual, jacobian, rhs, outputs, events, bdf2_system, bdf2_check;
+  fun residual, jacobian, outputs, events, bdf2_system, bdf2_check;
   long residual_evals, jacobian_evals;
   dbuf t, rec, t_keep, y_keep;
   int *armed, *seen;
@@ -213,10 +213,13 @@ static int initial_values(run *r, SUNContext ctx, double *y, double *yp) {
       ok = 0;
     }
   }
-  double t0 = r->opt->t0;
-  const double *in[5] = {&t0, y, y + nx, r->p, r->q};
-  fun_call(&r->rhs, in, 5, &yp, 1);
-  for (int i = 0; i < nz; i++) yp[nx + i] = 0.0;
+  /* x'0 = f(t0, x0, z0): the residual [x' - f; g] at y' = 0 is [-f; g] */
+  double t0 = r->opt->t0, *res0 = malloc((nx + nz) * sizeof(double));
+  for (int i = 0; i < nx + nz; i++) yp[i] = 0.0;
+  const double *in[5] = {&t0, y, yp, r->p, r->q};
+  fun_call(&r->residual, in, 5, &res0, 1);
+  for (int i = 0; i < nx; i++) yp[i] = -res0[i];
+  free(res0);
   return ok;
 }
 
@@ -640,7 +643,6 @@ int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
   r.hit_terminal = calloc(nev1, sizeof(int));
   fun_init(&r.residual, cd_residual, cd_residual_work);
   fun_init(&r.jacobian, cd_jacobian, cd_jacobian_work);
-  fun_init(&r.rhs, cd_rhs, cd_rhs_work);
   fun_init(&r.outputs, cd_outputs, cd_outputs_work);
   fun_init(&r.events, cd_events, cd_events_work);
   fun_init(&r.bdf2_system, cd_bdf2_system, cd_bdf2_system_work);
@@ -659,7 +661,7 @@ int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
   res->residual_evals = r.residual_evals;
   res->jacobian_evals = r.jacobian_evals;
   free(y0); free(yp0); free(r.armed); free(r.seen); free(r.ev); free(r.q);
-  fun_free(&r.residual); fun_free(&r.jacobian); fun_free(&r.rhs); fun_free(&r.outputs);
+  fun_free(&r.residual); fun_free(&r.jacobian); fun_free(&r.outputs);
   fun_free(&r.events); fun_free(&r.bdf2_system); fun_free(&r.bdf2_check);
   SUNContext_Free(&ctx);
   res->wall_s = now_s() - wall0;
