@@ -126,12 +126,13 @@ typedef struct {
   dbuf t, rec, t_keep, y_keep;
   int *armed, *seen;
   double *ev;                      /* event values at the current point */
+  double *rec_now;                 /* recorded outputs at the current point */
   int n_hits; int *hit_event; double *hit_t; int *hit_terminal;
   sunindextype *jac_colptr, *jac_rowval; long jac_nnz;    /* the iteration matrix's pattern */
 } run;
 
 static void record(run *r, double t, const double *y, int keep) {
-  double *out = malloc((cd_nrec > 0 ? cd_nrec : 1) * sizeof(double));
+  double *out = r->rec_now;
   const double *in[5] = {&t, y, y + cd_nx, r->p, r->q};
   fun_call(&r->outputs, in, 5, &out, 1);
   dbuf_push(&r->t, &t, 1);
@@ -140,7 +141,6 @@ static void record(run *r, double t, const double *y, int keep) {
     dbuf_push(&r->t_keep, &t, 1);
     dbuf_push(&r->y_keep, y, r->ny);
   }
-  free(out);
 }
 
 static void evaluate_events(run *r, double t, const double *y, double *ev) {
@@ -639,6 +639,7 @@ int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
   int nev1 = cd_nev > 0 ? cd_nev : 1;
   r.armed = calloc(nev1, sizeof(int)); r.seen = calloc(nev1, sizeof(int));
   r.ev = calloc(nev1, sizeof(double));
+  r.rec_now = calloc(cd_nrec > 0 ? cd_nrec : 1, sizeof(double));
   r.hit_event = calloc(nev1, sizeof(int)); r.hit_t = calloc(nev1, sizeof(double));
   r.hit_terminal = calloc(nev1, sizeof(int));
   fun_init(&r.residual, cd_residual, cd_residual_work);
@@ -660,7 +661,7 @@ int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
   res->hit_terminal = r.hit_terminal;
   res->residual_evals = r.residual_evals;
   res->jacobian_evals = r.jacobian_evals;
-  free(y0); free(yp0); free(r.armed); free(r.seen); free(r.ev); free(r.q);
+  free(y0); free(yp0); free(r.armed); free(r.seen); free(r.ev); free(r.q); free(r.rec_now);
   fun_free(&r.residual); fun_free(&r.jacobian); fun_free(&r.outputs);
   fun_free(&r.events); fun_free(&r.bdf2_system); fun_free(&r.bdf2_check);
   SUNContext_Free(&ctx);
