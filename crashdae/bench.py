@@ -133,9 +133,9 @@ def _standalone(folder: Path, overrides) -> tuple[float, dict]:
 
 def compiled_model(say, repeats: int, quick: bool) -> None:
     """idas, ida, native and the standalone exported program on the same crash runs."""
-    import subprocess
     import tempfile
     from .export.case import export_case
+    from .export.verify import build
     cases = COMPILED_CASES[:1] if quick else COMPILED_CASES
     overrides = ["scenario.t_end_s=0.05"] if quick else []
     for test, design, model in cases:
@@ -150,7 +150,7 @@ def compiled_model(say, repeats: int, quick: bool) -> None:
         with tempfile.TemporaryDirectory() as tmp:
             folder = export_case(MODELS / "eh101.toml", Path(tmp) / "export", test=test,
                                  airbags=design, airbag_model=model, overrides=overrides)
-            subprocess.run(["make", "-C", str(folder), "-s"], check=True, capture_output=True)
+            build(folder)
             row["C program"] = _median(lambda: _standalone(folder, overrides), repeats)
         title = f"compiled model: crash test {test} {design}" + (
             f" ({model})" if design != "none" else "") + (" (to 0.05 s)" if quick else "")

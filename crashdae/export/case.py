@@ -10,6 +10,7 @@ headers).  A failure removes what this call wrote.
 """
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -18,8 +19,8 @@ from ..config import ConfigError, read_toml
 from .generate import DRIVER_FILES, write_sources
 
 #: what an export folder holds; anything else in DIR makes the request bad
-EXPORT_FILES = set(DRIVER_FILES) | {"model.c", "model_info.c", "model_run.c", "parameters.txt",
-                                    "README.md"}
+EXPORT_FILES = set(DRIVER_FILES) | {"model.c", "model_derived.c", "model_info.c", "model_run.c",
+                                    "parameters.txt", "README.md"}
 BUILD_FILES = {"simulate", "libcrashdae_model.so", "history.csv", "summary.json"}
 HEADERS = {"SUNDIALS IDA": "/usr/include/ida/ida.h",
            "SUNDIALS KLU linear solver": "/usr/include/sunlinsol/sunlinsol_klu.h",
@@ -79,7 +80,8 @@ def export_case(source, out_dir, test=None, airbags=None, airbag_model: str = "g
     try:
         write_sources(model, plan.recorded(model), out, plan, p, origin)
         if build:
-            done = subprocess.run(["make", "-C", str(out), "-s"], capture_output=True, text=True)
+            done = subprocess.run(["make", "-C", str(out), "-s", f"-j{os.cpu_count() or 1}"],
+                                  capture_output=True, text=True)
             if done.returncode:
                 raise ConfigError("export", str(out), "make failed: "
                                   + " ".join(done.stderr.strip().splitlines()[-2:]))

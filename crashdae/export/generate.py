@@ -2,7 +2,7 @@
 
 ``write_sources`` writes into a folder
 
-* ``model.c``: CasADi's C for the model Functions the driver calls (see
+* ``model.c`` and ``model_derived.c``: CasADi's C for the model Functions the driver calls (see
   ``c/crashdae_model.h``): residual F(t, y, y', p), iteration matrix
   dF/dy + cj dF/dy' (compressed sparse columns), recorded outputs, event functions, initial-value expressions and the algebraic
   system for consistent initial values, and the fixed-step BDF2 step's
@@ -32,7 +32,7 @@ from ..solve.plan import RunPlan
 C_DIR = Path(__file__).with_name("c")
 DRIVER_FILES = ("crashdae_model.h", "driver.h", "driver.c", "main.c", "Makefile")
 #: files whose content decides a native library (values are not among them)
-STRUCTURE_FILES = ("model.c", "model_info.c") + DRIVER_FILES
+STRUCTURE_FILES = ("model.c", "model_derived.c", "model_info.c") + DRIVER_FILES
 
 
 def model_functions(model: Model, record: tuple[str, ...]) -> list[ca.Function]:
@@ -171,14 +171,17 @@ def write_sources(model: Model, record: tuple[str, ...], directory, plan: RunPla
     (``model_run.c``, ``parameters.txt``, ``README.md``) for the standalone program."""
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
-    cg = ca.CodeGenerator("model.c", {"with_header": False, "casadi_real": "double",
-                                      "casadi_int": "long long int"})
     functions = model_functions(model, record)
-    for fn in functions:
-        cg.add(fn)
-    cg.generate(str(out) + os.sep)
-    source = out / "model.c"
-    source.write_text(_inline_helpers(source.read_text()))
+    # cd_derived, called by no other Function, in a file of its own: make -j2
+    # compiles the two halves side by side
+    for name, group in (("model_derived.c", functions[:1]), ("model.c", functions[1:])):
+        cg = ca.CodeGenerator(name, {"with_header": False, "casadi_real": "double",
+                                     "casadi_int": "long long int"})
+        for fn in group:
+            cg.add(fn)
+        cg.generate(str(out) + os.sep)
+        source = out / name
+        source.write_text(_inline_helpers(source.read_text()))
     (out / "model_info.c").write_text(model_info_c(model, record, functions[0].nnz_out(0)))
     for name in DRIVER_FILES:
         shutil.copyfile(C_DIR / name, out / name)

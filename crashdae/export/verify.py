@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import subprocess
 import time
 from dataclasses import dataclass
@@ -33,7 +34,8 @@ class ProgramRun:
 
 def build(folder: Path) -> str:
     """``make -C folder``; returns what the compiler printed (warnings)."""
-    made = subprocess.run(["make", "-C", str(folder)], capture_output=True, text=True)
+    made = subprocess.run(["make", "-C", str(folder), f"-j{os.cpu_count() or 1}"],
+                          capture_output=True, text=True)
     if made.returncode:
         raise RuntimeError(f"make failed in {folder}: {made.stderr.strip()[-600:]}")
     return made.stderr

@@ -54,7 +54,7 @@ def _build(directory: Path) -> None:
     if shutil.which("make") is None or shutil.which("cc") is None:
         raise RuntimeError("the native backend needs make and a C compiler "
                            "(apt-get install make gcc)")
-    out = subprocess.run(["make", "-C", str(directory), "-s", LIBRARY],
+    out = subprocess.run(["make", "-C", str(directory), "-s", f"-j{os.cpu_count() or 1}", LIBRARY],
                          capture_output=True, text=True)
     if out.returncode:
         raise RuntimeError(f"building the native model failed: {out.stderr.strip()[-800:]}")

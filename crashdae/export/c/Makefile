@@ -1,7 +1,7 @@
 # Builds the standalone simulator of an exported crashdae model with cc against
 # the system SUNDIALS (IDA, KLU linear solver, sparse matrix, serial vector) and
 # SuiteSparse KLU; on Debian: apt-get install libsundials-dev.
-#   make                         -> ./simulate
+#   make [-j2]                   -> ./simulate
 #   make libcrashdae_model.so    -> the model and driver as a shared library
 CFLAGS       ?= -O2 -Wall
 # the generated model is long straight-line code: -O1 compiles in half the time of
@@ -15,13 +15,13 @@ LDLIBS       = -lsundials_ida -lsundials_sunlinsolklu -lsundials_sunmatrixsparse
 .PHONY: all clean
 all: simulate
 
-simulate: main.o driver.o model.o model_info.o model_run.o
+simulate: main.o driver.o model.o model_derived.o model_info.o model_run.o
 	$(CC) $(LDFLAGS) -o $@ $^ $(LDLIBS)
 
-libcrashdae_model.so: driver.o model.o model_info.o
+libcrashdae_model.so: driver.o model.o model_derived.o model_info.o
 	$(CC) -shared $(LDFLAGS) -o $@ $^ $(LDLIBS)
 
-model.o: model.c
+model.o model_derived.o: %.o: %.c
 	$(CC) $(CPPFLAGS) $(MODEL_CFLAGS) -fPIC -c -o $@ $<
 
 %.o: %.c crashdae_model.h driver.h
