@@ -101,17 +101,16 @@ def native_library(model: Model, record: tuple[str, ...]) -> NativeLibrary:
 
 
 class NativeSolver:
-    """Adaptive IDA + KLU on the compiled model (or its fixed-step BDF2 with ``fixed_dt``)."""
+    """Adaptive IDA + KLU on the compiled model."""
 
     name = "native"
 
     def __init__(self, model: Model, rtol: float = 1e-8, atol: float = 1e-8,
                  max_step_s: float | None = None, output_step_s: float = 1e-4,
-                 record: tuple[str, ...] | None = None, keep_every: int = 1,
-                 fixed_dt: float = 0.0):
+                 record: tuple[str, ...] | None = None, keep_every: int = 1):
         check_tolerances(rtol, atol)
         self.model, self.rtol, self.atol = model, rtol, atol
-        self.max_step_s, self.output_step_s, self.fixed_dt = max_step_s or 0.0, output_step_s, fixed_dt
+        self.max_step_s, self.output_step_s = max_step_s or 0.0, output_step_s
         self.record = tuple(model.output_names if record is None else record)
         self.keep_every = keep_every
         self.lib = native_library(model, self.record)
@@ -124,7 +123,7 @@ class NativeSolver:
             terminal = {e.name for e in m.events if e.terminal}
         term = (ctypes.c_int * max(1, len(m.events)))(*[int(e.name in terminal) for e in m.events])
         opt = _Options(t0, t_end, self.output_step_s, self.rtol, self.atol, self.max_step_s,
-                       self.fixed_dt, self.keep_every, term)
+                       0.0, self.keep_every, term)          # fixed_dt 0: adaptive IDA
         res = _Result()
         self.lib.dll.cd_simulate(p.ctypes.data_as(_dp), ctypes.byref(opt), ctypes.byref(res))
         try:
