@@ -3,7 +3,7 @@
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
-SUNDIALS_HEADER := /usr/include/ida/ida.h
+SUNDIALS_HEADER := /usr/include/idas/idas.h
 
 .PHONY: setup demo test sundials clean
 

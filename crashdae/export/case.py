@@ -22,7 +22,7 @@ from .generate import DRIVER_FILES, write_sources
 EXPORT_FILES = set(DRIVER_FILES) | {"model.c", "model_derived.c", "model_info.c", "model_run.c",
                                     "parameters.txt", "README.md"}
 BUILD_FILES = {"simulate", "libcrashdae_model.so", "history.csv", "summary.json"}
-HEADERS = {"SUNDIALS IDA": "/usr/include/ida/ida.h",
+HEADERS = {"SUNDIALS IDAS": "/usr/include/idas/idas.h",
            "SUNDIALS KLU linear solver": "/usr/include/sunlinsol/sunlinsol_klu.h",
            "SuiteSparse KLU": "/usr/include/suitesparse/klu.h"}
 

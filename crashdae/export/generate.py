@@ -21,6 +21,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+from functools import lru_cache
 from pathlib import Path
 
 import casadi as ca
@@ -35,6 +36,7 @@ DRIVER_FILES = ("crashdae_model.h", "driver.h", "driver.c", "main.c", "Makefile"
 STRUCTURE_FILES = ("model.c", "model_derived.c", "model_info.c") + DRIVER_FILES
 
 
+@lru_cache(maxsize=16)
 def model_functions(model: Model, record: tuple[str, ...]) -> list[ca.Function]:
     """The cd_* Functions of ``c/crashdae_model.h`` for ``model``.
 

@@ -25,6 +25,7 @@ import numpy as np
 from ..dae import Model
 from ..export.ccode import CACHE_DIR
 from ..export.generate import STRUCTURE_FILES, write_sources
+from .forward import StateSensitivities, native_sensitivity
 from .idas import check_tolerances
 from .result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
 
@@ -32,15 +33,21 @@ LIBRARY = "libcrashdae_model.so"
 _dp, _ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
 
 
+class _Sensitivity(ctypes.Structure):
+    _fields_ = [("ns", ctypes.c_int), ("s0", _dp), ("sp0", _dp), ("pbar", _dp), ("dq_dp", _dp),
+                ("b", ctypes.c_void_p), ("b_work", ctypes.c_void_p), ("error_control", ctypes.c_int)]
+
+
 class _Options(ctypes.Structure):
     _fields_ = [(n, ctypes.c_double) for n in ("t0", "t_end", "output_step", "rtol", "atol",
                                                  "max_step", "fixed_dt")] + [
-        ("keep_every", ctypes.c_int), ("terminal", _ip)]
+        ("keep_every", ctypes.c_int), ("terminal", _ip), ("sens", ctypes.POINTER(_Sensitivity))]
 
 
 class _Result(ctypes.Structure):
     _fields_ = [("n_out", ctypes.c_long), ("t", _dp), ("rec", _dp),
                 ("n_keep", ctypes.c_long), ("t_keep", _dp), ("y_keep", _dp),
+                ("s_keep", _dp), ("sens_residual_evals", ctypes.c_long),
                 ("n_hits", ctypes.c_int), ("hit_event", _ip), ("hit_t", _dp),
                 ("hit_terminal", _ip), ("end_event", ctypes.c_int)] + [
         (n, ctypes.c_long) for n in ("steps", "residual_evals", "jacobian_evals", "newton_iters",
@@ -104,6 +111,8 @@ class NativeSolver:
     """Adaptive IDA + KLU on the compiled model."""
 
     name = "native"
+    #: sensitivities take part in IDAS's error test (their accuracy is controlled)
+    sensitivity_error_control = True
 
     def __init__(self, model: Model, rtol: float = 1e-8, atol: float = 1e-8,
                  max_step_s: float | None = None, output_step_s: float = 1e-4,
@@ -115,7 +124,10 @@ class NativeSolver:
         self.keep_every = keep_every
         self.lib = native_library(model, self.record)
 
-    def solve(self, p, t_end: float, terminal: set[str] | None = None, t0: float = 0.0) -> Result:
+    def solve(self, p, t_end: float, terminal: set[str] | None = None, t0: float = 0.0,
+              sensitivities: tuple[str, ...] = ()) -> Result:
+        """As IdasSolver.solve; ``sensitivities``: parameter names whose forward
+        sensitivities IDAS integrates with the states (``solve/forward.py``)."""
         m = self.model
         wall0 = time.perf_counter()
         p = np.ascontiguousarray(p, dtype=float)
@@ -123,7 +135,11 @@ class NativeSolver:
             terminal = {e.name for e in m.events if e.terminal}
         term = (ctypes.c_int * max(1, len(m.events)))(*[int(e.name in terminal) for e in m.events])
         opt = _Options(t0, t_end, self.output_step_s, self.rtol, self.atol, self.max_step_s,
-                       0.0, self.keep_every, term)          # fixed_dt 0: adaptive IDA
+                       0.0, self.keep_every, term)          # fixed_dt 0: adaptive IDAS
+        names = tuple(sensitivities)
+        if names:
+            keep_alive = self._sensitivity_options(p, t0, names)
+            opt.sens = ctypes.pointer(keep_alive[0])
         res = _Result()
         self.lib.dll.cd_simulate(p.ctypes.data_as(_dp), ctypes.byref(opt), ctypes.byref(res))
         try:
@@ -133,10 +149,31 @@ class NativeSolver:
                 raise SolverError(self.name, res.t_fail, state, res.message.decode(),
                                   t_state=res.t_state)
             result = self._result(res, p)
+            if names:
+                ns, ny = len(names), m.nx + m.nz
+                s = np.ctypeslib.as_array(res.s_keep, (res.n_keep * ns * ny,)).copy()
+                result.sensitivities = StateSensitivities(
+                    names, result.states.t, s.reshape(res.n_keep, ns, ny),
+                    {"sens_residual_evals": int(res.sens_residual_evals)})
+                result.stats["sens_residual_evals"] = int(res.sens_residual_evals)
         finally:
             self.lib.dll.cd_free(ctypes.byref(res))
         result.stats["wall_s"] = time.perf_counter() - wall0
         return result
+
+    def _sensitivity_options(self, p, t0, names):
+        """The cd_sensitivity of a run, and the arrays it points to (kept alive)."""
+        m = self.model
+        lib = native_sensitivity(m, self.record, names)
+        x0, z0 = m.initial_state(p, t0)
+        s0, sp0 = lib.system.initial(p, t0, x0, z0)
+        pbar = np.ascontiguousarray(lib.system.scales(p))
+        dq = lib.dq_dp(p)
+        ptr = lambda a: a.ctypes.data_as(_dp)
+        sens = _Sensitivity(len(names), ptr(s0), ptr(sp0), ptr(pbar),
+                            ptr(dq if dq.size else np.zeros(1)), lib.b, lib.b_work,
+                            int(self.sensitivity_error_control))
+        return sens, s0, sp0, pbar, dq, lib
 
     def _result(self, res: _Result, p) -> Result:
         m, ny = self.model, self.model.nx + self.model.nz

@@ -110,6 +110,8 @@ class Result:
     stats: dict[str, float]
     parameters: dict[str, float] = field(default_factory=dict)
     states: StateTrajectory | None = None
+    #: forward sensitivities on the stored-state points (solve/forward.py), if asked for
+    sensitivities: object | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name in ("t", "t_s"):

@@ -1,5 +1,5 @@
 # Builds the standalone simulator of an exported crashdae model with cc against
-# the system SUNDIALS (IDA, KLU linear solver, sparse matrix, serial vector) and
+# the system SUNDIALS (IDAS, KLU linear solver, sparse matrix, serial vector) and
 # SuiteSparse KLU; on Debian: apt-get install libsundials-dev.
 #   make [-j2]                   -> ./simulate
 #   make libcrashdae_model.so    -> the model and driver as a shared library
@@ -9,7 +9,7 @@ CFLAGS       ?= -O2 -Wall
 MODEL_CFLAGS ?= -O1 -Wall
 SUITESPARSE  ?= /usr/include/suitesparse
 CPPFLAGS     += -I$(SUITESPARSE)
-LDLIBS       = -lsundials_ida -lsundials_sunlinsolklu -lsundials_sunmatrixsparse \
+LDLIBS       = -lsundials_idas -lsundials_sunlinsolklu -lsundials_sunmatrixsparse \
                -lsundials_nvecserial -lklu -lm
 
 .PHONY: all clean

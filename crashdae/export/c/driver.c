@@ -1,10 +1,13 @@
 /* crashdae's driver for an exported model (see driver.h).
  *
- * Adaptive: SUNDIALS IDA, BDF of variable order, the iteration matrix
+ * Adaptive: SUNDIALS IDAS, BDF of variable order, the iteration matrix
  * dF/dy + cj dF/dy' from the generated cd_jacobian (compressed sparse
  * columns, filled straight into SUNDIALS' sparse matrix) factored by KLU;
  * events by IDA's root finding (decreasing crossings, each event once);
- * outputs on the output grid from IDA's interpolating polynomial.
+ * outputs on the output grid from IDA's interpolating polynomial.  With a
+ * cd_sensitivity, IDAS also integrates the forward sensitivities (staggered
+ * corrector on the same factored iteration matrix) and stores them on the points
+ * where the full state is kept.
  *
  * Fixed step: BDF2 from the linear predictor, NEWTON_ITERS Newton iterations
  * on the generated cd_bdf2_system solved by KLU; a chunk of CHUNK steps in
@@ -23,7 +26,7 @@
 #include <string.h>
 #include <time.h>
 
-#include <ida/ida.h>
+#include <idas/idas.h>
 #include <nvector/nvector_serial.h>
 #include <sunlinsol/sunlinsol_klu.h>
 #include <sunmatrix/sunmatrix_sparse.h>
@@ -129,6 +132,13 @@ typedef struct {
   double *rec_now;                 /* recorded outputs at the current point */
   int n_hits; int *hit_event; double *hit_t; int *hit_terminal;
   sunindextype *jac_colptr, *jac_rowval; long jac_nnz;    /* the iteration matrix's pattern */
+  /* forward sensitivities (opt->sens) */
+  const cd_sensitivity *sens;
+  fun sens_b;
+  double *jac0, *b;                /* dF/dy (pattern above) and dF/dp of the chosen parameters */
+  N_Vector *yS;                    /* work: sensitivities at an output point */
+  dbuf s_keep;
+  long sens_residual_evals;
 } run;
 
 static void record(run *r, double t, const double *y, int keep) {
@@ -296,6 +306,67 @@ static int ida_roots(realtype t, N_Vector yy, N_Vector yp, realtype *g, void *da
   return 0;
 }
 
+/* dF/dy s_j + dF/dy' s_j' + dF/dp_j for each chosen parameter j (driver.h) */
+static int ida_sens_residual(int ns, realtype t, N_Vector yy, N_Vector yp, N_Vector rr,
+                             N_Vector *yS, N_Vector *ypS, N_Vector *rS, void *data,
+                             N_Vector t1, N_Vector t2, N_Vector t3) {
+  run *r = data;
+  int ny = r->ny;
+  double zero = 0.0;
+  const double *y = N_VGetArrayPointer(yy), *ypd = N_VGetArrayPointer(yp);
+  const double *jin[6] = {&t, y, ypd, r->p, &zero, r->q};
+  (void)rr; (void)t1; (void)t2; (void)t3;
+  r->sens_residual_evals++;
+  if (fun_call(&r->jacobian, jin, 6, &r->jac0, 1)) return -1;
+  const double *bin[6] = {&t, y, ypd, r->p, r->q, r->sens->dq_dp};
+  if (fun_call(&r->sens_b, bin, 6, &r->b, 1)) return -1;
+  for (int j = 0; j < ns; j++) {
+    double *out = N_VGetArrayPointer(rS[j]);
+    const double *s = N_VGetArrayPointer(yS[j]), *sp = N_VGetArrayPointer(ypS[j]);
+    memcpy(out, r->b + (long)j * ny, ny * sizeof(double));
+    for (int i = 0; i < cd_nx; i++) out[i] += sp[i];
+    for (int col = 0; col < ny; col++) {
+      double sc = s[col];
+      if (sc == 0.0) continue;
+      for (sunindextype k = r->jac_colptr[col]; k < r->jac_colptr[col + 1]; k++)
+        out[r->jac_rowval[k]] += r->jac0[k] * sc;
+    }
+    for (int i = 0; i < ny; i++)
+      if (!isfinite(out[i])) return 1;
+  }
+  return 0;
+}
+
+/* IDAS's sensitivities at time t (within the last step) onto the kept points */
+static int keep_sensitivities(run *r, void *mem, double t) {
+  if (!r->sens) return 0;
+  int flag = IDAGetSensDky(mem, t, 0, r->yS);
+  for (int j = 0; j < r->sens->ns; j++) dbuf_push(&r->s_keep, N_VGetArrayPointer(r->yS[j]), r->ny);
+  return flag;
+}
+
+static int init_sensitivities(run *r, void *mem, SUNContext ctx, N_Vector template_v) {
+  const cd_sensitivity *S = r->sens;
+  int ny = r->ny, ns = S->ns;
+  N_Vector *s0 = N_VCloneVectorArray(ns, template_v), *sp0 = N_VCloneVectorArray(ns, template_v);
+  for (int j = 0; j < ns; j++) {
+    memcpy(N_VGetArrayPointer(s0[j]), S->s0 + (long)j * ny, ny * sizeof(double));
+    memcpy(N_VGetArrayPointer(sp0[j]), S->sp0 + (long)j * ny, ny * sizeof(double));
+  }
+  r->yS = N_VCloneVectorArray(ns, template_v);
+  r->jac0 = malloc((r->jac_nnz > 0 ? r->jac_nnz : 1) * sizeof(double));
+  r->b = malloc((long)ny * ns * sizeof(double));
+  fun_init(&r->sens_b, S->b, S->b_work);
+  int flag = IDASensInit(mem, ns, IDA_STAGGERED, ida_sens_residual, s0, sp0);
+  if (!flag) flag = IDASetSensParams(mem, NULL, (realtype *)S->pbar, NULL);
+  if (!flag) flag = IDASensEEtolerances(mem);
+  if (!flag) flag = IDASetSensErrCon(mem, S->error_control ? SUNTRUE : SUNFALSE);
+  N_VDestroyVectorArray(s0, ns);
+  N_VDestroyVectorArray(sp0, ns);
+  (void)ctx;
+  return flag;
+}
+
 /* the output grid: t0 + k step, k = 0..n, cut before the end, then the end (as ida.py) */
 static double grid_time(const cd_options *o, long k) { return o->t0 + o->output_step * (double)k; }
 
@@ -330,6 +401,16 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
   SUNLinearSolver LS = SUNLinSol_KLU(yy, A, ctx);
   IDASetLinearSolver(mem, LS, A);
   IDASetJacFn(mem, ida_jacobian);
+  if (r->sens) {
+    int flag = init_sensitivities(r, mem, ctx, yy);
+    if (flag < 0) {
+      char msg[200];
+      snprintf(msg, sizeof msg, "SUNDIALS IDAS sensitivity set-up returned %s",
+               IDAGetReturnFlagName(flag));
+      fail(r, msg, o->t0, o->t0, y0);
+      status = 3;
+    }
+  }
   int *dirs = malloc((cd_nev > 0 ? cd_nev : 1) * sizeof(int)), *found = malloc((cd_nev > 0 ? cd_nev : 1) * sizeof(int));
   if (cd_nev) {
     for (int i = 0; i < cd_nev; i++) dirs[i] = -1;     /* fires on > 0 -> <= 0 */
@@ -337,7 +418,7 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
     IDASetRootDirection(mem, dirs);
   }
   double t = o->t0, t_last = o->t0;
-  if (cd_nz > 0) {
+  if (cd_nz > 0 && !status) {
     int flag = IDACalcIC(mem, IDA_YA_YDP_INIT, o->t0 + fmin(1e-6, (o->t_end - o->t0) / 10));
     if (flag < 0) {
       char msg[200];
@@ -347,6 +428,10 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
     } else {
       IDAGetConsistentIC(mem, yy, yp);
     }
+  }
+  if (r->sens && !status) {
+    double t_init = o->t0;
+    IDAGetSens(mem, &t_init, r->yS);     /* the consistent s0 (corrected by IDACalcIC) */
   }
   /* one step at a time: each grid point the step passed is the cubic Hermite
    * interpolant of (y, y') at the step's ends (as crashdae/solve/ida.py), events are
@@ -360,6 +445,9 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
     evaluate_events(r, t, y0, r->ev);
     for (int i = 0; i < cd_nev; i++) r->armed[i] = r->ev[i] > 0;
     record(r, t, y0, 1);
+    if (r->sens)
+      for (int j = 0; j < r->sens->ns; j++)
+        dbuf_push(&r->s_keep, N_VGetArrayPointer(r->yS[j]), ny);
   }
   long returns = 0;
   while (!status) {
@@ -401,7 +489,9 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
       double h01 = -2 * s3 + 3 * s2, h11 = (s3 - s2) * h;
       for (int i = 0; i < ny; i++)
         yk[i] = h00 * y_prev[i] + h10 * yp_prev[i] + h01 * y0[i] + h11 * yp0[i];
-      record(r, tk, yk, (k % o->keep_every) == 0);
+      int keep = (k % o->keep_every) == 0;
+      record(r, tk, yk, keep);
+      if (keep) keep_sensitivities(r, mem, tk);
     }
     if (tret > t_last) {
       memcpy(y_prev, y0, ny * sizeof(double));
@@ -412,6 +502,7 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
     for (int i = 0; i < cd_nev; i++) r->armed[i] |= r->ev[i] > 0 && !r->seen[i];
     if (stop || tret >= o->t_end * (1 - 1e-14)) {
       record(r, stop ? tret : o->t_end, y0, 1);
+      keep_sensitivities(r, mem, stop ? tret : o->t_end);
       break;
     }
   }
@@ -421,6 +512,10 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
   IDAGetNumErrTestFails(mem, &v); r->res->error_test_fails = v;
   IDAGetNumNonlinSolvIters(mem, &v); r->res->newton_iters = v;
   IDAGetNumNonlinSolvConvFails(mem, &v); r->res->newton_conv_fails = v;
+  if (r->sens) {
+    N_VDestroyVectorArray(r->yS, r->sens->ns);
+    free(r->jac0); free(r->b); fun_free(&r->sens_b);
+  }
   free(dirs); free(found); free(r->jac_colptr); free(r->jac_rowval);
   IDAFree(&mem); SUNLinSolFree(LS); SUNMatDestroy(A);
   N_VDestroy(yy); N_VDestroy(yp); N_VDestroy(atol); N_VDestroy(id);
@@ -634,6 +729,7 @@ int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
   memset(&r, 0, sizeof r);
   memset(res, 0, sizeof *res);
   r.p = p; r.q = derived_parameters(p); r.opt = opt; r.res = res; r.ny = cd_nx + cd_nz;
+  r.sens = opt->sens && opt->sens->ns > 0 ? opt->sens : NULL;
   res->end_event = -1;
   res->y_state = calloc(r.ny, sizeof(double));
   int nev1 = cd_nev > 0 ? cd_nev : 1;
@@ -652,11 +748,17 @@ int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
   SUNContext_Create(NULL, &ctx);
   double *y0 = calloc(r.ny, sizeof(double)), *yp0 = calloc(r.ny, sizeof(double));
   int status = initial_values(&r, ctx, y0, yp0) ? 0 : 3;
+  if (!status && r.sens && opt->fixed_dt > 0) {
+    fail(&r, "sensitivities need the adaptive solver (IDAS), not the fixed step", opt->t0,
+         opt->t0, y0);
+    status = 3;
+  }
   if (!status)
     status = opt->fixed_dt > 0 ? solve_fixed(&r, ctx, y0, yp0) : solve_ida(&r, ctx, y0, yp0);
   res->status = status;
   res->n_out = r.t.n; res->t = r.t.v; res->rec = r.rec.v;
   res->n_keep = r.t_keep.n; res->t_keep = r.t_keep.v; res->y_keep = r.y_keep.v;
+  res->s_keep = r.s_keep.v; res->sens_residual_evals = r.sens_residual_evals;
   res->n_hits = r.n_hits; res->hit_event = r.hit_event; res->hit_t = r.hit_t;
   res->hit_terminal = r.hit_terminal;
   res->residual_evals = r.residual_evals;
@@ -670,7 +772,7 @@ int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
 }
 
 void cd_free(cd_result *res) {
-  free(res->t); free(res->rec); free(res->t_keep); free(res->y_keep);
+  free(res->t); free(res->rec); free(res->t_keep); free(res->y_keep); free(res->s_keep);
   free(res->hit_event); free(res->hit_t); free(res->hit_terminal); free(res->y_state);
   memset(res, 0, sizeof *res);
 }

@@ -1,8 +1,25 @@
-/* crashdae's driver for an exported model: SUNDIALS IDA with KLU, or fixed-step BDF2.
+/* crashdae's driver for an exported model: SUNDIALS IDAS with KLU (optionally with
+ * forward sensitivities), or fixed-step BDF2.
  * Used by main.c (the standalone `simulate`) and, through ctypes, by crashdae's
  * `native` backend: one implementation for both. */
 #ifndef CRASHDAE_DRIVER_H
 #define CRASHDAE_DRIVER_H
+
+#include "crashdae_model.h"
+
+/* Forward sensitivities s_j = dy/dp_j of ns chosen parameters (IDAS, staggered
+ * corrector).  The sensitivity residual is dF/dy s_j + dF/dy' s_j' + dF/dp_j, with
+ * dF/dy from cd_jacobian at cj = 0, dF/dy' s' = [s_x'; 0] (the residual is
+ * [x' - f; g]) and dF/dp_j (total, through q) from `b`, a Function generated for
+ * the chosen parameters (crashdae/solve/forward.py). */
+typedef struct {
+  int ns;
+  const double *s0, *sp0;   /* consistent initial s and s' (ns x (nx + nz), row-major) */
+  const double *pbar;       /* ns: parameter scales, sensitivity tolerance atol / pbar_j */
+  const double *dq_dp;      /* nonzeros of dq/dp_chosen in the pattern of b's input 5 */
+  cd_eval_fn b; cd_work_fn b_work;   /* (t, y, y', p, q, dq/dp) -> dF/dp (ny x ns, dense) */
+  int error_control;        /* 1: sensitivities take part in IDAS's error test */
+} cd_sensitivity;
 
 typedef struct {
   double t0, t_end, output_step;
@@ -11,6 +28,7 @@ typedef struct {
   double fixed_dt;          /* > 0: fixed-step BDF2 with this step instead of IDA */
   int keep_every;           /* full state on every keep_every-th output point */
   const int *terminal;      /* per event (cd_nev entries): 1 = ends the run, 0 = recorded only */
+  const cd_sensitivity *sens; /* NULL: no sensitivities (IDAS only, not the fixed step) */
 } cd_options;
 
 typedef struct {
@@ -18,6 +36,8 @@ typedef struct {
   long n_out; double *t; double *rec;
   /* full state y = [x; z] on every keep_every-th point (row-major, n_keep x (nx + nz)) */
   long n_keep; double *t_keep; double *y_keep;
+  /* with sensitivities: s on the same points (n_keep x ns x (nx + nz), row-major) */
+  double *s_keep; long sens_residual_evals;
   /* located events in time order, each fired once */
   int n_hits; int *hit_event; double *hit_t; int *hit_terminal;
   int end_event;            /* index of the terminal event that ended the run, -1: t_end */

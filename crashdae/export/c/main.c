@@ -229,7 +229,7 @@ static void write_summary(const char *dir, const cd_result *r, const cd_options 
     if (rule_value(cd_rules + i, r, &v, &t)) json_number(f, v); else fprintf(f, "null");
     fprintf(f, ",\n");
   }
-  fprintf(f, "  \"solver\": {\n    \"name\": \"%s\",\n", o->fixed_dt > 0 ? "fixed" : "ida-klu");
+  fprintf(f, "  \"solver\": {\n    \"name\": \"%s\",\n", o->fixed_dt > 0 ? "fixed" : "idas-klu");
   if (o->fixed_dt > 0) { fprintf(f, "    \"dt_s\": "); json_number(f, o->fixed_dt); fprintf(f, ",\n"); }
   else fprintf(f, "    \"rtol\": %.17g,\n    \"atol\": %.17g,\n", o->rtol, o->atol);
   fprintf(f, "    \"steps\": %ld,\n    \"residual_evals\": %ld,\n    \"jacobian_evals\": %ld,\n"
@@ -317,7 +317,7 @@ int main(int argc, char **argv) {
   int status = cd_simulate(in.params, &o, &r);
   if (status) {
     fprintf(stderr, "error: solver: %s failed at t = %.9g s: %s; state at t = %.9g s:",
-            fixed_dt > 0 ? "fixed" : "ida-klu", r.t_fail, r.message, r.t_state);
+            fixed_dt > 0 ? "fixed" : "idas-klu", r.t_fail, r.message, r.t_state);
     for (int i = 0; i < cd_nx + cd_nz && i < 12; i++)
       fprintf(stderr, "%s %s=%.6g", i ? "," : "", cd_unknown_names[i], r.y_state[i]);
     fputc('\n', stderr);

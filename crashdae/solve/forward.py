@@ -1,0 +1,207 @@
+"""Forward sensitivities of a model's solution: the sensitivity system, its
+initial values, and derivatives of signals along a solved trajectory.
+
+Differentiating F(t, y, y', p) = 0 (``dae.py``: F = [x' - f; g]) along the
+solution with respect to a chosen parameter p_j gives, for s_j = dy/dp_j,
+
+    dF/dy s_j + dF/dy' s_j' + dF/dp_j = 0                         (1)
+
+with initial values from y0 = [x0(p); z0], g(t0, x0, z0, p) = 0:
+
+    s_x(t0) = dx0/dp_j,   dg/dz s_z(t0) = -(dg/dx s_x(t0) + dg/dp_j),
+    s_x'(t0) = df/dx s_x + df/dz s_z + df/dp_j,   s_z'(t0) = 0     (2)
+
+(as y_z'(t0) = 0 for the state).  IDAS integrates (1) with the states (its
+staggered corrector reuses the factored iteration matrix); the ``native``
+backend gets dF/dy from the model's generated iteration matrix at cj = 0 and
+dF/dp_j from ``cd_sens_b``, generated here from the same hoisted residual as the
+model library (so that q = cd_derived(p) enters through dq/dp_j).  The ``idas``
+backend lets CasADi differentiate its integrator instead (the cross-check).
+
+A signal sigma(t, x, z, p) of the solution then has the sensitivity
+
+    d sigma/dp_j = dsigma/dx s_x + dsigma/dz s_z + dsigma/dp_j       (3)
+
+evaluated by ``SensitivitySystem.signal_sensitivities`` on the points where
+the state and s are stored.
+"""
+from __future__ import annotations
+
+import hashlib
+import subprocess
+import shutil
+import tempfile
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ..dae import Model
+
+LIBRARY = "libcrashdae_sens.so"
+
+
+class SensitivitySystem:
+    """Sensitivity equations of ``model`` for the parameters ``names``."""
+
+    def __init__(self, model: Model, names: tuple[str, ...]):
+        unknown = [n for n in names if n not in model.param_names]
+        if unknown:
+            raise KeyError(f"not a parameter of this model: {', '.join(unknown)}")
+        if len(set(names)) != len(names):
+            raise ValueError("a parameter is named twice")
+        self.model, self.names = model, tuple(names)
+        self.index = np.array([model.param_names.index(n) for n in names], dtype=int)
+        self.ns = len(names)
+        m = model
+        self.E = ca.DM(ca.Sparsity.triplet(m.np, self.ns, list(self.index), list(range(self.ns))),
+                       1.0)
+        x, z, p, t = m.x_sym, m.z_sym, m.p_sym, m.t_sym
+        jt = lambda e, v: ca.jtimes(e, p, self.E) if v is p else ca.jacobian(e, v)
+        f, g = m.f_expr, m.g_expr
+        x0 = m.x0_fn(p)
+        outs = [jt(f, x), jt(f, z), jt(f, p), jt(g, x), jt(g, z), jt(g, p), jt(x0, p)]
+        self._initial_fn = ca.Function("sens_initial", [t, x, z, p], [ca.densify(o) for o in outs])
+        self._signal_fns: dict[tuple, ca.Function] = {}
+
+    # -- (2): initial values ---------------------------------------------------------
+    def initial(self, p, t0: float, x0, z0) -> tuple[np.ndarray, np.ndarray]:
+        """Consistent s(t0), s'(t0), each (ns, nx + nz)."""
+        m = self.model
+        fx, fz, fp, gx, gz, gp, dx0 = (np.array(v) for v in self._initial_fn(t0, x0, z0, p))
+        sx = dx0
+        sz = -np.linalg.solve(gz, gx @ sx + gp) if m.nz else np.zeros((0, self.ns))
+        spx = fx @ sx + (fz @ sz if m.nz else 0) + fp
+        s0 = np.vstack([sx, sz]).T
+        sp0 = np.vstack([spx, np.zeros((m.nz, self.ns))]).T
+        return np.ascontiguousarray(s0), np.ascontiguousarray(sp0)
+
+    def scales(self, p) -> np.ndarray:
+        """|p_j| (1 where p_j = 0): IDAS's sensitivity tolerances are atol / scale."""
+        v = np.abs(np.asarray(p, float)[self.index])
+        return np.where(v > 0, v, 1.0)
+
+    # -- (3): derivatives of signals on stored points --------------------------------
+    def signal_function(self, names: tuple[str, ...]) -> ca.Function:
+        """(t, x, z, p, S_x, S_z) -> d(names)/dp (len(names) x ns), eq. (3)."""
+        if names not in self._signal_fns:
+            m = self.model
+            x, z, p, t = m.x_sym, m.z_sym, m.p_sym, m.t_sym
+            exprs = []
+            for n in names:
+                if n in m.state_names:
+                    exprs.append(x[m.state_names.index(n)])
+                elif n in m.alg_names:
+                    exprs.append(z[m.alg_names.index(n)])
+                elif n in m.output_names:
+                    exprs.append(m.output_fn(t, x, z, p)[m.output_names.index(n)])
+                elif n.startswith("event:"):
+                    k = [e.name for e in m.events].index(n[len("event:"):])
+                    exprs.append(m.event_fn(t, x, z, p)[k])
+                else:
+                    raise KeyError(f"no signal {n!r}")
+            sig = ca.vertcat(*exprs)
+            Sx, Sz = ca.SX.sym("Sx", m.nx, self.ns), ca.SX.sym("Sz", m.nz, self.ns)
+            d = ca.jtimes(sig, ca.vertcat(x, z, p), ca.vertcat(Sx, Sz, self.E))
+            self._signal_fns[names] = ca.Function("signal_sens", [t, x, z, p, Sx, Sz],
+                                                  [sig, ca.densify(d)])
+        return self._signal_fns[names]
+
+    def signal_sensitivities(self, names, t, y, s, p) -> tuple[np.ndarray, np.ndarray]:
+        """Values (n, k) and sensitivities (n, k, ns) of k signals on n stored points
+        (t (n,), y (n, nx + nz), s (n, ns, nx + nz))."""
+        fn = self.signal_function(tuple(names))
+        nx = self.model.nx
+        vals, sens = [], []
+        for tk, yk, sk in zip(t, y, s):
+            v, d = fn(tk, yk[:nx], yk[nx:], p, sk[:, :nx].T, sk[:, nx:].T)
+            vals.append(np.array(v).ravel())
+            sens.append(np.array(d))
+        return np.array(vals), np.array(sens)
+
+
+@lru_cache(maxsize=32)
+def sensitivity_system(model: Model, names: tuple[str, ...]) -> SensitivitySystem:
+    """One SensitivitySystem per model and parameter set: built once, reused."""
+    return SensitivitySystem(model, names)
+
+
+@dataclass
+class StateSensitivities:
+    """s = dy/dp on the stored-state points: t (n,), s (n, ns, nx + nz)."""
+
+    names: tuple[str, ...]
+    t: np.ndarray
+    s: np.ndarray
+    stats: dict
+
+
+# -- the native backend's generated dF/dp ----------------------------------------------
+class NativeSensitivity:
+    """``cd_sens_b(t, y, y', p, q, dq/dp) -> dF/dp`` of the chosen parameters, compiled.
+
+    Built from the model library's own hoisted residual and q (``model_functions``
+    of ``export/generate.py``), cached by the SHA-1 of its C source like the model
+    library, and loaded beside it; ``dq_dp(p)`` gives its last input, once per run."""
+
+    def __init__(self, model: Model, record: tuple[str, ...], names: tuple[str, ...],
+                 cache_dir: Path):
+        from ..export.generate import model_functions
+        import ctypes
+        fns = {f.name(): f for f in model_functions(model, record)}
+        system = sensitivity_system(model, names)
+        m = model
+        t, p = m.t_sym, m.p_sym
+        ny = m.nx + m.nz
+        y, yp = ca.SX.sym("y", ny), ca.SX.sym("yp", ny)
+        q = ca.SX.sym("q", fns["cd_derived"].nnz_out(0))
+        dq = ca.jtimes(fns["cd_derived"](p), p, system.E)
+        dq_sym = ca.SX.sym("dq_dp", dq.sparsity())
+        F = fns["cd_residual"](t, y, yp, p, q)
+        B = ca.jtimes(F, ca.vertcat(p, q), ca.vertcat(system.E, dq_sym))
+        b_fn = ca.Function("cd_sens_b", [t, y, yp, p, q, dq_sym], [ca.densify(B)],
+                           ["t", "y", "yp", "p", "q", "dq_dp"], ["b"])
+        self.dq_fn = ca.Function("dq_dp", [p], [dq])
+        self.system = system
+        cache_dir = Path(cache_dir)
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=cache_dir) as tmp:
+            src = Path(tmp) / "src"
+            src.mkdir()
+            cg = ca.CodeGenerator("sens.c", {"with_header": False, "casadi_real": "double",
+                                             "casadi_int": "long long int"})
+            cg.add(b_fn)
+            cg.generate(str(src) + "/")
+            digest = hashlib.sha1((src / "sens.c").read_bytes()).hexdigest()[:16]
+            target = cache_dir / f"sens-{digest}"
+            if not (target / LIBRARY).exists():
+                _compile_shared(src / "sens.c", src / LIBRARY)
+                try:
+                    src.rename(target)              # atomic: a finished build or nothing
+                except OSError:
+                    if not (target / LIBRARY).exists():
+                        raise
+        self.dll = ctypes.CDLL(str(target / LIBRARY))
+        self.b = ctypes.cast(self.dll.cd_sens_b, ctypes.c_void_p).value
+        self.b_work = ctypes.cast(self.dll.cd_sens_b_work, ctypes.c_void_p).value
+
+    def dq_dp(self, p) -> np.ndarray:
+        """Nonzeros of dq/dp_chosen (column-major, the pattern of cd_sens_b's input 5)."""
+        return np.ascontiguousarray(np.array(self.dq_fn(p).nonzeros(), dtype=float))
+
+
+def _compile_shared(source: Path, library: Path) -> None:
+    if shutil.which("cc") is None:
+        raise RuntimeError("the native backend needs a C compiler (apt-get install gcc)")
+    out = subprocess.run(["cc", "-O1", "-fPIC", "-shared", "-o", str(library), str(source), "-lm"],
+                         capture_output=True, text=True)
+    if out.returncode:
+        raise RuntimeError(f"building the sensitivity library failed: {out.stderr.strip()[-800:]}")
+
+
+@lru_cache(maxsize=32)
+def native_sensitivity(model: Model, record: tuple[str, ...], names: tuple[str, ...]):
+    from ..export.ccode import CACHE_DIR
+    return NativeSensitivity(model, record, names, CACHE_DIR)
