@@ -140,7 +140,8 @@ class StateSensitivities:
 
 # -- the native backend's generated dF/dp ----------------------------------------------
 class NativeSensitivity:
-    """``cd_sens_b(t, y, y', p, q, dq/dp) -> dF/dp`` of the chosen parameters, compiled.
+    """``cd_sens_b(t, y, y', p, q, dq/dp) -> dF/dp`` of the chosen parameters, compiled:
+    dF/dp_j = dF/dp_j|q + dF/dq dq/dp_j over the q's that depend on the p_j.
 
     Built from the model library's own hoisted residual and q (``model_functions``
     of ``export/generate.py``), cached by the SHA-1 of its C source like the model
@@ -157,10 +158,17 @@ class NativeSensitivity:
         ny = m.nx + m.nz
         y, yp = ca.SX.sym("y", ny), ca.SX.sym("yp", ny)
         q = ca.SX.sym("q", fns["cd_derived"].nnz_out(0))
-        dq = ca.jtimes(fns["cd_derived"](p), p, system.E)
+        # Jacobians, not jtimes: they keep the structural zeros (a bag parameter
+        # touches a few hundred of the thousands of q's and residuals)
+        p_chosen = ca.vertcat(*[p[i] for i in system.index])
+        dq = ca.jacobian(fns["cd_derived"](p), p_chosen)
+        rows = sorted(set(dq.sparsity().get_triplet()[0]))
+        dq = dq[rows, :] if rows else ca.SX(0, system.ns)
         dq_sym = ca.SX.sym("dq_dp", dq.sparsity())
         F = fns["cd_residual"](t, y, yp, p, q)
-        B = ca.jtimes(F, ca.vertcat(p, q), ca.vertcat(system.E, dq_sym))
+        B = ca.jacobian(F, p_chosen)
+        if rows:
+            B = B + ca.mtimes(ca.jacobian(F, ca.vertcat(*[q[i] for i in rows])), dq_sym)
         b_fn = ca.Function("cd_sens_b", [t, y, yp, p, q, dq_sym], [ca.densify(B)],
                            ["t", "y", "yp", "p", "q", "dq_dp"], ["b"])
         self.dq_fn = ca.Function("dq_dp", [p], [dq])

@@ -48,6 +48,7 @@ class _Result(ctypes.Structure):
     _fields_ = [("n_out", ctypes.c_long), ("t", _dp), ("rec", _dp),
                 ("n_keep", ctypes.c_long), ("t_keep", _dp), ("y_keep", _dp),
                 ("s_keep", _dp), ("sens_residual_evals", ctypes.c_long),
+                ("sens_newton_iters", ctypes.c_long), ("sens_newton_conv_fails", ctypes.c_long),
                 ("n_hits", ctypes.c_int), ("hit_event", _ip), ("hit_t", _dp),
                 ("hit_terminal", _ip), ("end_event", ctypes.c_int)] + [
         (n, ctypes.c_long) for n in ("steps", "residual_evals", "jacobian_evals", "newton_iters",
@@ -111,8 +112,10 @@ class NativeSolver:
     """Adaptive IDA + KLU on the compiled model."""
 
     name = "native"
-    #: sensitivities take part in IDAS's error test (their accuracy is controlled)
-    sensitivity_error_control = True
+    #: sensitivities in IDAS's error test: off, the steps are the plain run's (4x fewer
+    #: on a gas-bag crash), and the sensitivities still agree with central differences
+    #: of full runs to the tolerance the suite checks (tests/test_sensitivity.py)
+    sensitivity_error_control = False
 
     def __init__(self, model: Model, rtol: float = 1e-8, atol: float = 1e-8,
                  max_step_s: float | None = None, output_step_s: float = 1e-4,
@@ -154,8 +157,9 @@ class NativeSolver:
                 s = np.ctypeslib.as_array(res.s_keep, (res.n_keep * ns * ny,)).copy()
                 result.sensitivities = StateSensitivities(
                     names, result.states.t, s.reshape(res.n_keep, ns, ny),
-                    {"sens_residual_evals": int(res.sens_residual_evals)})
-                result.stats["sens_residual_evals"] = int(res.sens_residual_evals)
+                    {k: int(getattr(res, k)) for k in ("sens_residual_evals", "sens_newton_iters",
+                                                        "sens_newton_conv_fails")})
+                result.stats.update(result.sensitivities.stats)
         finally:
             self.lib.dll.cd_free(ctypes.byref(res))
         result.stats["wall_s"] = time.perf_counter() - wall0

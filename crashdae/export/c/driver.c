@@ -136,6 +136,7 @@ typedef struct {
   const cd_sensitivity *sens;
   fun sens_b;
   double *jac0, *b;                /* dF/dy (pattern above) and dF/dp of the chosen parameters */
+  double sens_t, *sens_y;          /* the point jac0 and b belong to (IDAS asks several times) */
   N_Vector *yS;                    /* work: sensitivities at an output point */
   dbuf s_keep;
   long sens_residual_evals;
@@ -317,22 +318,30 @@ static int ida_sens_residual(int ns, realtype t, N_Vector yy, N_Vector yp, N_Vec
   const double *jin[6] = {&t, y, ypd, r->p, &zero, r->q};
   (void)rr; (void)t1; (void)t2; (void)t3;
   r->sens_residual_evals++;
-  if (fun_call(&r->jacobian, jin, 6, &r->jac0, 1)) return -1;
-  const double *bin[6] = {&t, y, ypd, r->p, r->q, r->sens->dq_dp};
-  if (fun_call(&r->sens_b, bin, 6, &r->b, 1)) return -1;
+  /* dF/dy and dF/dp depend on (t, y, y') only: the staggered corrector's iterations
+   * at one step share them */
+  if (t != r->sens_t || memcmp(y, r->sens_y, ny * sizeof(double)) ||
+      memcmp(ypd, r->sens_y + ny, ny * sizeof(double))) {
+    if (fun_call(&r->jacobian, jin, 6, &r->jac0, 1)) return -1;
+    const double *bin[6] = {&t, y, ypd, r->p, r->q, r->sens->dq_dp};
+    if (fun_call(&r->sens_b, bin, 6, &r->b, 1)) return -1;
+    r->sens_t = t;
+    memcpy(r->sens_y, y, ny * sizeof(double));
+    memcpy(r->sens_y + ny, ypd, ny * sizeof(double));
+  }
   for (int j = 0; j < ns; j++) {
     double *out = N_VGetArrayPointer(rS[j]);
     const double *s = N_VGetArrayPointer(yS[j]), *sp = N_VGetArrayPointer(ypS[j]);
     memcpy(out, r->b + (long)j * ny, ny * sizeof(double));
     for (int i = 0; i < cd_nx; i++) out[i] += sp[i];
-    for (int col = 0; col < ny; col++) {
+    for (int col = 0; col < ny; col++) {          /* + dF/dy s_j, compressed columns */
       double sc = s[col];
       if (sc == 0.0) continue;
       for (sunindextype k = r->jac_colptr[col]; k < r->jac_colptr[col + 1]; k++)
         out[r->jac_rowval[k]] += r->jac0[k] * sc;
     }
     for (int i = 0; i < ny; i++)
-      if (!isfinite(out[i])) return 1;
+      if (!isfinite(out[i])) return 1;        /* recoverable: IDAS retries a shorter step */
   }
   return 0;
 }
@@ -356,6 +365,8 @@ static int init_sensitivities(run *r, void *mem, SUNContext ctx, N_Vector templa
   r->yS = N_VCloneVectorArray(ns, template_v);
   r->jac0 = malloc((r->jac_nnz > 0 ? r->jac_nnz : 1) * sizeof(double));
   r->b = malloc((long)ny * ns * sizeof(double));
+  r->sens_y = malloc(2 * ny * sizeof(double));
+  r->sens_t = NAN;
   fun_init(&r->sens_b, S->b, S->b_work);
   int flag = IDASensInit(mem, ns, IDA_STAGGERED, ida_sens_residual, s0, sp0);
   if (!flag) flag = IDASetSensParams(mem, NULL, (realtype *)S->pbar, NULL);
@@ -441,6 +452,10 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
   double *yp_prev = malloc(ny * sizeof(double));
   memcpy(y_prev, y0, ny * sizeof(double));
   memcpy(yp_prev, yp0, ny * sizeof(double));
+  if (r->sens) {               /* the kept points are known: one allocation, no regrowth */
+    r->s_keep.cap = (n_grid / o->keep_every + 3) * (long)r->sens->ns * ny;
+    r->s_keep.v = malloc(r->s_keep.cap * sizeof(double));
+  }
   if (!status) {
     evaluate_events(r, t, y0, r->ev);
     for (int i = 0; i < cd_nev; i++) r->armed[i] = r->ev[i] > 0;
@@ -513,8 +528,10 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
   IDAGetNumNonlinSolvIters(mem, &v); r->res->newton_iters = v;
   IDAGetNumNonlinSolvConvFails(mem, &v); r->res->newton_conv_fails = v;
   if (r->sens) {
+    IDAGetSensNumNonlinSolvIters(mem, &v); r->res->sens_newton_iters = v;
+    IDAGetSensNumNonlinSolvConvFails(mem, &v); r->res->sens_newton_conv_fails = v;
     N_VDestroyVectorArray(r->yS, r->sens->ns);
-    free(r->jac0); free(r->b); fun_free(&r->sens_b);
+    free(r->jac0); free(r->b); free(r->sens_y); fun_free(&r->sens_b);
   }
   free(dirs); free(found); free(r->jac_colptr); free(r->jac_rowval);
   IDAFree(&mem); SUNLinSolFree(LS); SUNMatDestroy(A);

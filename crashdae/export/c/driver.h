@@ -37,7 +37,7 @@ typedef struct {
   /* full state y = [x; z] on every keep_every-th point (row-major, n_keep x (nx + nz)) */
   long n_keep; double *t_keep; double *y_keep;
   /* with sensitivities: s on the same points (n_keep x ns x (nx + nz), row-major) */
-  double *s_keep; long sens_residual_evals;
+  double *s_keep; long sens_residual_evals, sens_newton_iters, sens_newton_conv_fails;
   /* located events in time order, each fired once */
   int n_hits; int *hit_event; double *hit_t; int *hit_terminal;
   int end_event;            /* index of the terminal event that ended the run, -1: t_end */

@@ -1,0 +1,225 @@
+"""Local sensitivities of a run's results to its model numbers (IDAS forward sensitivities).
+
+>>> from crashdae import bag, crash
+>>> from crashdae.sensitivity import sensitivities
+>>> sens = sensitivities(crash.load("models/eh101.toml", test=1, airbags="design1"))
+>>> sens.derivative("peaks_g.pilot", "airbag.bag.semi_axis_y_m")       # g per m
+>>> sens.elasticity("peaks_g.pilot", "airbag.bag.p0_gauge_Pa")          # % per %
+
+Parameters are named by their ``--set`` keys.  Default: the airbag design's own
+parameters (``default_parameters``).  Results are the run's summary rules
+(``crash.summary_rules``, ``bag.SUMMARY_RULES``); their derivative rules are in
+``analysis/derivatives.py``, the sensitivity equations in ``solve/forward.py``.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .analysis.derivatives import ResultDerivative, derivatives
+from .config import ConfigError
+
+SOLVERS = ("native", "idas")
+#: the bag's summary key max_displacement_m is reported as the bag's maximum compression
+RENAMED = {"max_displacement_m": "max_compression_m"}
+
+
+def _bag_keys(prefix: str, vent_model: str) -> list[str]:
+    """The airbag design's own parameters: semi-axes, initial pressure, vent, stretch."""
+    vent = (["vent.rate_Pa_per_s"] if vent_model == "constant_rate"
+            else ["vent.area_m2", "vent.discharge_coefficient"])
+    return [prefix + k for k in ["semi_axis_x_m", "semi_axis_y_m", "p0_gauge_Pa", *vent,
+                                 "stretch_m2_per_N"]]
+
+
+def default_parameters(case, model) -> list[str]:
+    """Bag case: its bag's parameters.  Crash: the airbag design's (gas bags), or the
+    bag height and the KRASH spring values the model uses (springs); none without
+    airbags (then name them with ``params``)."""
+    from .bag import BagCase
+    if isinstance(case, BagCase):
+        return _bag_keys("bag.", case.vent_model)
+    if case.airbag_model == "gas":
+        return _bag_keys("airbag.bag.", case.airbag.vent_model)
+    if case.airbag_model == "spring":
+        return ["airbag.bag.semi_axis_y_m"] + [n for n in model.param_names
+                                              if n.startswith("airbag.krash_spring.")]
+    return []
+
+
+@dataclass
+class Sensitivities:
+    """A run (``run``: BagRun or CrashRun) with the derivatives of its results."""
+
+    run: object
+    parameters: list[str]
+    values: dict[str, float]                      # parameter -> its value
+    results: dict[str, ResultDerivative]          # "group.key" or "key" -> derivative
+    absent: set[str]                              # parameters that do not enter the model
+
+    def derivative(self, result: str, parameter: str) -> float | None:
+        d = self.results[result]
+        if parameter in self.absent:
+            return 0.0 if d.value is not None else None
+        return None if d.grad is None else d.grad[parameter]
+
+    def elasticity(self, result: str, parameter: str) -> float | None:
+        """(dR/R) / (dp/p): % change of the result per % change of the parameter."""
+        d, value = self.derivative(result, parameter), self.results[result].value
+        if d is None or not value:
+            return None
+        return d * self.values[parameter] / value
+
+    def time_derivative(self, result: str, parameter: str) -> float | None:
+        d = self.results[result]
+        if parameter in self.absent:
+            return 0.0 if d.time_grad is not None else None
+        return None if d.time_grad is None else d.time_grad[parameter]
+
+    def to_dict(self) -> dict:
+        """The ``crashdae sens --json`` document (docs/theory.md, sensitivities)."""
+        rules = self.run.plan_rules
+        out_values = _grouped({_key(r): self.results[_key(r)].value for r in rules}, rules)
+        times = {}
+        for r in rules:
+            if r.time_group:
+                times.setdefault(r.time_group, {})[r.key] = self.results[_key(r)].time
+        sens = {}
+        for prm in self.parameters:
+            entry = {"value": self.values[prm]}
+            entry.update({f"d_{g}": v for g, v in _grouped(
+                {_key(r): self.derivative(_key(r), prm) for r in rules}, rules).items()})
+            for r in rules:
+                if r.time_group:
+                    entry.setdefault(f"d_{r.time_group}", {})[r.key] = self.time_derivative(
+                        _key(r), prm)
+            entry["elasticity"] = _grouped({_key(r): self.elasticity(_key(r), prm)
+                                            for r in rules}, rules)
+            if prm in self.absent:
+                entry["note"] = "does not enter this model: no result depends on it"
+            sens[prm] = entry
+        notes = {k: d.note for k, d in self.results.items() if d.note}
+        r = self.run.result
+        return {**out_values, **times, "sensitivities": sens, "notes": notes,
+                "solver": {"name": r.backend, **r.stats}}
+
+    def write(self, out_dir) -> list[Path]:
+        """DIR/sensitivities.json and DIR/tornado.png (elasticities)."""
+        from .files import atomic_write_text
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(out / "sensitivities.json", json.dumps(self.to_dict(), indent=2) + "\n")
+        plot_tornado(self, out / "tornado.png")
+        return [out / "sensitivities.json", out / "tornado.png"]
+
+
+def _key(rule) -> str:
+    key = RENAMED.get(rule.key, rule.key)
+    return f"{rule.group}.{key}" if rule.group else key
+
+
+def _grouped(flat: dict, rules) -> dict:
+    out: dict = {}
+    for r in rules:
+        key = RENAMED.get(r.key, r.key)
+        if r.group:
+            out.setdefault(r.group, {})[key] = flat[_key(r)]
+        else:
+            out[key] = flat[_key(r)]
+    return out
+
+
+def _check_parameters(case, model, names, settings) -> tuple[list[str], set[str]]:
+    numeric = set(case.values()) if callable(getattr(case, "values", None)) else {
+        k for k, v in case.values.items()
+        if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    absent = set()
+    for n in names:
+        if n in settings:
+            raise ConfigError("--params", n, "a run setting, not a model parameter")
+        if n not in numeric:
+            raise ConfigError("--params", n, "not a numeric key of this case "
+                                             "(any key --set accepts; lists as key[i])")
+        if n not in model.param_names:
+            absent.add(n)
+    if len(set(names)) != len(names):
+        raise ConfigError("--params", "", "a parameter is named twice")
+    return list(names), absent
+
+
+def sensitivities(case, params=None, solver: str = "native", rtol: float | None = None,
+                  atol: float | None = None) -> Sensitivities:
+    """Solve ``case`` (a BagCase or CrashCase) with the forward sensitivities of
+    ``params`` (default: ``default_parameters``) and differentiate its results."""
+    from .bag import BagCase
+    if solver not in SOLVERS:
+        raise ConfigError("--solver", "", f"sensitivities need {' or '.join(SOLVERS)} "
+                                          f"(got {solver!r})")
+    if isinstance(case, BagCase):
+        from . import bag as mod
+        model = mod.bag_model(case.vent_model, case.area_model)
+        plan = mod.plan(case, rtol, atol)
+        wrap = lambda result: mod.BagRun(case, model, result)
+        p = case.parameters(model)
+        values = {k: float(v) for k, v in case.values.items()
+                  if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        terminal = set(plan.terminal)
+    else:
+        from . import aircraft, crash as mod
+        model = aircraft.crash_model(case)
+        plan = mod.plan(case, model, rtol, atol)
+        wrap = lambda result: mod.CrashRun(case, model, result)
+        p = case.parameters(model)
+        values = case.values()
+        terminal = set()
+    names = default_parameters(case, model) if params is None else list(params)
+    if not names:
+        raise ConfigError("--params", "", "this case has no airbags: name the parameters")
+    names, absent = _check_parameters(case, model, names, {k for k in plan.setting_keys if k})
+    inside = tuple(n for n in names if n not in absent)
+    from .solve import plan_solver
+    from .solve.forward import sensitivity_system
+    backend = plan_solver(solver, model, plan)
+    result = backend.solve(p, plan.t_end_s, terminal, sensitivities=inside)
+    run = wrap(result)
+    run.plan_rules = plan.rules
+    results = {}
+    if inside:
+        system = sensitivity_system(model, inside)
+        for (group, key), d in derivatives(result, system, plan.rules).items():
+            results[_key(next(r for r in plan.rules if (r.group, r.key) == (group, key)))] = d
+    else:
+        for r in plan.rules:
+            results[_key(r)] = ResultDerivative(None, None, note="no parameter enters the model")
+    return Sensitivities(run, names, {n: values[n] for n in names}, results, absent)
+
+
+def plot_tornado(sens: Sensitivities, path) -> None:
+    """Elasticities (% per %) of each result, one panel per result, parameters as bars."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    keys = [k for k, d in sens.results.items() if d.grad is not None and d.value]
+    if not keys:
+        keys = list(sens.results)[:1]
+    ncol = min(3, len(keys))
+    nrow = int(np.ceil(len(keys) / ncol))
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 0.45 * len(sens.parameters) * nrow + 1.5),
+                             squeeze=False)
+    short = [p.replace("airbag.", "").replace("bag.", "") for p in sens.parameters]
+    for ax, key in zip(axes.flat, keys):
+        e = np.array([sens.elasticity(key, p) or 0.0 for p in sens.parameters])
+        order = np.argsort(np.abs(e))
+        ax.barh(np.arange(len(e)), e[order], color=np.where(e[order] >= 0, "tab:red", "tab:blue"))
+        ax.set_yticks(np.arange(len(e)), [short[i] for i in order], fontsize=8)
+        ax.axvline(0, color="k", lw=0.6)
+        ax.set_title(key, fontsize=9)
+        ax.set_xlabel("elasticity (% per %)", fontsize=8)
+    for ax in list(axes.flat)[len(keys):]:
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
