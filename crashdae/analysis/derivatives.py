@@ -15,9 +15,9 @@ derivative of exactly the number it reports:
 * an event time t_e, e(t_e) = 0: dt_e/dp = -s_e(t_e) / e'(t_e) (implicit
   function theorem); the last sample of a run a terminal event ended moves with
   t_e: + sigma'(t_e) dt_e/dp;
-* a value on the window's end (the last sample before rebound): the derivative
-  of that sample, with a note saying so (the value belongs to the cut, not to a
-  peak of the signal: docs/theory.md);
+* a value on the window's end (the last sample before rebound, the signal still
+  rising): not differentiable, it jumps whenever the moving cut crosses an
+  output point; said so, with the signal's rate there (docs/theory.md);
 * not defined, said so and no number: an event that did not occur, a result
   the model does not have, two separate extrema equal to within ``TIE_REL``
   (the maximum switches between them: a kink).
@@ -165,6 +165,14 @@ def _rule_derivative(traj: _Trajectory, rule: SummaryRule) -> ResultDerivative:
             s3 = np.array([traj.sensitivity_at(target, float(tk))[1] for tk in r.t[i - 1:i + 2]])
             return ResultDerivative(value, _named(names, w @ s3), t_star,
                                     _named(names, -(dw @ s3) / curvature), note)
+    if note:
+        # the last output sample before the cut: it jumps as the cut crosses output
+        # points, so it has no derivative; its rate says how it moves with the cut
+        rate = traj.sensitivity_at(target, float(r.t[i]))[2]
+        return ResultDerivative(value, None, float(r.t[i]), None, (
+            f"not differentiable: {target} is still {'rising' if rate > 0 else 'falling'} "
+            f"at the {bound} cut ({rate:.4g} per s at t = {r.t[i]:.6g} s): the value is the "
+            f"last output sample before {bound}, not a peak of the signal"))
     grad = _sample_derivative(traj, rule.signal, i)
     if rule.kind == NEG_MIN:
         grad = -grad

@@ -58,9 +58,9 @@ class SensitivitySystem:
         m = model
         self.E = ca.DM(ca.Sparsity.triplet(m.np, self.ns, list(self.index), list(range(self.ns))),
                        1.0)
-        x, z, p, t = m.x_sym, m.z_sym, m.p_sym, m.t_sym
+        x, z, p, t = m.x_sym, _algebraics(m), m.p_sym, m.t_sym
         jt = lambda e, v: ca.jtimes(e, p, self.E) if v is p else ca.jacobian(e, v)
-        f, g = m.f_expr, m.g_expr
+        f, g = m.f_expr, (m.g_expr if m.nz else ca.SX(0, 1))
         x0 = m.x0_fn(p)
         outs = [jt(f, x), jt(f, z), jt(f, p), jt(g, x), jt(g, z), jt(g, p), jt(x0, p)]
         self._initial_fn = ca.Function("sens_initial", [t, x, z, p], [ca.densify(o) for o in outs])
@@ -88,7 +88,7 @@ class SensitivitySystem:
         """(t, x, z, p, S_x, S_z) -> d(names)/dp (len(names) x ns), eq. (3)."""
         if names not in self._signal_fns:
             m = self.model
-            x, z, p, t = m.x_sym, m.z_sym, m.p_sym, m.t_sym
+            x, z, p, t = m.x_sym, _algebraics(m), m.p_sym, m.t_sym
             exprs = []
             for n in names:
                 if n in m.state_names:
@@ -120,6 +120,11 @@ class SensitivitySystem:
             vals.append(np.array(v).ravel())
             sens.append(np.array(d))
         return np.array(vals), np.array(sens)
+
+
+def _algebraics(m: Model):
+    """z as a symbol vector (empty for a model without algebraic variables)."""
+    return m.z_sym if m.nz else ca.SX.sym("z", 0)
 
 
 @lru_cache(maxsize=32)
