@@ -21,7 +21,7 @@ def _add_set(p):
 def _add_solver(p, default_rtol: str):
     p.add_argument("--solver", default="idas", choices=["idas", "ida", "native", "fixed"],
                    help="adaptive IDAS via CasADi (default), adaptive IDA via scikits-odes, "
-                        "the compiled model on IDA + KLU (native; built once per model "
+                        "the compiled model on IDAS + KLU (native; built once per model "
                         "structure), or KRASH-like fixed-step BDF2")
     p.add_argument("--dt", type=float, default=1e-5, help="fixed step (s), --solver fixed only")
     p.add_argument("--rtol", type=float, help=f"relative tolerance, adaptive solvers ({default_rtol})")
@@ -141,6 +141,67 @@ def _cmd_export(args) -> int:
     return 0
 
 
+def _load_source(args):
+    """A single-bag case file or an aircraft with --test/--airbags/--airbag-model."""
+    from .export.case import is_bag_file
+    if is_bag_file(args.source):
+        for opt in ("test", "airbags", "airbag_model"):
+            if getattr(args, opt) is not None:
+                raise ConfigError("--" + opt.replace("_", "-"), "",
+                                  f"is for an aircraft, not the bag case {args.source}")
+        from . import bag
+        return bag.load_case(args.source, args.overrides)
+    from . import crash
+    if args.airbags in (None, "none") and args.airbag_model is not None:
+        raise ConfigError("--airbag-model", "", "needs --airbags")
+    return crash.load(args.source, args.test or "1", args.airbags or "none",
+                      args.airbag_model or "gas", args.overrides)
+
+
+def _cmd_sens(args) -> int:
+    from .sensitivity import sensitivities
+    case = _load_source(args)
+    params = None
+    if args.params is not None:
+        params = [k.strip() for k in args.params.split(",") if k.strip()]
+        if not params:
+            raise ConfigError("--params", "", "empty list")
+    _tolerance_overrides(args)                       # checks --rtol and --atol
+    sens = sensitivities(case, params, solver=args.solver, rtol=args.rtol, atol=args.atol)
+    doc = sens.to_dict()
+    written = sens.write(args.out) if args.out else []
+    if args.json:
+        print(json.dumps(doc, indent=2))
+        return 0
+    print(format_sensitivities(sens))
+    for path in written:
+        print(f"wrote {path}")
+    return 0
+
+
+def format_sensitivities(sens) -> str:
+    """Elasticities (% per %) as a table: results in rows, parameters in columns."""
+    short = [p.replace("airbag.", "").replace("bag.", "") for p in sens.parameters]
+    width = max(10, *(len(s) for s in short))
+    lines = ["elasticity of each result (% change per % change of the parameter):",
+             f"{'result':28s} {'value':>12s} " + " ".join(f"{s:>{width}s}" for s in short)]
+    for key, d in sens.results.items():
+        value = "-" if d.value is None else f"{d.value:.5g}"
+        cells = []
+        for prm in sens.parameters:
+            e = sens.elasticity(key, prm)
+            cells.append(f"{'n/a' if e is None else f'{e:+.4f}':>{width}s}")
+        lines.append(f"{key:28s} {value:>12s} " + " ".join(cells))
+    notes = [f"  {k}: {d.note}" for k, d in sens.results.items() if d.note]
+    absent = [f"  {p}: does not enter this model" for p in sens.parameters if p in sens.absent]
+    if notes or absent:
+        lines += ["notes:"] + notes + absent
+    st = sens.run.result.stats
+    lines.append(f"{st.get('steps')} steps, {st.get('sens_residual_evals', 0)} sensitivity residual "
+                 f"evaluations, {st.get('wall_s', 0):.2f} s ({sens.run.result.backend})")
+    return "\n".join(lines)
+
+
 def _cmd_bench(args) -> int:
     from . import bench
     bench.run(quick=args.quick)
@@ -219,6 +280,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", required=True, help="folder to write (new or empty)")
     p.add_argument("--build", action="store_true", help="also run make in DIR")
     p.set_defaults(func=_cmd_export)
+    p = sub.add_parser("sens", help="local sensitivities of a run's results (IDAS forward "
+                                    "sensitivities)",
+                       description="Derivatives of every scalar result of a run (peaks, their "
+                                   "times, rebound time, peak loads; for a bag its peak force, "
+                                   "compression, pressure) with respect to model numbers, by "
+                                   "forward sensitivities integrated with the states.")
+    p.add_argument("source", help="aircraft file (models/eh101.toml) or single-bag case file")
+    p.add_argument("--test", default=None, help="crash: paper Table 5 test 1, 2, 3 or a scenario file")
+    p.add_argument("--airbags", default=None, help="crash: none, design1-3 or an airbag design file")
+    p.add_argument("--airbag-model", default=None, choices=["spring", "gas"],
+                   help="crash: KRASH springs or gas-dynamic bags (default gas)")
+    p.add_argument("--params", metavar="K1,K2,..",
+                   help="parameters by their --set keys (list entries as key[i]); default: the "
+                        "airbag design's own (semi-axes, initial pressure, vent, stretch)")
+    _add_set(p)
+    p.add_argument("--solver", default="native", choices=["native", "idas"],
+                   help="native: compiled model on IDAS with its sensitivity module (default); "
+                        "idas: CasADi's integrator derivatives (the cross-check, slower)")
+    p.add_argument("--rtol", type=float, help="relative tolerance (default: the case's)")
+    p.add_argument("--atol", type=float, help="absolute tolerance on scaled unknowns")
+    p.add_argument("--out", metavar="DIR", help="write DIR/sensitivities.json and DIR/tornado.png")
+    p.add_argument("--json", action="store_true", help="print the sensitivities as JSON")
+    p.set_defaults(func=_cmd_sens)
     p = sub.add_parser("bench", help="time the backends side by side and print ratios",
                        description="IDAS, IDA and the 1e-5 s fixed step on the same cases, "
                                    "plus scipy solve_ivp with an inner Newton iteration; "

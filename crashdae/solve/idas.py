@@ -126,12 +126,98 @@ class IdasSolver:
         return out["xf"], out["zf"]
 
     def solve(self, p: np.ndarray, t_end: float, terminal: set[str] | None = None,
-              t0: float = 0.0) -> Result:
+              t0: float = 0.0, sensitivities: tuple[str, ...] = ()) -> Result:
         """Integrate from consistent initial values until a terminal event or t_end.
 
         ``terminal``: names of events that end the run (default: the model's
         events marked terminal).  Non-terminal events are located and recorded.
+        ``sensitivities``: parameter names whose forward sensitivities are added
+        on the stored-state points (``forward_sensitivities``).
         """
+        result = self._solve(p, t_end, terminal, t0)
+        if sensitivities:
+            wall0 = time.perf_counter()
+            result.sensitivities = self.forward_sensitivities(result, tuple(sensitivities))
+            result.stats["sens_wall_s"] = time.perf_counter() - wall0
+            result.stats["wall_s"] += result.stats["sens_wall_s"]
+        return result
+
+    # -- forward sensitivities: CasADi's derivative of the integrator (the cross-check) --
+    #: stored points per differentiated integration
+    SENS_SEGMENT = 50
+
+    def _scaled_integrators(self):
+        """Chunk (SENS_SEGMENT grid points) and one-step IDAS integrators in the scaled
+        unknowns x / x_scale, z / z_scale with the scalar atol: the same error weights
+        as the per-component atol of the plain run, which CasADi's derivative
+        integrator does not accept (it fails in IDACalcIC with IDA_ILL_INPUT)."""
+        if getattr(self, "_scaled", None) is None:
+            m = self.model
+            t0, h, tau = ca.SX.sym("t0"), ca.SX.sym("h"), ca.SX.sym("tau")
+            xs, zs = ca.SX.sym("xs", m.nx), ca.SX.sym("zs", m.nz)
+            dx, dz = ca.DM(m.x_scale), ca.DM(m.z_scale)
+            f, g = m.dae_fn(t0 + h * tau, dx * xs, dz * zs, m.p_sym)
+            dae = {"t": tau, "x": xs, "z": zs, "p": ca.vertcat(m.p_sym, t0, h),
+                   "ode": h * f / dx, "alg": g}
+            opts = {"reltol": self.rtol, "abstol": self.atol, "max_num_steps": 50000,
+                    "disable_internal_warnings": True, "linear_solver": LINEAR_SOLVER,
+                    }
+            n = self.SENS_SEGMENT
+            grid = np.linspace(1 / n, 1, n)
+            self._scaled = (ca.integrator("idas_sens_chunk", "idas", dae, 0.0, grid, opts),
+                            ca.integrator("idas_sens_step", "idas", dae, 0.0, 1.0, opts), {})
+        return self._scaled
+
+    def forward_sensitivities(self, result: Result, names: tuple[str, ...]):
+        """s = dy/dp on the stored points of a solved run, by chain rule across
+        segments: from each stored point, CasADi's forward derivative of the
+        integrator over the next stored points, seeded with s there."""
+        from .forward import StateSensitivities, sensitivity_system
+        m = self.model
+        system = sensitivity_system(m, names)
+        chunk, step, fwd = self._scaled_integrators()
+        st = result.states
+        p = st.p
+        s0, _ = system.initial(p, st.t[0], st.x[0], st.z[0])
+        S = np.zeros((len(st.t), system.ns, m.nx + m.nz))
+        S[0] = s0
+        # seeds p_j e_j: the derivative integrator then carries p_j s_j, all of the
+        # order of the states, which its error test needs
+        pbar = system.scales(p)
+        seed_p = np.zeros((m.np + 2, system.ns))
+        seed_p[system.index, np.arange(system.ns)] = pbar
+        dx, dz = m.x_scale[:, None], m.z_scale[:, None]
+        n, k = self.SENS_SEGMENT, 0
+        while k < len(st.t) - 1:
+            dt = np.diff(st.t[k:k + n + 1])
+            uniform = len(dt) == n and np.allclose(dt, dt[0], rtol=1e-9, atol=0)
+            integ, count, h = (chunk, n, st.t[k + n] - st.t[k]) if uniform else (step, 1, dt[0])
+            key = (integ.name(), system.ns)
+            if key not in fwd:
+                fwd[key] = integ.forward(system.ns)
+            xs0, zs0 = st.x[k] / m.x_scale, st.z[k] / m.z_scale
+            pp = np.concatenate([p, [st.t[k], h]])
+            try:
+                with captured_c_output():
+                    nominal = integ(x0=xs0, z0=zs0, p=pp)
+                    d = fwd[key](x0=xs0, z0=zs0, p=pp, out_xf=nominal["xf"], out_zf=nominal["zf"],
+                                 fwd_x0=S[k, :, :m.nx].T * pbar / dx,
+                                 fwd_z0=S[k, :, m.nx:].T * pbar / dz,
+                                 fwd_p=seed_p)
+            except RuntimeError as exc:
+                raise SolverError(self.name, float(st.t[k]), {}, "SUNDIALS IDAS forward "
+                                  f"sensitivities: {str(exc).strip().splitlines()[-1]}") from None
+            sx = np.array(d["fwd_xf"])
+            sz = np.array(d["fwd_zf"])
+            for j in range(count):
+                cols = [c * count + j for c in range(system.ns)]
+                S[k + 1 + j, :, :m.nx] = (sx[:, cols] * dx / pbar).T
+                S[k + 1 + j, :, m.nx:] = (sz[:, cols] * dz / pbar).T
+            k += count
+        return StateSensitivities(names, st.t, S, {})
+
+    def _solve(self, p: np.ndarray, t_end: float, terminal: set[str] | None = None,
+               t0: float = 0.0) -> Result:
         m = self.model
         p = np.asarray(p, float)
         if terminal is None:
