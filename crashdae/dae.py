@@ -209,6 +209,17 @@ class Model:
             raise KeyError(f"unknown parameter(s): {sorted(unknown)}")
         return np.array([float(values.get(prm.name, prm.default)) for prm in self.parameters])
 
+    def unused_parameters(self) -> set[str]:
+        """Parameters no equation, initial value, output or event depends on (e.g. the
+        gas-bag numbers of a model with KRASH springs): results cannot depend on them."""
+        if not hasattr(self, "_unused"):
+            t, x, z, p = self.t_sym, self.x_sym, self.z_sym, self.p_sym
+            everything = ca.vertcat(self.f_expr, self.g_expr, self.x0_fn(p), self.z_guess_fn(p),
+                                    self.output_fn(t, x, z, p), self.event_fn(t, x, z, p))
+            cols = np.diff(np.array(ca.jacobian_sparsity(everything, p).colind()))
+            self._unused = {n for n, c in zip(self.param_names, cols) if c == 0}
+        return self._unused
+
     # -- initial values -------------------------------------------------------
     def initial_state(self, p: np.ndarray, t0: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """x0 from the model's start expressions; z0 solved consistently (g = 0)."""

@@ -45,8 +45,9 @@ def default_parameters(case, model) -> list[str]:
     if case.airbag_model == "gas":
         return _bag_keys("airbag.bag.", case.airbag.vent_model)
     if case.airbag_model == "spring":
-        return ["airbag.bag.semi_axis_y_m"] + [n for n in model.param_names
-                                              if n.startswith("airbag.krash_spring.")]
+        return ["airbag.bag.semi_axis_y_m"] + [
+            n for n in model.param_names
+            if n.startswith("airbag.krash_spring.") and n not in model.unused_parameters()]
     return []
 
 
@@ -143,7 +144,7 @@ def _check_parameters(case, model, names, settings) -> tuple[list[str], set[str]
         if n not in numeric:
             raise ConfigError("--params", n, "not a numeric key of this case "
                                              "(any key --set accepts; lists as key[i])")
-        if n not in model.param_names:
+        if n not in model.param_names or n in model.unused_parameters():
             absent.add(n)
     if len(set(names)) != len(names):
         raise ConfigError("--params", "", "a parameter is named twice")

@@ -1,0 +1,148 @@
+"""Forward sensitivities against central differences of full runs, and the two
+backends against each other.
+
+Bound: 1% (issue 9).  Both the sensitivity runs and the difference runs use tight
+tolerances (bag rtol 1e-11, crash rtol 1e-9) so that solver noise in the
+differences, about rtol |R| / h, stays far below it; the step is h = 1e-4 |p|.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from crashdae import aircraft, bag, crash
+from crashdae.cli import main
+from crashdae.sensitivity import sensitivities
+
+FD_BOUND = 0.01
+REL_STEP = 1e-4
+
+
+def _fd_bag(prm, value, rtol, atol):
+    out = []
+    for sign in (1, -1):
+        case = bag.load_case("models/airbags/design1.toml",
+                             [f"{prm}={value + sign * REL_STEP * abs(value)!r}"])
+        out.append(sensitivities(case, [prm], rtol=rtol, atol=atol))
+    return out
+
+
+def test_bag_all_default_parameters_match_central_differences():
+    rtol, atol = 1e-11, 1e-13
+    sens = sensitivities(bag.load_case("models/airbags/design1.toml"), rtol=rtol, atol=atol)
+    assert len(sens.parameters) == 5
+    worst = 0.0
+    for prm in sens.parameters:
+        v = sens.values[prm]
+        plus, minus = _fd_bag(prm, v, rtol, atol)
+        for key, d in sens.results.items():
+            fd = (plus.results[key].value - minus.results[key].value) / (2 * REL_STEP * abs(v))
+            an = sens.derivative(key, prm)
+            err = abs(an - fd) / abs(fd)
+            worst = max(worst, err)
+            assert err < FD_BOUND, (prm, key, an, fd)
+    assert worst > 0
+
+
+def _fd_crash(case, model, prm, rtol, atol):
+    """Central differences of the crash results by the parameter vector (list entries too)."""
+    from crashdae.solve import plan_solver
+    plan = crash.plan(case, model, rtol, atol)
+    backend = plan_solver("native", model, plan)
+    p = case.parameters(model)
+    j = model.param_names.index(prm)
+    h = REL_STEP * abs(p[j])
+    runs = []
+    for sign in (1, -1):
+        q = p.copy()
+        q[j] += sign * h
+        runs.append(crash.CrashRun(case, model, backend.solve(q, plan.t_end_s, terminal=set()))
+                    .summary())
+    return runs, h
+
+
+@pytest.mark.parametrize("airbag_model, params", [
+    ("gas", ["airbag.bag.semi_axis_x_m", "airbag.bag.semi_axis_y_m", "airbag.bag.p0_gauge_Pa",
+             "airbag.bag.vent.rate_Pa_per_s"]),
+    ("spring", ["airbag.krash_spring.S1_m", "airbag.krash_spring.S3_m",
+                "airbag.krash_spring.F1_N[2]"]),
+])
+def test_crash_sensitivities_match_central_differences(airbag_model, params):
+    rtol, atol = 1e-9, 1e-11
+    case = crash.load("models/eh101.toml", test=1, airbags="design1", airbag_model=airbag_model)
+    model = aircraft.crash_model(case)
+    sens = sensitivities(case, params, rtol=rtol, atol=atol)
+    compared = 0
+    for prm in params:
+        (plus, minus), h = _fd_crash(case, model, prm, rtol, atol)
+        for key, read in (("peaks_g.pilot", lambda s: s["peaks_g"]["pilot"]),
+                          ("peaks_g.passenger", lambda s: s["peaks_g"]["passenger"]),
+                          ("t_rebound_s", lambda s: s["t_rebound_s"]),
+                          ("cabin_airbag_peak_N", lambda s: s["cabin_airbag_peak_N"])):
+            an = sens.derivative(key, prm)
+            if an is None:           # on the rebound cut: said so, not differentiable
+                assert "not differentiable" in sens.results[key].note
+                continue
+            fd = (read(plus) - read(minus)) / (2 * h)
+            assert abs(an - fd) <= FD_BOUND * abs(fd), (prm, key, an, fd)
+            compared += 1
+    assert compared >= 2 * len(params)
+
+
+def test_native_and_casadi_forward_sensitivities_agree():
+    """CasADi's integrator derivative (idas) cross-checks IDAS's sensitivity module
+    (native): both at rtol 1e-8, agreement to 1e-3 (measured: 2.4e-4 at worst)."""
+    case = bag.load_case("models/airbags/design2.toml")
+    a = sensitivities(case, solver="native")
+    b = sensitivities(case, solver="idas")
+    for key in a.results:
+        for prm in a.parameters:
+            x, y = a.derivative(key, prm), b.derivative(key, prm)
+            assert abs(x - y) <= 1e-3 * abs(y), (key, prm, x, y)
+
+
+def test_values_equal_the_run_summary():
+    case = crash.load("models/eh101.toml", test=1, airbags="design1", airbag_model="spring")
+    sens = sensitivities(case)
+    summary = sens.run.summary()
+    for role in ("pilot", "passenger", "engine"):
+        assert sens.results[f"peaks_g.{role}"].value == pytest.approx(summary["peaks_g"][role],
+                                                                      rel=1e-12)
+    # spring peaks sit on the rebound cut: no number, a reason
+    assert sens.derivative("peaks_g.passenger", "airbag.krash_spring.S1_m") is None
+    assert "rebound cut" in sens.results["peaks_g.passenger"].note
+    assert sens.results["oleo_peak_N"].grad is None   # gear up: not defined
+
+
+def test_cli_sens_json_and_plot(tmp_path, capsys):
+    assert main(["sens", "models/airbags/design1.toml", "--json", "--out", str(tmp_path)]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    entry = doc["sensitivities"]["bag.semi_axis_y_m"]
+    assert entry["value"] == 0.5
+    assert entry["d_peak_force_N"] < 0 and entry["d_max_compression_m"] > 0
+    assert set(entry["elasticity"]) >= {"peak_force_N", "max_compression_m"}
+    assert (tmp_path / "tornado.png").stat().st_size > 1000
+    saved = json.loads((tmp_path / "sensitivities.json").read_text())
+    assert saved["sensitivities"].keys() == doc["sensitivities"].keys()
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--params", "bag.nonsense"], "not a numeric key"),
+    (["--params", "simulation.rtol"], "run setting"),
+    (["--params", "bag.semi_axis_x_m,bag.semi_axis_x_m"], "named twice"),
+    (["--test", "2"], "is for an aircraft"),
+])
+def test_cli_sens_bad_requests(argv, words, capsys):
+    assert main(["sens", "models/airbags/design1.toml", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:") and words in err[0]
+
+
+def test_parameter_outside_the_model_has_zero_derivative():
+    case = crash.load("models/eh101.toml", test=1, airbags="design1", airbag_model="spring")
+    sens = sensitivities(case, ["airbag.bag.p0_gauge_Pa", "airbag.krash_spring.S3_m"])
+    assert "airbag.bag.p0_gauge_Pa" in sens.absent
+    assert sens.derivative("peaks_g.pilot", "airbag.bag.p0_gauge_Pa") == 0.0
+    assert np.isfinite(sens.derivative("peaks_g.pilot", "airbag.krash_spring.S3_m"))
