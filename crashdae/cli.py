@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 from .config import ConfigError
@@ -202,6 +203,30 @@ def format_sensitivities(sens) -> str:
     return "\n".join(lines)
 
 
+def _cmd_sweep(args) -> int:
+    from . import sweep
+    from .export.case import is_bag_file
+    if bool(args.param) == bool(args.samples):
+        raise ConfigError("--param", "", "give --param ranges or --samples FILE.csv (one of them)")
+    if args.workers < 1:
+        raise ConfigError("--workers", "", f"must be >= 1 (got {args.workers})")
+    keys, rows = sweep.grid_rows(args.param) if args.param else sweep.sample_rows(args.samples)
+    bag_case = is_bag_file(args.source)
+    _load_source(args)                         # the base case must load before any run
+    spec = sweep.SweepSpec(args.source, bag_case, str(args.test or "1"), args.airbags or "none",
+                           args.airbag_model or "gas", list(args.overrides), args.solver,
+                           keys, rows)
+    counts = sweep.run(spec, args.out, workers=args.workers, scheduler=args.scheduler,
+                       progress=not args.quiet)
+    print(f"{counts['finished']} of {counts['rows']} runs in {counts['runs_csv']}, "
+          f"{counts['failed']} failed")
+    if counts["failed"]:
+        print(f"error: sweep: {counts['failed']} of {counts['rows']} runs failed "
+              f"(status and reason in {counts['runs_csv']})", file=sys.stderr)
+        return EXIT_SOLVER_FAILED
+    return 0
+
+
 def _cmd_bench(args) -> int:
     from . import bench
     bench.run(quick=args.quick)
@@ -303,6 +328,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="write DIR/sensitivities.json and DIR/tornado.png")
     p.add_argument("--json", action="store_true", help="print the sensitivities as JSON")
     p.set_defaults(func=_cmd_sens)
+    p = sub.add_parser("sweep", help="run a case over a grid or sample of parameter values",
+                       description="A full factorial grid (--param KEY=start:stop:n, repeated) "
+                                   "or the rows of a CSV (--samples) in parallel; every finished "
+                                   "run is appended to DIR/runs.csv, so an interrupted sweep "
+                                   "resumes where it stopped.")
+    p.add_argument("source", help="aircraft file (models/eh101.toml) or single-bag case file")
+    p.add_argument("--test", default=None, help="crash: paper Table 5 test 1, 2, 3 or a scenario file")
+    p.add_argument("--airbags", default=None, help="crash: none, design1-3 or an airbag design file")
+    p.add_argument("--airbag-model", default=None, choices=["spring", "gas"],
+                   help="crash: KRASH springs or gas-dynamic bags (default gas)")
+    p.add_argument("--param", action="append", default=[], metavar="KEY=start:stop:n",
+                   help="swept --set key and its n values from start to stop (repeat for a grid)")
+    p.add_argument("--samples", metavar="FILE.csv", help="rows to run: a header of --set keys")
+    _add_set(p)
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                   help="local worker processes (default: one per core)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on an existing Dask distributed cluster (tcp://host:8786)")
+    p.add_argument("--solver", default="native", choices=["native", "idas", "ida", "fixed"],
+                   help="backend of every run (default native: the compiled model)")
+    p.add_argument("--out", metavar="DIR", required=True, help="folder of runs.csv and sweep.json")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_sweep)
     p = sub.add_parser("bench", help="time the backends side by side and print ratios",
                        description="IDAS, IDA and the 1e-5 s fixed step on the same cases, "
                                    "plus scipy solve_ivp with an inner Newton iteration; "

@@ -1,0 +1,100 @@
+"""Sweeps: bad rows recorded and counted, resume after a real interruption, Dask."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from crashdae import sweep
+from crashdae.cli import main
+
+BAG = "models/airbags/design1.toml"
+GRID = ["--param", "bag.semi_axis_y_m=0.45:0.6:4", "--param", "bag.p0_gauge_Pa=2000:8000:4"]
+RESULTS = sweep.BAG_RESULTS
+
+
+def _rows(out):
+    return {int(r["row"]): r for r in sweep.read_runs(out)}
+
+
+def test_bad_rows_are_recorded_and_the_sweep_exits_non_zero(tmp_path, capsys):
+    samples = tmp_path / "rows.csv"
+    samples.write_text("bag.semi_axis_y_m,impactor.velocity_mps\n"
+                       "0.5,10\n-0.4,10\nabc,10\n0.5,1e4\n0.55,12\n")
+    code = main(["sweep", BAG, "--samples", str(samples), "--out", str(tmp_path / "s"),
+                 "--workers", "2", "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 3
+    assert err[-1] == (f"error: sweep: 3 of 5 runs failed (status and reason in "
+                       f"{tmp_path / 's' / 'runs.csv'})")
+    rows = _rows(tmp_path / "s")
+    assert len(rows) == 5
+    assert rows[0]["status"] == rows[4]["status"] == "ok"
+    assert rows[1]["status"] == "bad input" and "must be > 0" in rows[1]["error"]
+    assert rows[2]["status"] == "bad input" and "expected a number" in rows[2]["error"]
+    assert rows[3]["status"] == "solver failed" and "failed at t =" in rows[3]["error"]
+    assert float(rows[0]["peak_force_N"]) > 0 and rows[1]["peak_force_N"] == ""
+
+
+def test_interrupted_sweep_resumes_to_the_same_rows(tmp_path):
+    """Kill a real sweep (SIGKILL: no clean-up) once a few rows are written, resume it,
+    and compare row by row with an uninterrupted sweep."""
+    whole = tmp_path / "whole"
+    assert main(["sweep", BAG, *GRID, "--out", str(whole), "--workers", "1", "--quiet"]) == 0
+    cut = tmp_path / "cut"
+    cmd = [sys.executable, "-m", "crashdae.cli", "sweep", BAG, *GRID, "--out", str(cut),
+           "--workers", "1", "--quiet", "--solver", "idas"]
+    # idas (slower per run) so that the kill lands mid-sweep
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    runs = cut / "runs.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if runs.exists() and runs.read_text().count("\n") >= 4:     # header + 3 rows
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    before = _rows(cut)
+    assert 3 <= len(before) < 16, "the kill did not land mid-sweep"
+    # resume with the same request (solver included): only the missing rows run
+    assert main(["sweep", BAG, *GRID, "--out", str(cut), "--workers", "2", "--quiet",
+                 "--solver", "idas"]) == 0
+    after = _rows(cut)
+    assert sorted(after) == list(range(16))
+    assert sum(1 for _ in sweep.read_runs(cut)) == 16              # nothing counted twice
+    for i, row in before.items():
+        assert after[i] == row                                      # nothing redone
+    reference = _rows(whole)
+    for i in range(16):
+        for key in RESULTS:            # idas against native: the solvers' tolerance apart
+            assert float(after[i][key]) == pytest.approx(float(reference[i][key]), rel=1e-5)
+
+
+def test_resume_refuses_a_different_request(tmp_path, capsys):
+    out = tmp_path / "s"
+    assert main(["sweep", BAG, "--param", "bag.semi_axis_y_m=0.45:0.5:2", "--out", str(out),
+                 "--workers", "1", "--quiet"]) == 0
+    assert main(["sweep", BAG, "--param", "bag.semi_axis_y_m=0.45:0.6:2", "--out", str(out),
+                 "--workers", "1", "--quiet"]) == 2
+    assert "different sweep" in capsys.readouterr().err
+
+
+def test_dask_local_cluster_gives_the_local_rows(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    local = tmp_path / "local"
+    assert main(["sweep", BAG, *GRID, "--out", str(local), "--workers", "2", "--quiet"]) == 0
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        out = tmp_path / "dask"
+        assert main(["sweep", BAG, *GRID, "--out", str(out), "--scheduler",
+                     cluster.scheduler_address, "--quiet"]) == 0
+    a, b = _rows(local), _rows(out)
+    assert sorted(a) == sorted(b) == list(range(16))
+    for i in a:
+        for key in RESULTS:
+            assert a[i][key] == b[i][key]                  # same backend: the same digits
