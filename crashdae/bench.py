@@ -113,6 +113,8 @@ def run(quick: bool = False, out=sys.stdout) -> None:
             row[solver] = _median(once, repeats)
         _print_rows(say, f"crash test {test} {design}{' (to 0.05 s)' if quick else ''}", row)
     compiled_model(say, repeats, quick)
+    sensitivity_cost(say, repeats, quick)
+    sweep_throughput(say, quick)
 
 
 #: the compiled-model comparison (issue 8): no airbags, design-1 springs, design-1 gas bags
@@ -182,3 +184,65 @@ def _print_rows(say, title, row):
     for method in ("Radau", "BDF"):
         if method in row:
             say(f"  solve_ivp {method} + inner Newton / idas: wall {row[method][0] / ref[0]:.1f}x")
+
+
+def sensitivity_cost(say, repeats: int, quick: bool) -> None:
+    """All default bag-parameter sensitivities of one gas-bag crash run against one
+    plain run and against the 2 x n plain runs of the central differences they replace."""
+    from .sensitivity import default_parameters, sensitivities
+    from . import aircraft
+    overrides = ["scenario.t_end_s=0.05"] if quick else []
+    for test in ((1,) if quick else (1, 2)):
+        c = crash.load(MODELS / "eh101.toml", test, "design1", "gas", overrides)
+        n = len(default_parameters(c, aircraft.crash_model(c)))
+        crash.simulate(c, solver="native")
+        sensitivities(c)                               # builds the sensitivity library once
+        plain = _median(lambda: (lambda r: (r.stats["wall_s"], r.stats))(
+            crash.simulate(c, solver="native").result), repeats)
+        sens = _median(lambda: (lambda r: (r.stats["wall_s"], r.stats))(
+            sensitivities(c).run.result), repeats)
+        say()
+        say(f"sensitivities: crash test {test} design1 (gas), the {n} default bag parameters"
+            + (" (to 0.05 s)" if quick else ""))
+        for name, (wall, st) in (("plain run", plain), ("with sensitivities", sens)):
+            say(f"  {name:20s} {wall:8.4f} s  {st['steps']:6d} steps  {st['residual_evals']:6d} "
+                f"residual evals  {st.get('sens_residual_evals', 0):6d} sensitivity residual evals")
+        say(f"  sensitivities / plain: {sens[0] / plain[0]:.2f}x (target <= 3x);  central "
+            f"differences ({2 * n} plain runs) / sensitivities: {2 * n * plain[0] / sens[0]:.2f}x")
+
+
+def sweep_throughput(say, quick: bool) -> None:
+    """Runs per second of a sweep on 1 and 2 local processes and on a Dask LocalCluster
+    (2 workers), for the single bag and a crash case; worker start-up included."""
+    import tempfile
+    from . import sweep
+    bag_rows = [[repr(float(y))] for y in np.linspace(0.45, 0.6, 8 if quick else 40)]
+    crash_rows = [[repr(float(y))] for y in np.linspace(0.45, 0.6, 4 if quick else 12)]
+    cases = (("bag design1", sweep.SweepSpec(str(MODELS / "airbags" / "design1.toml"), True,
+                                             keys=["bag.semi_axis_y_m"], rows=bag_rows)),
+             ("crash test 1 design1 (gas)", sweep.SweepSpec(
+                 str(MODELS / "eh101.toml"), False, "1", "design1", "gas",
+                 overrides=["scenario.t_end_s=0.05"] if quick else [],
+                 keys=["airbag.bag.semi_axis_y_m"], rows=crash_rows)))
+    for title, spec in cases:
+        say()
+        say(f"sweep throughput: {title}, {len(spec.rows)} runs (native; worker start-up included)")
+        rates = {}
+        for label, kw in (("1 process", {"workers": 1}), ("2 processes", {"workers": 2}),
+                          ("Dask LocalCluster, 2 workers", {"dask": 2})):
+            with tempfile.TemporaryDirectory() as tmp:
+                t0 = time.perf_counter()
+                if "dask" in kw:
+                    from distributed import LocalCluster
+                    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                      dashboard_address=None) as cluster:
+                        t0 = time.perf_counter()
+                        sweep.run(spec, tmp, scheduler=cluster.scheduler_address, progress=False)
+                else:
+                    counts = sweep.run(spec, tmp, workers=kw["workers"], progress=False)
+                counts = sweep.summarise(Path(tmp), spec)
+                if counts["failed"]:
+                    raise RuntimeError(f"bench sweep: {counts['failed']} runs failed")
+                rates[label] = len(spec.rows) / (time.perf_counter() - t0)
+            say(f"  {label:30s} {rates[label]:8.2f} runs/s")
+        say(f"  2 processes / 1 process: {rates['2 processes'] / rates['1 process']:.2f}x")

@@ -191,6 +191,7 @@ def run(spec: SweepSpec, out_dir, workers: int = 1, scheduler: str | None = None
         if scheduler:
             _run_dask(spec, todo, scheduler, record)
         elif workers <= 1:
+            warm(spec)
             for i in todo:
                 record(run_row(spec, i))
         else:
@@ -199,10 +200,32 @@ def run(spec: SweepSpec, out_dir, workers: int = 1, scheduler: str | None = None
     return summarise(out, spec)
 
 
+def warm(spec: SweepSpec) -> None:
+    """Build the base case's model and solver once in this process: forked local
+    workers inherit them (Dask workers build their own, once each)."""
+    from .solve import plan_solver
+    try:
+        if spec.bag:
+            from . import bag
+            case = bag.load_case(spec.source, spec.overrides)
+            model = bag.bag_model(case.vent_model, case.area_model)
+            plan_solver(spec.solver, model, bag.plan(case))
+        else:
+            from . import aircraft, crash
+            case = crash.load(spec.source, spec.test, spec.airbags, spec.airbag_model,
+                              spec.overrides)
+            model = aircraft.crash_model(case)
+            plan_solver(spec.solver, model, crash.plan(case, model))
+    except ConfigError:
+        pass                            # the rows themselves will say what is wrong
+
+
 def _run_local(spec, todo, workers, record) -> None:
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from multiprocessing import get_context
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+    warm(spec)
+    # fork: the workers start with the built model and compiled library of this process
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork")) as pool:
         futures = [pool.submit(run_row, spec, i) for i in todo]
         try:
             for fut in as_completed(futures):
