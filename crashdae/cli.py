@@ -120,6 +120,9 @@ def _cmd_study(args) -> int:
     elif args.name == "export":
         from .study import export
         path = export.run(args.out, quick=args.quick, progress=not args.quiet, jobs=args.jobs)
+    elif args.name == "sensitivity":
+        from .study import sensitivity
+        path = sensitivity.run(args.out, quick=args.quick, progress=not args.quiet, jobs=args.jobs)
     elif args.name == "steps":
         from .study import steps
         path = steps.run(args.out, quick=args.quick, progress=not args.quiet, jobs=args.jobs)
@@ -281,14 +284,18 @@ def build_parser() -> argparse.ArgumentParser:
                                    "(Tables 2-4, Fig 10), energy audit. paper: everything "
                                    "the paper shows, bag and crash, with report.md. steps: "
                                    "adaptive vs fixed-step backends side by side. export: "
-                                   "every exported C program built and compared with Python.")
-    p.add_argument("name", choices=["bag", "paper", "steps", "export"], help="which study")
+                                   "every exported C program built and compared with Python. "
+                                   "sensitivity: local, sweep and global (SALib) sensitivity "
+                                   "of occupant loads to the bag parameters.")
+    p.add_argument("name", choices=["bag", "paper", "steps", "export", "sensitivity"],
+                   help="which study")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.add_argument("--jobs", type=int, default=2, help="parallel processes (paper and steps studies)")
     p.add_argument("--quick", action="store_true",
                    help="steps study: the bag designs and one crash case, no 1e-6 s crash run; "
-                        "export study: no fixed-step comparison of the crash cases")
+                        "export study: no fixed-step comparison of the crash cases; "
+                        "sensitivity study: test 1 only, small grids and samples")
     p.set_defaults(func=_cmd_study)
     p = sub.add_parser("export", help="the model as C: a standalone simulator on SUNDIALS IDA + KLU",
                        description="Write the case's symbolic model as CasADi-generated C with "
