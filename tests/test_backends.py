@@ -87,3 +87,20 @@ def test_bench_and_steps_commands_have_help():
         out = subprocess.run([sys.executable, "-m", "crashdae.cli", *sub, "--help"],
                              capture_output=True, text=True)
         assert out.returncode == 0 and "usage:" in out.stdout
+
+
+def test_event_functions_hovering_at_zero_do_not_stop_ida():
+    """Gas bags that vent to ambient early: 28 'pressure below ambient' functions
+    cross zero within microseconds and then hover there.  IDA's root search used to
+    stop with IDA_ILL_INPUT ('root found at and very near t') at 8.5 ms; each event
+    fires once, then is held (export/c/driver.c, solve/ida.py).  Found by a Sobol
+    sample of the sensitivity study; idas (events on its output grid) always solved it."""
+    from crashdae import crash
+    case = crash.load("models/eh101.toml", 1, "design1", "gas", [
+        "airbag.bag.semi_axis_x_m=0.5525121169164777", "airbag.bag.semi_axis_y_m=0.7376948041841388",
+        "airbag.bag.p0_gauge_Pa=3019.5406690612435", "airbag.bag.vent.rate_Pa_per_s=587842.6400385797",
+        "airbag.bag.stretch_m2_per_N=2.4729511262848972e-06"])
+    run = crash.simulate(case, solver="native")
+    fired = [e.name for e in run.result.events if e.name.endswith("pressure_below_ambient")]
+    assert len(fired) == 28 and run.t_rebound is not None
+    assert run.summary()["peaks_g"]["engine"] == pytest.approx(-35.5, abs=0.05)

@@ -81,8 +81,13 @@ class IdaSolver:
             J[rows, cols] = jac_c(t, y, yp, p, cj, q)[0]
             return 0
 
+        fired_once = np.zeros(len(m.events), bool)
+
         def roots(t, y, yp, g):
-            g[:] = ev_c(t, y[:nx], y[nx:], p, q)[0]
+            # an event fires once; then its function is held at 1 for IDA (one that
+            # hovers at zero would stop IDA's root search with IDA_ILL_INPUT), as
+            # export/c/driver.c
+            g[:] = np.where(fired_once, 1.0, ev_c(t, y[:nx], y[nx:], p, q)[0])
             return 0
 
         x0, z0 = m.initial_state(p, t0)
@@ -127,6 +132,7 @@ class IdaSolver:
                 if e.name in {h.name for h in hits}:
                     continue
                 hits.append(EventHit(e.name, t, e.name in terminal, e.doc))
+                fired_once[i] = True
                 if e.name in terminal:
                     stop = e.name
             armed &= ~fired

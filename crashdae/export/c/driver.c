@@ -304,6 +304,11 @@ static int ida_roots(realtype t, N_Vector yy, N_Vector yp, realtype *g, void *da
   run *r = data;
   (void)yp;
   evaluate_events(r, t, N_VGetArrayPointer(yy), g);
+  /* an event fires once: after that its function is held at 1 for IDA, so that one
+   * that hovers at zero (a bag at ambient pressure) cannot make IDA's root search
+   * stop with "root found at and very near t" (IDA_ILL_INPUT) */
+  for (int i = 0; i < cd_nev; i++)
+    if (r->seen[i]) g[i] = 1.0;
   return 0;
 }
 
