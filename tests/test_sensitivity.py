@@ -63,12 +63,12 @@ def _fd_crash(case, model, prm, rtol, atol):
     return runs, h
 
 
-@pytest.mark.parametrize("airbag_model, params", [
-    ("gas", ["airbag.bag.semi_axis_x_m", "airbag.bag.semi_axis_y_m", "airbag.bag.p0_gauge_Pa",
-             "airbag.bag.vent.rate_Pa_per_s"]),
-    ("spring", ["airbag.krash_spring.S1_m", "airbag.krash_spring.S3_m",
-                "airbag.krash_spring.F1_N[2]"]),
-])
+GAS = ["airbag.bag.semi_axis_x_m", "airbag.bag.semi_axis_y_m", "airbag.bag.p0_gauge_Pa",
+       "airbag.bag.vent.rate_Pa_per_s"]
+SPRING = ["airbag.krash_spring.S1_m", "airbag.krash_spring.S3_m", "airbag.krash_spring.F1_N[2]"]
+
+
+@pytest.mark.parametrize("airbag_model, params", [("gas", GAS), ("spring", SPRING)])
 def test_crash_sensitivities_match_central_differences(airbag_model, params):
     rtol, atol = 1e-9, 1e-11
     case = crash.load("models/eh101.toml", test=1, airbags="design1", airbag_model=airbag_model)
@@ -105,7 +105,7 @@ def test_native_and_casadi_forward_sensitivities_agree():
 
 def test_values_equal_the_run_summary():
     case = crash.load("models/eh101.toml", test=1, airbags="design1", airbag_model="spring")
-    sens = sensitivities(case)
+    sens = sensitivities(case, SPRING)        # the parameter set (compiled once) of the test above
     summary = sens.run.summary()
     for role in ("pilot", "passenger", "engine"):
         assert sens.results[f"peaks_g.{role}"].value == pytest.approx(summary["peaks_g"][role],
@@ -142,7 +142,7 @@ def test_cli_sens_bad_requests(argv, words, capsys):
 
 def test_parameter_outside_the_model_has_zero_derivative():
     case = crash.load("models/eh101.toml", test=1, airbags="design1", airbag_model="spring")
-    sens = sensitivities(case, ["airbag.bag.p0_gauge_Pa", "airbag.krash_spring.S3_m"])
+    sens = sensitivities(case, ["airbag.bag.p0_gauge_Pa", *SPRING])
     assert "airbag.bag.p0_gauge_Pa" in sens.absent
     assert sens.derivative("peaks_g.pilot", "airbag.bag.p0_gauge_Pa") == 0.0
     assert np.isfinite(sens.derivative("peaks_g.pilot", "airbag.krash_spring.S3_m"))

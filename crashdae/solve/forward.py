@@ -64,6 +64,7 @@ class SensitivitySystem:
         x0 = m.x0_fn(p)
         outs = [jt(f, x), jt(f, z), jt(f, p), jt(g, x), jt(g, z), jt(g, p), jt(x0, p)]
         self._initial_fn = ca.Function("sens_initial", [t, x, z, p], [ca.densify(o) for o in outs])
+        self._dx0_fn = ca.Function("sens_dx0", [p], [ca.densify(outs[-1])])
         self._signal_fns: dict[tuple, ca.Function] = {}
 
     # -- (2): initial values ---------------------------------------------------------
@@ -77,6 +78,10 @@ class SensitivitySystem:
         s0 = np.vstack([sx, sz]).T
         sp0 = np.vstack([spx, np.zeros((m.nz, self.ns))]).T
         return np.ascontiguousarray(s0), np.ascontiguousarray(sp0)
+
+    def dx0(self, p) -> np.ndarray:
+        """dx0/dp of the chosen parameters, (nx, ns)."""
+        return np.array(self._dx0_fn(p))
 
     def scales(self, p) -> np.ndarray:
         """|p_j| (1 where p_j = 0): IDAS's sensitivity tolerances are atol / scale."""
@@ -154,8 +159,9 @@ class NativeSensitivity:
 
     def __init__(self, model: Model, record: tuple[str, ...], names: tuple[str, ...],
                  cache_dir: Path):
-        from ..export.generate import model_functions
         import ctypes
+        from ..export.ccode import LibraryFunction
+        from ..export.generate import model_functions
         fns = {f.name(): f for f in model_functions(model, record)}
         system = sensitivity_system(model, names)
         m = model
@@ -176,7 +182,9 @@ class NativeSensitivity:
             B = B + ca.mtimes(ca.jacobian(F, ca.vertcat(*[q[i] for i in rows])), dq_sym)
         b_fn = ca.Function("cd_sens_b", [t, y, yp, p, q, dq_sym], [ca.densify(B)],
                            ["t", "y", "yp", "p", "q", "dq_dp"], ["b"])
-        self.dq_fn = ca.Function("dq_dp", [p], [dq])
+        # once per run, compiled too: dq/dp (nonzeros in dq_sym's pattern) and dx0/dp
+        dq_fn = ca.Function("cd_sens_dq", [p], [dq], ["p"], ["dq_dp"])
+        dx0_fn = ca.Function("cd_sens_dx0", [p], [ca.densify(system._dx0_fn(p))], ["p"], ["dx0"])
         self.system = system
         cache_dir = Path(cache_dir)
         cache_dir.mkdir(parents=True, exist_ok=True)
@@ -185,7 +193,8 @@ class NativeSensitivity:
             src.mkdir()
             cg = ca.CodeGenerator("sens.c", {"with_header": False, "casadi_real": "double",
                                              "casadi_int": "long long int"})
-            cg.add(b_fn)
+            for fn in (b_fn, dq_fn, dx0_fn):
+                cg.add(fn)
             cg.generate(str(src) + "/")
             digest = hashlib.sha1((src / "sens.c").read_bytes()).hexdigest()[:16]
             target = cache_dir / f"sens-{digest}"
@@ -199,10 +208,17 @@ class NativeSensitivity:
         self.dll = ctypes.CDLL(str(target / LIBRARY))
         self.b = ctypes.cast(self.dll.cd_sens_b, ctypes.c_void_p).value
         self.b_work = ctypes.cast(self.dll.cd_sens_b_work, ctypes.c_void_p).value
+        self._dq = LibraryFunction(self.dll, "cd_sens_dq")
+        self._dx0 = LibraryFunction(self.dll, "cd_sens_dx0")
+        self._nx = m.nx
 
     def dq_dp(self, p) -> np.ndarray:
         """Nonzeros of dq/dp_chosen (column-major, the pattern of cd_sens_b's input 5)."""
-        return np.ascontiguousarray(np.array(self.dq_fn(p).nonzeros(), dtype=float))
+        return self._dq(p)[0].copy()
+
+    def dx0(self, p) -> np.ndarray:
+        """dx0/dp of the chosen parameters, (nx, ns)."""
+        return self._dx0(p)[0].reshape(self.system.ns, self._nx).T.copy()
 
 
 def _compile_shared(source: Path, library: Path) -> None:

@@ -34,8 +34,9 @@ _dp, _ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
 
 
 class _Sensitivity(ctypes.Structure):
-    _fields_ = [("ns", ctypes.c_int), ("s0", _dp), ("sp0", _dp), ("pbar", _dp), ("dq_dp", _dp),
-                ("b", ctypes.c_void_p), ("b_work", ctypes.c_void_p), ("error_control", ctypes.c_int)]
+    _fields_ = [("ns", ctypes.c_int), ("s0", _dp), ("pbar", _dp), ("dq_dp", _dp),
+                ("b", ctypes.c_void_p), ("b_work", ctypes.c_void_p), ("error_control", ctypes.c_int),
+                ("s_keep", _dp), ("s_keep_cap", ctypes.c_long)]
 
 
 class _Options(ctypes.Structure):
@@ -141,7 +142,7 @@ class NativeSolver:
                        0.0, self.keep_every, term)          # fixed_dt 0: adaptive IDAS
         names = tuple(sensitivities)
         if names:
-            keep_alive = self._sensitivity_options(p, t0, names)
+            keep_alive = self._sensitivity_options(p, t0, t_end, names)
             opt.sens = ctypes.pointer(keep_alive[0])
         res = _Result()
         self.lib.dll.cd_simulate(p.ctypes.data_as(_dp), ctypes.byref(opt), ctypes.byref(res))
@@ -154,7 +155,7 @@ class NativeSolver:
             result = self._result(res, p)
             if names:
                 ns, ny = len(names), m.nx + m.nz
-                s = np.ctypeslib.as_array(res.s_keep, (res.n_keep * ns * ny,)).copy()
+                s = keep_alive[1][:res.n_keep * ns * ny]       # written in place by the driver
                 result.sensitivities = StateSensitivities(
                     names, result.states.t, s.reshape(res.n_keep, ns, ny),
                     {k: int(getattr(res, k)) for k in ("sens_residual_evals", "sens_newton_iters",
@@ -165,19 +166,24 @@ class NativeSolver:
         result.stats["wall_s"] = time.perf_counter() - wall0
         return result
 
-    def _sensitivity_options(self, p, t0, names):
-        """The cd_sensitivity of a run, and the arrays it points to (kept alive)."""
+    def _sensitivity_options(self, p, t0, t_end, names):
+        """The cd_sensitivity of a run, and the arrays it points to (kept alive): s_x(t0)
+        = dx0/dp (the driver makes s_z and s' consistent) and the buffer s is written to."""
         m = self.model
         lib = native_sensitivity(m, self.record, names)
-        x0, z0 = m.initial_state(p, t0)
-        s0, sp0 = lib.system.initial(p, t0, x0, z0)
+        ns, ny = len(names), m.nx + m.nz
+        s0 = np.zeros((ns, ny))
+        s0[:, :m.nx] = lib.dx0(p).T
         pbar = np.ascontiguousarray(lib.system.scales(p))
         dq = lib.dq_dp(p)
+        n_grid = int(np.floor((t_end - t0) / self.output_step_s + 1e-9))
+        cap = (n_grid // self.keep_every + 3) * ns * ny          # the driver's own bound
+        s_keep = np.empty(cap)
         ptr = lambda a: a.ctypes.data_as(_dp)
-        sens = _Sensitivity(len(names), ptr(s0), ptr(sp0), ptr(pbar),
-                            ptr(dq if dq.size else np.zeros(1)), lib.b, lib.b_work,
-                            int(self.sensitivity_error_control))
-        return sens, s0, sp0, pbar, dq, lib
+        sens = _Sensitivity(ns, ptr(s0), ptr(pbar), ptr(dq if dq.size else np.zeros(1)),
+                            lib.b, lib.b_work, int(self.sensitivity_error_control),
+                            ptr(s_keep), cap)
+        return sens, s_keep, s0, pbar, dq, lib
 
     def _result(self, res: _Result, p) -> Result:
         m, ny = self.model, self.model.nx + self.model.nz

@@ -100,10 +100,11 @@ static double *derived_parameters(const double *p) {
 }
 
 /* ---- growing arrays ------------------------------------------------------ */
-typedef struct { double *v; long n, cap; } dbuf;
+typedef struct { double *v; long n, cap; int borrowed; } dbuf;
 
 static void dbuf_push(dbuf *b, const double *x, long m) {
   if (b->n + m > b->cap) {
+    if (b->borrowed) return;             /* the caller's buffer is full: keep what fits */
     b->cap = 2 * (b->n + m) + 1024;
     b->v = realloc(b->v, b->cap * sizeof(double));
   }
@@ -268,9 +269,23 @@ static realtype fast_wrmsnorm(N_Vector x, N_Vector w) {
   return sqrt(fast_wsqrsum(x, w) / NV_LENGTH_S(x));
 }
 
+/* Z[j] = sum_i c[i] X[i][j] for each of nvec vectors: IDAS's sensitivity predictor and
+ * step completion (Z may be X[0]) */
+static int fast_linear_combination_array(int nvec, int nsum, realtype *c, N_Vector **X,
+                                         N_Vector *Z) {
+  for (int j = 0; j < nvec; j++) {
+    N_Vector col[16];
+    if (nsum > 16) return N_VLinearCombinationVectorArray_Serial(nvec, nsum, c, X, Z);
+    for (int i = 0; i < nsum; i++) col[i] = X[i][j];
+    fast_linear_combination(nsum, c, col, Z[j]);
+  }
+  return 0;
+}
+
 static void fast_vector_ops(N_Vector v) {
   N_VEnableFusedOps_Serial(v, SUNTRUE);
   v->ops->nvlinearcombination = fast_linear_combination;
+  v->ops->nvlinearcombinationvectorarray = fast_linear_combination_array;
   v->ops->nvwsqrsumlocal = fast_wsqrsum;
   v->ops->nvwrmsnorm = fast_wrmsnorm;
 }
@@ -359,27 +374,64 @@ static int keep_sensitivities(run *r, void *mem, double t) {
   return flag;
 }
 
-static int init_sensitivities(run *r, void *mem, SUNContext ctx, N_Vector template_v) {
+/* s_z(t0) and s'(t0) consistent with s_x(t0) = dx0/dp (solve/forward.py, eq. (2)):
+ * the g rows of dF/dy s + dF/dp at s_z = 0 are dg/dx s_x + dg/dp, so
+ * dg/dz s_z = -(those); then s_x' = -(x rows of dF/dy s + dF/dp), s_z' = 0 */
+static int consistent_sensitivities(run *r, SUNContext ctx, N_Vector yy, N_Vector yp,
+                                    N_Vector *s0, N_Vector *sp0, N_Vector *rS) {
+  int ns = r->sens->ns, nx = cd_nx, nz = cd_nz, flag = 0;
+  double t0 = r->opt->t0;
+  for (int j = 0; j < ns; j++) {
+    N_VConst(0.0, sp0[j]);
+    for (int i = nx; i < nx + nz; i++) NV_Ith_S(s0[j], i) = 0.0;
+  }
+  if (ida_sens_residual(ns, t0, yy, yp, NULL, s0, sp0, rS, r, NULL, NULL, NULL)) return 1;
+  if (nz > 0) {
+    fun ic;
+    fun_init(&ic, cd_ic_system, cd_ic_system_work);
+    SUNMatrix A = csc_matrix(cd_ic_system_sparsity_out(1), ctx);
+    N_Vector b = N_VNew_Serial(nz, ctx), dz = N_VNew_Serial(nz, ctx);
+    double *y = N_VGetArrayPointer(yy);
+    const double *in[5] = {y + nx, &t0, y, r->p, r->q};
+    double *out[2] = {N_VGetArrayPointer(b), SM_DATA_S(A)};
+    fun_call(&ic, in, 5, out, 2);                  /* dg/dz at (t0, x0, z0) */
+    SUNLinearSolver LS = SUNLinSol_KLU(b, A, ctx);
+    flag = SUNLinSolInitialize(LS) || SUNLinSolSetup(LS, A);
+    for (int j = 0; j < ns && !flag; j++) {
+      memcpy(N_VGetArrayPointer(b), N_VGetArrayPointer(rS[j]) + nx, nz * sizeof(double));
+      flag = SUNLinSolSolve(LS, A, dz, b, 0.0);
+      for (int i = 0; i < nz; i++) NV_Ith_S(s0[j], nx + i) = -NV_Ith_S(dz, i);
+    }
+    SUNLinSolFree(LS); SUNMatDestroy(A); N_VDestroy(b); N_VDestroy(dz); fun_free(&ic);
+    if (flag) return 1;
+    if (ida_sens_residual(ns, t0, yy, yp, NULL, s0, sp0, rS, r, NULL, NULL, NULL)) return 1;
+  }
+  for (int j = 0; j < ns; j++)
+    for (int i = 0; i < nx; i++) NV_Ith_S(sp0[j], i) = -NV_Ith_S(rS[j], i);
+  return 0;
+}
+
+static int init_sensitivities(run *r, void *mem, SUNContext ctx, N_Vector yy, N_Vector yp) {
   const cd_sensitivity *S = r->sens;
   int ny = r->ny, ns = S->ns;
-  N_Vector *s0 = N_VCloneVectorArray(ns, template_v), *sp0 = N_VCloneVectorArray(ns, template_v);
-  for (int j = 0; j < ns; j++) {
+  N_Vector *s0 = N_VCloneVectorArray(ns, yy), *sp0 = N_VCloneVectorArray(ns, yy);
+  N_Vector *rS = N_VCloneVectorArray(ns, yy);
+  for (int j = 0; j < ns; j++)
     memcpy(N_VGetArrayPointer(s0[j]), S->s0 + (long)j * ny, ny * sizeof(double));
-    memcpy(N_VGetArrayPointer(sp0[j]), S->sp0 + (long)j * ny, ny * sizeof(double));
-  }
-  r->yS = N_VCloneVectorArray(ns, template_v);
+  r->yS = N_VCloneVectorArray(ns, yy);
   r->jac0 = malloc((r->jac_nnz > 0 ? r->jac_nnz : 1) * sizeof(double));
   r->b = malloc((long)ny * ns * sizeof(double));
   r->sens_y = malloc(2 * ny * sizeof(double));
   r->sens_t = NAN;
   fun_init(&r->sens_b, S->b, S->b_work);
-  int flag = IDASensInit(mem, ns, IDA_STAGGERED, ida_sens_residual, s0, sp0);
+  int flag = consistent_sensitivities(r, ctx, yy, yp, s0, sp0, rS) ? IDA_ILL_INPUT : 0;
+  if (!flag) flag = IDASensInit(mem, ns, IDA_STAGGERED, ida_sens_residual, s0, sp0);
   if (!flag) flag = IDASetSensParams(mem, NULL, (realtype *)S->pbar, NULL);
   if (!flag) flag = IDASensEEtolerances(mem);
   if (!flag) flag = IDASetSensErrCon(mem, S->error_control ? SUNTRUE : SUNFALSE);
   N_VDestroyVectorArray(s0, ns);
   N_VDestroyVectorArray(sp0, ns);
-  (void)ctx;
+  N_VDestroyVectorArray(rS, ns);
   return flag;
 }
 
@@ -418,7 +470,7 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
   IDASetLinearSolver(mem, LS, A);
   IDASetJacFn(mem, ida_jacobian);
   if (r->sens) {
-    int flag = init_sensitivities(r, mem, ctx, yy);
+    int flag = init_sensitivities(r, mem, ctx, yy, yp);
     if (flag < 0) {
       char msg[200];
       snprintf(msg, sizeof msg, "SUNDIALS IDAS sensitivity set-up returned %s",
@@ -457,7 +509,11 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
   double *yp_prev = malloc(ny * sizeof(double));
   memcpy(y_prev, y0, ny * sizeof(double));
   memcpy(yp_prev, yp0, ny * sizeof(double));
-  if (r->sens) {               /* the kept points are known: one allocation, no regrowth */
+  if (r->sens && r->sens->s_keep) {          /* the caller's buffer: no copy */
+    r->s_keep.v = r->sens->s_keep;
+    r->s_keep.cap = r->sens->s_keep_cap;
+    r->s_keep.borrowed = 1;
+  } else if (r->sens) {        /* the kept points are known: one allocation, no regrowth */
     r->s_keep.cap = (n_grid / o->keep_every + 3) * (long)r->sens->ns * ny;
     r->s_keep.v = malloc(r->s_keep.cap * sizeof(double));
   }
@@ -780,7 +836,8 @@ int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
   res->status = status;
   res->n_out = r.t.n; res->t = r.t.v; res->rec = r.rec.v;
   res->n_keep = r.t_keep.n; res->t_keep = r.t_keep.v; res->y_keep = r.y_keep.v;
-  res->s_keep = r.s_keep.v; res->sens_residual_evals = r.sens_residual_evals;
+  res->s_keep = r.s_keep.borrowed ? NULL : r.s_keep.v;
+  res->sens_residual_evals = r.sens_residual_evals;
   res->n_hits = r.n_hits; res->hit_event = r.hit_event; res->hit_t = r.hit_t;
   res->hit_terminal = r.hit_terminal;
   res->residual_evals = r.residual_evals;

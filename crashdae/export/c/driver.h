@@ -14,11 +14,16 @@
  * the chosen parameters (crashdae/solve/forward.py). */
 typedef struct {
   int ns;
-  const double *s0, *sp0;   /* consistent initial s and s' (ns x (nx + nz), row-major) */
+  /* initial s_x = dx0/dp (ns x (nx + nz), row-major; the z part is ignored): the
+   * driver makes s_z and s' consistent (driver.c, consistent_sensitivities) */
+  const double *s0;
   const double *pbar;       /* ns: parameter scales, sensitivity tolerance atol / pbar_j */
   const double *dq_dp;      /* nonzeros of dq/dp_chosen in the pattern of b's input 5 */
   cd_eval_fn b; cd_work_fn b_work;   /* (t, y, y', p, q, dq/dp) -> dF/dp (ny x ns, dense) */
   int error_control;        /* 1: sensitivities take part in IDAS's error test */
+  /* optional: the caller's buffer for s on the kept points (s_keep_cap doubles); the
+   * result's s_keep is then NULL and the caller reads its own buffer */
+  double *s_keep; long s_keep_cap;
 } cd_sensitivity;
 
 typedef struct {
