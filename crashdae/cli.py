@@ -297,9 +297,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "export study: no fixed-step comparison of the crash cases; "
                         "sensitivity study: test 1 only, small grids and samples")
     p.set_defaults(func=_cmd_study)
-    p = sub.add_parser("export", help="the model as C: a standalone simulator on SUNDIALS IDA + KLU",
+    p = sub.add_parser("export", help="the model as C: a standalone simulator on SUNDIALS IDAS + KLU",
                        description="Write the case's symbolic model as CasADi-generated C with "
-                                   "a driver (SUNDIALS IDA + KLU, or fixed-step BDF2), a "
+                                   "a driver (SUNDIALS IDAS + KLU, or fixed-step BDF2), a "
                                    "parameter file, a Makefile and a README into DIR; "
                                    "`make -C DIR` builds DIR/simulate.")
     p.add_argument("source", help="aircraft file (models/eh101.toml) or single-bag case file "

@@ -1,4 +1,6 @@
-"""The bag validation study writes its report and figures."""
+"""The bag validation and sensitivity studies write their reports and figures."""
+import numpy as np
+
 from crashdae.study import bag_validation
 
 
@@ -11,3 +13,22 @@ def test_bag_study_writes_report_and_figures(tmp_path):
         assert (tmp_path / png).stat().st_size > 10_000
         assert png in text
     assert (tmp_path / "design1" / "history.csv").exists()
+
+
+def test_sensitivity_study_parts_smoke(tmp_path):
+    """The sensitivity study's parts on tiny sizes: local table, sweeps, Morris and
+    Sobol through SALib, the conclusions; the full study is `crashdae study sensitivity`."""
+    from crashdae.study import sensitivity as st
+    rows = st.local_table(tests=(1,), representations=("gas",))
+    assert {r["airbags"] for r in rows} == {"design1", "design2", "design3"}
+    assert all(r["pilot_elasticity"] is None or np.isfinite(r["pilot_elasticity"]) for r in rows)
+    hp = st.height_pressure(tmp_path, 2, [0.5, 0.75], [10.0, 4000.0], progress=False)
+    assert hp["grid"].shape == (2, 2) and np.all(np.isfinite(hp["grid"]))
+    assert hp["height_peak"][1] < hp["height_peak"][0]           # a taller bag: lower peak
+    st.plot_height_pressure(hp, tmp_path / "hp.png")
+    mo = st.morris(tmp_path, 2, trajectories=2, progress=False)
+    so = st.sobol(tmp_path, 2, base_samples=2, progress=False)
+    assert mo["runs"] == 12 and so["runs"] == 14 and len(so["ST"]) == 5
+    lines = st.conclusions(rows, mo, so)
+    assert any("Bag height matters most" in line for line in lines)
+    assert (tmp_path / "hp.png").stat().st_size > 1000

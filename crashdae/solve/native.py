@@ -110,7 +110,7 @@ def native_library(model: Model, record: tuple[str, ...]) -> NativeLibrary:
 
 
 class NativeSolver:
-    """Adaptive IDA + KLU on the compiled model."""
+    """Adaptive IDAS + KLU (optionally with forward sensitivities) on the compiled model."""
 
     name = "native"
     #: sensitivities in IDAS's error test: off, the steps are the plain run's (4x fewer

@@ -2,7 +2,7 @@
 
 Cases: the three single-bag designs, and tests 1-3 without airbags and with
 design 1 both as KRASH springs and as gas bags.  For each (``export/verify.py``):
-the exported program (IDA + KLU) against Python idas (peaks; histories at the
+the exported program (IDAS + KLU) against Python idas (peaks; histories at the
 case's tolerances and at 100x tighter ones), its ``--fixed 1e-5`` against the
 Python fixed step, the native backend against the program, compiler warnings,
 build and run times.  Cases run in a process pool; ``quick`` leaves out the

@@ -127,7 +127,8 @@ def plot_height_pressure(hp: dict, path: Path) -> None:
     fig.colorbar(cs, ax=ax, label="peak occupant acceleration (g)")
     for name, (y, p0) in DESIGN_POINTS.items():
         ax.plot(p0, 2 * y, "r*", ms=12)
-        ax.annotate(name, (p0, 2 * y), textcoords="offset points", xytext=(6, 4), color="r")
+        ax.annotate(name, (p0, 2 * y), textcoords="offset points", color="r",
+                    xytext=(-58, 6) if p0 > 1e3 else (6, 6))
     ax.set_xscale("log")
     ax.set_xlabel("initial gauge pressure p0 (Pa)")
     ax.set_ylabel("bag height 2Y (m)")

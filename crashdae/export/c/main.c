@@ -3,7 +3,7 @@
  *   simulate [--params FILE] [--out DIR] [--fixed DT] [KEY=VALUE ...]
  *
  * Reads the parameter file (default: parameters.txt beside the program),
- * applies KEY=VALUE overrides, integrates (IDA + KLU, or fixed-step BDF2 with
+ * applies KEY=VALUE overrides, integrates (IDAS + KLU, or fixed-step BDF2 with
  * --fixed DT) and writes DIR/history.csv and DIR/summary.json (default DIR: .).
  * Bad input: one line `error: ...` and exit code 2; solver failure: exit 3.
  */
@@ -25,7 +25,7 @@ static void usage(FILE *f) {
              "  model: %s\n"
              "  --params FILE  parameter file (default: parameters.txt beside this program)\n"
              "  --out DIR      folder for history.csv and summary.json (default: .)\n"
-             "  --fixed DT     fixed-step BDF2 with step DT (s) instead of adaptive IDA + KLU\n"
+             "  --fixed DT     fixed-step BDF2 with step DT (s) instead of adaptive IDAS + KLU\n"
              "  KEY=VALUE      override one parameter or run setting of the file\n", cd_model_name);
 }
 
