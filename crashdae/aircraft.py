@@ -368,7 +368,7 @@ def _assemble(case: CrashCase) -> Model:
         belly_power = belly_power + power
 
     # airbags at the spring points (paper Table 1, Fig 8)
-    bag_power, bag_forces = 0, {}
+    bag_power, bag_forces, bag_gauge = 0, {}, {}
     if bags:
         S1, S3 = None, None
         for n in names:
@@ -385,6 +385,7 @@ def _assemble(case: CrashCase) -> Model:
                                    area_fraction=1.0 / n_springs,
                                    vent_cutoff_Pa=P("regularisation.vent_cutoff_Pa", "Pa"))
                 force = terms.force * slope
+                bag_gauge[n] = terms.pressure - p_atm
             else:
                 if S1 is None:
                     S1, S3 = P("airbag.krash_spring.S1_m", "m"), P("airbag.krash_spring.S3_m", "m")
@@ -399,6 +400,9 @@ def _assemble(case: CrashCase) -> Model:
             dae.output(f"airbag_load[{n}]_N", force)
             bag_power = bag_power + force * (-node.dw)
     dae.output("cabin_airbag_force_N", sum(bag_forces.get(n, 0) for n in a["aircraft.cabin_centre_bag"]))
+    cabin = [bag_gauge[n] for n in a["aircraft.cabin_centre_bag"] if n in bag_gauge]
+    if cabin:     # gas bags: the mean gauge pressure of the cabin bag's parts
+        dae.output("cabin_airbag_pressure_gauge_Pa", sum(cabin) / len(cabin))
 
     # undercarriage
     gear_power, gear_ke, gear_pe, oleo_total = 0, 0, 0, 0

@@ -58,6 +58,10 @@ def summary_rules(case: aircraft.CrashCase) -> tuple[SummaryRule, ...]:
     rules.append(SummaryRule("", "cabin_airbag_peak_N", MAX, "cabin_airbag_force_N",
                              before="rebound")
                  if case.airbag_model != "none" else SummaryRule("", "cabin_airbag_peak_N", NULL))
+    rules.append(SummaryRule("", "cabin_airbag_peak_pressure_Pa", MAX,
+                             "cabin_airbag_pressure_gauge_Pa", before="rebound")
+                 if case.airbag_model == "gas"
+                 else SummaryRule("", "cabin_airbag_peak_pressure_Pa", NULL))
     return tuple(rules)
 
 
@@ -77,6 +81,8 @@ def recorded_outputs(model: Model) -> tuple[str, ...]:
     names = [f"{role}_accel_g" for role in ROLES] + [
         "oleo_force_total_N", "cabin_airbag_force_N", "vertical_momentum_Ns"]
     names += [n for n in model.output_names if n.endswith(".oleo_force_N")]
+    if "cabin_airbag_pressure_gauge_Pa" in model.output_names:
+        names.append("cabin_airbag_pressure_gauge_Pa")
     return tuple(names + model.energy_names)
 
 
@@ -132,6 +138,9 @@ class CrashRun:
             "oleo_peak_N": self.max_load("oleo_force_total_N")[0] if self.case.gear_down else None,
             "cabin_airbag_peak_N": (self.max_load("cabin_airbag_force_N")[0]
                                     if self.case.airbag_model != "none" else None),
+            "cabin_airbag_peak_pressure_Pa": (
+                self.max_load("cabin_airbag_pressure_gauge_Pa")[0]
+                if self.case.airbag_model == "gas" else None),
             "energy": {"initial_kinetic_J": audit.reference_J, "max_drift_rel": audit.max_drift,
                        "final_J": {k: float(v[-1]) for k, v in audit.terms.items()}},
             "solver": {"name": r.backend, **r.stats},

@@ -27,7 +27,7 @@ from .config import ConfigError
 SPEC_FILE = "sweep.json"
 RUNS_FILE = "runs.csv"
 CRASH_RESULTS = ("peak_pilot_g", "peak_passenger_g", "peak_engine_g", "t_rebound_s",
-                 "oleo_peak_N", "cabin_airbag_peak_N")
+                 "oleo_peak_N", "cabin_airbag_peak_N", "cabin_airbag_peak_pressure_Pa")
 BAG_RESULTS = ("peak_force_N", "max_displacement_m", "peak_deceleration_g",
                "peak_pressure_gauge_Pa")
 
@@ -128,7 +128,8 @@ def _simulate(spec: SweepSpec, overrides: list[str]) -> dict:
     s = run.summary()
     return {"peak_pilot_g": s["peaks_g"]["pilot"], "peak_passenger_g": s["peaks_g"]["passenger"],
             "peak_engine_g": s["peaks_g"]["engine"], "t_rebound_s": s["t_rebound_s"],
-            "oleo_peak_N": s["oleo_peak_N"], "cabin_airbag_peak_N": s["cabin_airbag_peak_N"]}
+            "oleo_peak_N": s["oleo_peak_N"], "cabin_airbag_peak_N": s["cabin_airbag_peak_N"],
+            "cabin_airbag_peak_pressure_Pa": s["cabin_airbag_peak_pressure_Pa"]}
 
 
 # -- the runs file ---------------------------------------------------------------------

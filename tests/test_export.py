@@ -114,7 +114,8 @@ def crash_exports(tmp_path_factory):
 
 def crash_peaks(s):
     return {**s["peaks_g"], "t_rebound_s": s["t_rebound_s"], "oleo_peak_N": s["oleo_peak_N"],
-            "cabin_airbag_peak_N": s["cabin_airbag_peak_N"]}
+            "cabin_airbag_peak_N": s["cabin_airbag_peak_N"],
+            "cabin_airbag_peak_pressure_Pa": s["cabin_airbag_peak_pressure_Pa"]}
 
 
 def assert_close(got, want, rel):

@@ -80,7 +80,12 @@ def test_crash_sensitivities_match_central_differences(airbag_model, params):
         for key, read in (("peaks_g.pilot", lambda s: s["peaks_g"]["pilot"]),
                           ("peaks_g.passenger", lambda s: s["peaks_g"]["passenger"]),
                           ("t_rebound_s", lambda s: s["t_rebound_s"]),
-                          ("cabin_airbag_peak_N", lambda s: s["cabin_airbag_peak_N"])):
+                          ("cabin_airbag_peak_N", lambda s: s["cabin_airbag_peak_N"]),
+                          ("cabin_airbag_peak_pressure_Pa",
+                           lambda s: s["cabin_airbag_peak_pressure_Pa"])):
+            if read(plus) is None:   # springs: no bag pressure
+                assert sens.results[key].value is None
+                continue
             an = sens.derivative(key, prm)
             if an is None:           # on the rebound cut: said so, not differentiable
                 assert "not differentiable" in sens.results[key].note

@@ -84,7 +84,8 @@ def relative_differences(got: dict, want: dict) -> dict[str, float]:
 def crash_values(summary: dict) -> dict:
     return {**{f"{k}_g": v for k, v in summary["peaks_g"].items()},
             "t_rebound_s": summary["t_rebound_s"], "oleo_peak_N": summary["oleo_peak_N"],
-            "cabin_airbag_peak_N": summary["cabin_airbag_peak_N"]}
+            "cabin_airbag_peak_N": summary["cabin_airbag_peak_N"],
+            "cabin_airbag_peak_pressure_Pa": summary["cabin_airbag_peak_pressure_Pa"]}
 
 
 BAG_KEYS = ("peak_force_N", "displacement_at_peak_force_m", "max_displacement_m",
