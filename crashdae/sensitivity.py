@@ -60,6 +60,7 @@ class Sensitivities:
     values: dict[str, float]                      # parameter -> its value
     results: dict[str, ResultDerivative]          # "group.key" or "key" -> derivative
     absent: set[str]                              # parameters that do not enter the model
+    rules: tuple                                  # the run's summary rules (solve/plan.py)
 
     def derivative(self, result: str, parameter: str) -> float | None:
         d = self.results[result]
@@ -82,7 +83,7 @@ class Sensitivities:
 
     def to_dict(self) -> dict:
         """The ``crashdae sens --json`` document (docs/theory.md, sensitivities)."""
-        rules = self.run.plan_rules
+        rules = self.rules
         out_values = _grouped({_key(r): self.results[_key(r)].value for r in rules}, rules)
         times = {}
         for r in rules:
@@ -133,10 +134,9 @@ def _grouped(flat: dict, rules) -> dict:
     return out
 
 
-def _check_parameters(case, model, names, settings) -> tuple[list[str], set[str]]:
-    numeric = set(case.values()) if callable(getattr(case, "values", None)) else {
-        k for k, v in case.values.items()
-        if isinstance(v, (int, float)) and not isinstance(v, bool)}
+def _check_parameters(model, names, numeric, settings) -> tuple[list[str], set[str]]:
+    """``names`` must be numeric keys of the case and not run settings; those the model
+    does not use are returned apart (their derivatives are 0)."""
     absent = set()
     for n in names:
         if n in settings:
@@ -151,51 +151,49 @@ def _check_parameters(case, model, names, settings) -> tuple[list[str], set[str]
     return list(names), absent
 
 
+def _setup(case, rtol, atol):
+    """(model, plan, parameter vector, numeric values by key, terminal events, run class)."""
+    from .bag import BagCase
+    if isinstance(case, BagCase):
+        from . import bag
+        model = bag.bag_model(case.vent_model, case.area_model)
+        plan = bag.plan(case, rtol, atol)
+        values = {k: float(v) for k, v in case.values.items()
+                  if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        return model, plan, case.parameters(model), values, set(plan.terminal), bag.BagRun
+    from . import aircraft, crash
+    model = aircraft.crash_model(case)
+    return (model, crash.plan(case, model, rtol, atol), case.parameters(model), case.values(),
+            set(), crash.CrashRun)
+
+
 def sensitivities(case, params=None, solver: str = "native", rtol: float | None = None,
                   atol: float | None = None) -> Sensitivities:
     """Solve ``case`` (a BagCase or CrashCase) with the forward sensitivities of
     ``params`` (default: ``default_parameters``) and differentiate its results."""
-    from .bag import BagCase
+    from .solve import plan_solver
+    from .solve.forward import sensitivity_system
     if solver not in SOLVERS:
         raise ConfigError("--solver", "", f"sensitivities need {' or '.join(SOLVERS)} "
                                           f"(got {solver!r})")
-    if isinstance(case, BagCase):
-        from . import bag as mod
-        model = mod.bag_model(case.vent_model, case.area_model)
-        plan = mod.plan(case, rtol, atol)
-        wrap = lambda result: mod.BagRun(case, model, result)
-        p = case.parameters(model)
-        values = {k: float(v) for k, v in case.values.items()
-                  if isinstance(v, (int, float)) and not isinstance(v, bool)}
-        terminal = set(plan.terminal)
-    else:
-        from . import aircraft, crash as mod
-        model = aircraft.crash_model(case)
-        plan = mod.plan(case, model, rtol, atol)
-        wrap = lambda result: mod.CrashRun(case, model, result)
-        p = case.parameters(model)
-        values = case.values()
-        terminal = set()
+    model, plan, p, values, terminal, run_class = _setup(case, rtol, atol)
     names = default_parameters(case, model) if params is None else list(params)
     if not names:
         raise ConfigError("--params", "", "this case has no airbags: name the parameters")
-    names, absent = _check_parameters(case, model, names, {k for k in plan.setting_keys if k})
+    names, absent = _check_parameters(model, names, set(values),
+                                      {k for k in plan.setting_keys if k})
     inside = tuple(n for n in names if n not in absent)
-    from .solve import plan_solver
-    from .solve.forward import sensitivity_system
-    backend = plan_solver(solver, model, plan)
-    result = backend.solve(p, plan.t_end_s, terminal, sensitivities=inside)
-    run = wrap(result)
-    run.plan_rules = plan.rules
-    results = {}
+    result = plan_solver(solver, model, plan).solve(p, plan.t_end_s, terminal,
+                                                    sensitivities=inside)
+    by_rule = {(r.group, r.key): _key(r) for r in plan.rules}
     if inside:
-        system = sensitivity_system(model, inside)
-        for (group, key), d in derivatives(result, system, plan.rules).items():
-            results[_key(next(r for r in plan.rules if (r.group, r.key) == (group, key)))] = d
+        found = derivatives(result, sensitivity_system(model, inside), plan.rules)
+        results = {by_rule[k]: d for k, d in found.items()}
     else:
-        for r in plan.rules:
-            results[_key(r)] = ResultDerivative(None, None, note="no parameter enters the model")
-    return Sensitivities(run, names, {n: values[n] for n in names}, results, absent)
+        results = {key: ResultDerivative(None, None, note="no parameter enters the model")
+                   for key in by_rule.values()}
+    return Sensitivities(run_class(case, model, result), names, {n: values[n] for n in names},
+                         results, absent, plan.rules)
 
 
 def plot_tornado(sens: Sensitivities, path) -> None:
