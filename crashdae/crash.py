@@ -26,6 +26,8 @@ CHUNK_POINTS = 5000
 #: full state stored on every 10th output point (1e-4 s by default)
 KEEP_EVERY = 10
 FILTER_CLASSES = (60, 180)
+#: the before-rebound cut moved by this much either way (how a peak depends on it)
+CUT_SHIFT_S = 2e-3
 
 
 def load(aircraft_file="models/eh101.toml", test=1, airbags="none", airbag_model="gas",
@@ -104,6 +106,34 @@ class CrashRun:
         r = self.result
         return {role: negative_peak(r.t, self.signal(role), self.t_rebound) for role in ROLES}
 
+    def cut_dependence(self, shift_s: float = CUT_SHIFT_S) -> dict[str, dict]:
+        """Per role: is the peak an interior extremum of the signal, or the last sample
+        before the rebound cut (the signal still rising in magnitude there), and the
+        peak with the cut moved by -shift_s and +shift_s.  A value on the cut belongs
+        to the cut, not to the structure (docs/theory.md, peaks)."""
+        r, t_reb = self.result, self.t_rebound
+        out = {}
+        for role in ROLES:
+            x = self.signal(role)
+            if t_reb is None:
+                out[role] = {"on_cut": None, "minus_shift_g": None, "plus_shift_g": None}
+                continue
+            sel = np.flatnonzero(window(r.t, t_reb))
+            last = sel[-1]
+            on_cut = bool(sel[np.argmin(x[sel])] == last)
+            entry = {"on_cut": on_cut,
+                     "minus_shift_g": negative_peak(r.t, x, t_reb - shift_s)[0],
+                     "plus_shift_g": negative_peak(r.t, x, t_reb + shift_s)[0],
+                     "own_peak_g": None, "own_peak_t_s": None}
+            if on_cut:
+                # where the still-rising signal turns: its first minimum after the cut
+                after = np.flatnonzero((x[last + 1:-1] <= x[last:-2]) & (x[last + 1:-1] <= x[last + 2:]))
+                if len(after):
+                    k = last + 1 + int(after[0])
+                    entry.update(own_peak_g=float(x[k]), own_peak_t_s=float(r.t[k]))
+            out[role] = entry
+        return out
+
     def filtered_peaks(self, cfc: float) -> dict[str, float]:
         out = {}
         for role in ROLES:
@@ -134,6 +164,7 @@ class CrashRun:
             "peaks_g": {k: v[0] for k, v in peaks.items()},
             "t_peak_s": {k: v[1] for k, v in peaks.items()},
             "t_rebound_s": self.t_rebound,
+            "peak_cut": {"shift_s": CUT_SHIFT_S, **self.cut_dependence()},
             "filtered_peaks_g": {f"CFC{c}": self.filtered_peaks(c) for c in FILTER_CLASSES},
             "oleo_peak_N": self.max_load("oleo_force_total_N")[0] if self.case.gear_down else None,
             "cabin_airbag_peak_N": (self.max_load("cabin_airbag_force_N")[0]

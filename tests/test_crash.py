@@ -79,3 +79,23 @@ def test_rebound_cuts_the_peak_window():
     s = summary(1, "design1")
     assert 0 < s["t_rebound_s"] < 0.25
     assert all(t <= s["t_rebound_s"] + 1e-12 for t in s["t_peak_s"].values())
+
+
+@pytest.mark.parametrize("test", [1, 2])
+def test_peaks_say_whether_they_lie_on_the_rebound_cut(test):
+    """A wider window can only deepen a minimum; a peak on the cut is the last sample
+    before rebound, and where its signal turns lies after the cut and deeper."""
+    s = summary(test)
+    cut = s["peak_cut"]
+    assert cut["shift_s"] == crash.CUT_SHIFT_S
+    on_cut = [role for role in ROLES if cut[role]["on_cut"]]
+    assert "engine" in on_cut                    # tests 1-2 without airbags (issue 10)
+    for role in ROLES:
+        c, peak = cut[role], s["peaks_g"][role]
+        assert c["plus_shift_g"] <= peak + 1e-9 <= c["minus_shift_g"] + 2e-9
+        if c["on_cut"]:
+            assert c["own_peak_t_s"] > s["t_rebound_s"] and c["own_peak_g"] < peak
+            assert c["plus_shift_g"] < peak           # still deepening after the cut
+        else:
+            assert c["own_peak_g"] is None
+            assert s["t_peak_s"][role] < s["t_rebound_s"]

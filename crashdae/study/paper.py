@@ -158,6 +158,38 @@ def _lag(results, a, b, rep, role="passenger"):
     return float(lags[int(np.argmax(score))] * dt)
 
 
+def _cut_table(results) -> list[str]:
+    """Which peaks are the signal's own extremum and which the last sample before the
+    rebound cut, and how each moves with the cut (CrashRun.cut_dependence)."""
+    shift = crash.CUT_SHIFT_S * 1e3
+    L = ["### Peaks and the before-rebound cut", "",
+         f"*interior*: the signal's own minimum; **cut**: the last sample before rebound of "
+         f"a signal still deepening (then where it turns).  Peak with the cut moved by "
+         f"-{shift:g} / +{shift:g} ms.", "",
+         "| test | airbags | t_rebound | pilot | passenger | engine |", "|---|---|---:|---|---|---|"]
+    for test in (1, 2):
+        for design in DESIGNS:
+            for rep in (("none",) if design == "none" else REPRESENTATIONS):
+                s = results[_key(test, design, rep)]["summary"]
+                cells = []
+                for role in ROLES:
+                    c = s["peak_cut"][role]
+                    if c["on_cut"] is None:
+                        cells.append("no rebound")
+                        continue
+                    kind = ("interior" if not c["on_cut"] else
+                            f"**cut** (turns at {c['own_peak_g']:.0f} g, "
+                            f"{1e3 * c['own_peak_t_s']:.0f} ms)" if c["own_peak_g"] is not None
+                            else "**cut**")
+                    cells.append(f"{s['peaks_g'][role]:.0f} g {kind}; {c['minus_shift_g']:.0f} / "
+                                 f"{c['plus_shift_g']:.0f} g")
+                reb = s["t_rebound_s"]
+                label = design if design == "none" else f"{design} ({rep})"
+                L.append(f"| {test} | {label} | {'-' if reb is None else f'{1e3 * reb:.1f} ms'} | "
+                         + " | ".join(cells) + " |")
+    return L + [""]
+
+
 def _plot_histories(out, results, test, rep):
     fig, axes = plt.subplots(3, 1, figsize=(7, 9), sharex=True)
     for design in DESIGNS:
@@ -249,6 +281,8 @@ def _report(out, results, bag_report, elapsed) -> str:
             L += _filtered_table(results, test, rep) + [""]
         for test in (1, 2, 3):
             L += [f"![Test {test} {rep}]({_plot_histories(out, results, test, rep)})", ""]
+
+    L += _cut_table(results)
 
     # test 3 in words and numbers
     L += ["### Test 3 (15 m/s, gear down): the paper's findings checked", ""]
