@@ -1,0 +1,1 @@
+"""Calibration of the baseline aircraft on the paper's no-airbag evidence (issue 10)."""
