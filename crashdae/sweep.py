@@ -176,6 +176,7 @@ def run(spec: SweepSpec, out_dir, workers: int = 1, scheduler: str | None = None
         progress: bool = True) -> dict:
     """Run every row not yet in DIR/runs.csv; returns counts of the whole sweep."""
     from tqdm import tqdm
+    client = _dask_client(scheduler) if scheduler else None    # refused before any file
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     _check_spec(out, spec)
@@ -189,8 +190,8 @@ def run(spec: SweepSpec, out_dir, workers: int = 1, scheduler: str | None = None
             fh.flush()
             os.fsync(fh.fileno())
             bar.update(1)
-        if scheduler:
-            _run_dask(spec, todo, scheduler, record)
+        if client is not None:
+            _run_dask(spec, todo, client, record)
         elif workers <= 1:
             warm(spec)
             for i in todo:
@@ -237,12 +238,16 @@ def _run_local(spec, todo, workers, record) -> None:
             raise
 
 
-def _run_dask(spec, todo, scheduler, record) -> None:
-    from distributed import Client, as_completed
+def _dask_client(scheduler: str):
+    from distributed import Client
     try:
-        client = Client(scheduler, timeout="20s")
-    except (OSError, TimeoutError) as exc:
+        return Client(scheduler, timeout="20s")
+    except (OSError, TimeoutError, ValueError) as exc:
         raise ConfigError("--scheduler", scheduler, f"cannot connect: {exc}") from None
+
+
+def _run_dask(spec, todo, client, record) -> None:
+    from distributed import as_completed
     try:
         futures = [client.submit(run_row, spec, i, pure=False) for i in todo]
         for fut in as_completed(futures):

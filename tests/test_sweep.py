@@ -98,3 +98,12 @@ def test_dask_local_cluster_gives_the_local_rows(tmp_path):
     for i in a:
         for key in RESULTS:
             assert a[i][key] == b[i][key]                  # same backend: the same digits
+
+
+def test_unreachable_scheduler_is_refused_before_any_file(tmp_path, capsys):
+    out = tmp_path / "s"
+    assert main(["sweep", BAG, "--param", "bag.semi_axis_y_m=0.45:0.5:2", "--out", str(out),
+                 "--scheduler", "tcp://127.0.0.1:9", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error: --scheduler: tcp://127.0.0.1:9: cannot connect")
+    assert not out.exists()
