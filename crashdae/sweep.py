@@ -173,10 +173,10 @@ def _check_spec(out: Path, spec: SweepSpec) -> None:
 
 
 def run(spec: SweepSpec, out_dir, workers: int = 1, scheduler: str | None = None,
-        progress: bool = True) -> dict:
+        progress: bool = True, connect_timeout_s: float = 20.0) -> dict:
     """Run every row not yet in DIR/runs.csv; returns counts of the whole sweep."""
     from tqdm import tqdm
-    client = _dask_client(scheduler) if scheduler else None    # refused before any file
+    client = _dask_client(scheduler, connect_timeout_s) if scheduler else None  # before any file
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     _check_spec(out, spec)
@@ -238,10 +238,10 @@ def _run_local(spec, todo, workers, record) -> None:
             raise
 
 
-def _dask_client(scheduler: str):
+def _dask_client(scheduler: str, timeout_s: float):
     from distributed import Client
     try:
-        return Client(scheduler, timeout="20s")
+        return Client(scheduler, timeout=f"{timeout_s}s")
     except (OSError, TimeoutError, ValueError) as exc:
         raise ConfigError("--scheduler", scheduler, f"cannot connect: {exc}") from None
 

@@ -100,10 +100,11 @@ def test_dask_local_cluster_gives_the_local_rows(tmp_path):
             assert a[i][key] == b[i][key]                  # same backend: the same digits
 
 
-def test_unreachable_scheduler_is_refused_before_any_file(tmp_path, capsys):
+def test_unreachable_scheduler_is_refused_before_any_file(tmp_path):
+    from crashdae.config import ConfigError
+    spec = sweep.SweepSpec(BAG, True, keys=["bag.semi_axis_y_m"], rows=[["0.5"]])
     out = tmp_path / "s"
-    assert main(["sweep", BAG, "--param", "bag.semi_axis_y_m=0.45:0.5:2", "--out", str(out),
-                 "--scheduler", "tcp://127.0.0.1:9", "--quiet"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert err[-1].startswith("error: --scheduler: tcp://127.0.0.1:9: cannot connect")
+    with pytest.raises(ConfigError, match="cannot connect"):
+        sweep.run(spec, out, scheduler="tcp://127.0.0.1:9", progress=False,
+                  connect_timeout_s=1)
     assert not out.exists()
