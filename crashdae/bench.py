@@ -197,10 +197,9 @@ def sensitivity_cost(say, repeats: int, quick: bool) -> None:
         n = len(default_parameters(c, aircraft.crash_model(c)))
         crash.simulate(c, solver="native")
         sensitivities(c)                               # builds the sensitivity library once
-        plain = _median(lambda: (lambda r: (r.stats["wall_s"], r.stats))(
-            crash.simulate(c, solver="native").result), repeats)
-        sens = _median(lambda: (lambda r: (r.stats["wall_s"], r.stats))(
-            sensitivities(c).run.result), repeats)
+        timed = lambda result: (result.stats["wall_s"], result.stats)
+        plain = _median(lambda: timed(crash.simulate(c, solver="native").result), repeats)
+        sens = _median(lambda: timed(sensitivities(c).run.result), repeats)
         say()
         say(f"sensitivities: crash test {test} design1 (gas), the {n} default bag parameters"
             + (" (to 0.05 s)" if quick else ""))
@@ -239,7 +238,7 @@ def sweep_throughput(say, quick: bool) -> None:
                         t0 = time.perf_counter()
                         sweep.run(spec, tmp, scheduler=cluster.scheduler_address, progress=False)
                 else:
-                    counts = sweep.run(spec, tmp, workers=kw["workers"], progress=False)
+                    sweep.run(spec, tmp, workers=kw["workers"], progress=False)
                 counts = sweep.summarise(Path(tmp), spec)
                 if counts["failed"]:
                     raise RuntimeError(f"bench sweep: {counts['failed']} runs failed")

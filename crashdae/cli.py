@@ -19,6 +19,16 @@ def _add_set(p):
                         "typed as in TOML (e.g. --set bag.stretch_m2_per_N=0)")
 
 
+def _add_source(p):
+    """An aircraft with its case options, or a single-bag case file (see _load_source)."""
+    p.add_argument("source", help="aircraft file (models/eh101.toml) or single-bag case file "
+                                  "(models/airbags/design1.toml)")
+    p.add_argument("--test", default=None, help="crash: paper Table 5 test 1, 2, 3 or a scenario file")
+    p.add_argument("--airbags", default=None, help="crash: none, design1-3 or an airbag design file")
+    p.add_argument("--airbag-model", default=None, choices=["spring", "gas"],
+                   help="crash: KRASH springs or gas-dynamic bags (default gas)")
+
+
 def _add_solver(p, default_rtol: str):
     p.add_argument("--solver", default="idas", choices=["idas", "ida", "native", "fixed"],
                    help="adaptive IDAS via CasADi (default), adaptive IDA via scikits-odes, "
@@ -302,12 +312,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "a driver (SUNDIALS IDAS + KLU, or fixed-step BDF2), a "
                                    "parameter file, a Makefile and a README into DIR; "
                                    "`make -C DIR` builds DIR/simulate.")
-    p.add_argument("source", help="aircraft file (models/eh101.toml) or single-bag case file "
-                                  "(models/airbags/design1.toml)")
-    p.add_argument("--test", default=None, help="crash: paper Table 5 test 1, 2, 3 or a scenario file")
-    p.add_argument("--airbags", default=None, help="crash: none, design1-3 or an airbag design file")
-    p.add_argument("--airbag-model", default=None, choices=["spring", "gas"],
-                   help="crash: KRASH springs or gas-dynamic bags (default gas)")
+    _add_source(p)
     _add_set(p)
     p.add_argument("--out", metavar="DIR", required=True, help="folder to write (new or empty)")
     p.add_argument("--build", action="store_true", help="also run make in DIR")
@@ -318,11 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "times, rebound time, peak loads; for a bag its peak force, "
                                    "compression, pressure) with respect to model numbers, by "
                                    "forward sensitivities integrated with the states.")
-    p.add_argument("source", help="aircraft file (models/eh101.toml) or single-bag case file")
-    p.add_argument("--test", default=None, help="crash: paper Table 5 test 1, 2, 3 or a scenario file")
-    p.add_argument("--airbags", default=None, help="crash: none, design1-3 or an airbag design file")
-    p.add_argument("--airbag-model", default=None, choices=["spring", "gas"],
-                   help="crash: KRASH springs or gas-dynamic bags (default gas)")
+    _add_source(p)
     p.add_argument("--params", metavar="K1,K2,..",
                    help="parameters by their --set keys (list entries as key[i]); default: the "
                         "airbag design's own (semi-axes, initial pressure, vent, stretch)")
@@ -340,11 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "or the rows of a CSV (--samples) in parallel; every finished "
                                    "run is appended to DIR/runs.csv, so an interrupted sweep "
                                    "resumes where it stopped.")
-    p.add_argument("source", help="aircraft file (models/eh101.toml) or single-bag case file")
-    p.add_argument("--test", default=None, help="crash: paper Table 5 test 1, 2, 3 or a scenario file")
-    p.add_argument("--airbags", default=None, help="crash: none, design1-3 or an airbag design file")
-    p.add_argument("--airbag-model", default=None, choices=["spring", "gas"],
-                   help="crash: KRASH springs or gas-dynamic bags (default gas)")
+    _add_source(p)
     p.add_argument("--param", action="append", default=[], metavar="KEY=start:stop:n",
                    help="swept --set key and its n values from start to stop (repeat for a grid)")
     p.add_argument("--samples", metavar="FILE.csv", help="rows to run: a header of --set keys")

@@ -1,12 +1,10 @@
 """Sweeps: bad rows recorded and counted, resume after a real interruption, Dask."""
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 

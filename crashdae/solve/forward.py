@@ -59,29 +59,22 @@ class SensitivitySystem:
         self.E = ca.DM(ca.Sparsity.triplet(m.np, self.ns, list(self.index), list(range(self.ns))),
                        1.0)
         x, z, p, t = m.x_sym, _algebraics(m), m.p_sym, m.t_sym
-        jt = lambda e, v: ca.jtimes(e, p, self.E) if v is p else ca.jacobian(e, v)
-        f, g = m.f_expr, (m.g_expr if m.nz else ca.SX(0, 1))
-        x0 = m.x0_fn(p)
-        outs = [jt(f, x), jt(f, z), jt(f, p), jt(g, x), jt(g, z), jt(g, p), jt(x0, p)]
-        self._initial_fn = ca.Function("sens_initial", [t, x, z, p], [ca.densify(o) for o in outs])
-        self._dx0_fn = ca.Function("sens_dx0", [p], [ca.densify(outs[-1])])
+        g = m.g_expr if m.nz else ca.SX(0, 1)
+        dx0 = ca.densify(ca.jtimes(m.x0_fn(p), p, self.E))
+        self._dx0_fn = ca.Function("sens_dx0", [p], [dx0])
+        # dg/dx, dg/dz, dg/dp at t0 for s_z(t0) (the idas backend; native does it in C)
+        self._ic_fn = ca.Function("sens_ic", [t, x, z, p], [
+            ca.densify(ca.jacobian(g, x)), ca.densify(ca.jacobian(g, z)),
+            ca.densify(ca.jtimes(g, p, self.E)), dx0])
         self._signal_fns: dict[tuple, ca.Function] = {}
 
     # -- (2): initial values ---------------------------------------------------------
-    def initial(self, p, t0: float, x0, z0) -> tuple[np.ndarray, np.ndarray]:
-        """Consistent s(t0), s'(t0), each (ns, nx + nz)."""
+    def initial(self, p, t0: float, x0, z0) -> np.ndarray:
+        """Consistent s(t0) (ns, nx + nz); IDACalcIC gives s'(t0) with the states."""
         m = self.model
-        fx, fz, fp, gx, gz, gp, dx0 = (np.array(v) for v in self._initial_fn(t0, x0, z0, p))
-        sx = dx0
+        gx, gz, gp, sx = (np.array(v) for v in self._ic_fn(t0, x0, z0, p))
         sz = -np.linalg.solve(gz, gx @ sx + gp) if m.nz else np.zeros((0, self.ns))
-        spx = fx @ sx + (fz @ sz if m.nz else 0) + fp
-        s0 = np.vstack([sx, sz]).T
-        sp0 = np.vstack([spx, np.zeros((m.nz, self.ns))]).T
-        return np.ascontiguousarray(s0), np.ascontiguousarray(sp0)
-
-    def dx0(self, p) -> np.ndarray:
-        """dx0/dp of the chosen parameters, (nx, ns)."""
-        return np.array(self._dx0_fn(p))
+        return np.ascontiguousarray(np.vstack([sx, sz]).T)
 
     def scales(self, p) -> np.ndarray:
         """|p_j| (1 where p_j = 0): IDAS's sensitivity tolerances are atol / scale."""

@@ -178,7 +178,7 @@ class IdasSolver:
         chunk, step, fwd = self._scaled_integrators()
         st = result.states
         p = st.p
-        s0, _ = system.initial(p, st.t[0], st.x[0], st.z[0])
+        s0 = system.initial(p, st.t[0], st.x[0], st.z[0])
         S = np.zeros((len(st.t), system.ns, m.nx + m.nz))
         S[0] = s0
         # seeds p_j e_j: the derivative integrator then carries p_j s_j, all of the

@@ -104,7 +104,7 @@ typedef struct { double *v; long n, cap; int borrowed; } dbuf;
 
 static void dbuf_push(dbuf *b, const double *x, long m) {
   if (b->n + m > b->cap) {
-    if (b->borrowed) return;             /* the caller's buffer is full: keep what fits */
+    if (b->borrowed) return;             /* the caller's buffer is full: checked after the run */
     b->cap = 2 * (b->n + m) + 1024;
     b->v = realloc(b->v, b->cap * sizeof(double));
   }
@@ -833,6 +833,11 @@ int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
   }
   if (!status)
     status = opt->fixed_dt > 0 ? solve_fixed(&r, ctx, y0, yp0) : solve_ida(&r, ctx, y0, yp0);
+  if (!status && r.sens && r.s_keep.n != r.t_keep.n * (long)r.sens->ns * r.ny) {
+    fail(&r, "the caller's sensitivity buffer is too small for the kept points", opt->t0,
+         opt->t0, y0);                    /* never half a result: s_keep_cap is a bound */
+    status = 3;
+  }
   res->status = status;
   res->n_out = r.t.n; res->t = r.t.v; res->rec = r.rec.v;
   res->n_keep = r.t_keep.n; res->t_keep = r.t_keep.v; res->y_keep = r.y_keep.v;
