@@ -51,6 +51,14 @@ AIRCRAFT_FIXED: dict[str, Field] = {
     "calibration.pilot_seat_stiffness_scale": Field("number", 1.0, cfg.positive),
     "calibration.engine_mount_stiffness_scale": Field("number", 1.0, cfg.positive),
     "calibration.structural_damping_ratio": Field("number", 0.05, cfg.non_negative),
+    "calibration.belly_crush_depth_scale": Field("number", 1.0, cfg.positive),
+    "calibration.belly_bottoming_force_scale": Field("number", 1.0, cfg.positive),
+    "calibration.passenger_seat_stiffness_scale": Field("number", 1.0, cfg.positive),
+    "calibration.oleo_orifice_area_scale": Field("number", 1.0, cfg.positive),
+    "calibration.oleo_gas_pressure_scale": Field("number", 1.0, cfg.positive),
+    "calibration.oleo_stroke_scale": Field("number", 1.0, cfg.positive),
+    "calibration.crash_valve_pressure_scale": Field("number", 1.0, cfg.positive),
+    "calibration.gear_failure_load_scale": Field("number", 1.0, cfg.positive),
     "regularisation.contact_m": Field("number", 1e-3, cfg.positive),
     "regularisation.plastic_time_s": Field("number", 1e-4, cfg.positive),
     "regularisation.failure_time_s": Field("number", 1e-4, cfg.positive),
@@ -66,6 +74,14 @@ SCENARIO_SCHEMA: dict[str, Field] = {
     "scenario.atol": Field("number", 1e-8, cfg.greater_than(1e-20)),
 }
 GEAR_LISTS = ("tyre_deflection_m", "tyre_force_N")
+#: calibration multipliers common to every leg: gear key -> [calibration] key (the
+#: gas volume follows the stroke, so the strut keeps its compression ratio)
+GEAR_SCALES = {"orifice_area_m2": "oleo_orifice_area_scale",
+               "gas_pressure_Pa": "oleo_gas_pressure_scale",
+               "stroke_m": "oleo_stroke_scale",
+               "gas_volume_m3": "oleo_stroke_scale",
+               "valve_set_pressure_Pa": "crash_valve_pressure_scale",
+               "failure_load_N": "gear_failure_load_scale"}
 
 
 def _aircraft_schema(raw: dict, origin: str) -> dict[str, Field]:
@@ -90,6 +106,7 @@ def _aircraft_schema(raw: dict, origin: str) -> dict[str, Field]:
         schema[p + "deflection_m"] = Field("list", REQUIRED, cfg.increasing_positive)
         schema[p + "force_N"] = Field("list", REQUIRED, cfg.increasing_positive)
         schema[p + "unloading_N_per_m"] = Field("number", REQUIRED, cfg.positive)
+        schema[f"calibration.belly_force_scale_{name}"] = Field("number", 1.0, cfg.positive)
     for name in (raw.get("gear") or {}):
         p = f"gear.{name}."
         schema[p + "nodes"] = Field("raw", REQUIRED)
@@ -292,7 +309,9 @@ def _assemble(case: CrashCase) -> Model:
     g = P("aircraft.gravity_mps2", "m/s^2")
     p_atm = P("aircraft.p_atm_Pa", "Pa")
     u0 = P("scenario.velocity_mps", "m/s", "vertical impact velocity (downward)")
-    panel = P("aircraft.panel_thickness_m", "m")
+    # the belly's crushable depth: the panel and its crush curves' deflections
+    depth_scale = P("calibration.belly_crush_depth_scale")
+    panel = depth_scale * P("aircraft.panel_thickness_m", "m")
     clearance = P("aircraft.ground_clearance_m", "m")
     eps = P("regularisation.contact_m", "m")
     tau_p = P("regularisation.plastic_time_s", "s")
@@ -333,7 +352,8 @@ def _assemble(case: CrashCase) -> Model:
     # beams
     seat_scale = P("calibration.pilot_seat_stiffness_scale")
     mount_scale = P("calibration.engine_mount_stiffness_scale")
-    section_scale = {"seat_pilot": seat_scale, "engine_mount": mount_scale}
+    section_scale = {"seat_pilot": seat_scale, "engine_mount": mount_scale,
+                     "seat_passenger": P("calibration.passenger_seat_stiffness_scale")}
     sec_prm = {}
     for a_node, b_node, sec in a["structure.beams"]:
         if sec not in sec_prm:
@@ -348,6 +368,7 @@ def _assemble(case: CrashCase) -> Model:
 
     # belly-panel crush springs under the underside points
     belly_scale = P("calibration.belly_force_scale")
+    bottoming_scale = P("calibration.belly_bottoming_force_scale")
     belly_prm = {}
     belly_power = 0
     for n in names:
@@ -355,9 +376,11 @@ def _assemble(case: CrashCase) -> Model:
         if not curve:
             continue
         if curve not in belly_prm:
-            belly_prm[curve] = (Plist(f"belly.{curve}.deflection_m"),
-                                [belly_scale * f for f in Plist(f"belly.{curve}.force_N")],
-                                belly_scale * P(f"belly.{curve}.unloading_N_per_m", "N/m"))
+            scale = belly_scale * P(f"calibration.belly_force_scale_{curve}")
+            forces = [scale * f for f in Plist(f"belly.{curve}.force_N")]
+            forces[-1] = bottoming_scale * forces[-1]
+            belly_prm[curve] = ([depth_scale * d for d in Plist(f"belly.{curve}.deflection_m")],
+                                forces, scale * P(f"belly.{curve}.unloading_N_per_m", "N/m"))
         xs, fs, k_u = belly_prm[curve]
         node = frame.nodes[n]
         force, power = crush_force(dae, f"belly[{n}]", panel - (z0[n] + node.w), node.dw * -1,
@@ -407,9 +430,11 @@ def _assemble(case: CrashCase) -> Model:
     # undercarriage
     gear_power, gear_ke, gear_pe, oleo_total = 0, 0, 0, 0
     if case.gear_down:
+        gear_scale = {key: P(f"calibration.{name}") for key, name in GEAR_SCALES.items()}
         for gname in gear_names:
             attach = a[f"gear.{gname}.nodes"]
-            prm = {k: (Plist(f"gear.{gname}.{k}") if k in GEAR_LISTS else P(f"gear.{gname}.{k}"))
+            prm = {k: (Plist(f"gear.{gname}.{k}") if k in GEAR_LISTS
+                       else gear_scale.get(k, 1) * P(f"gear.{gname}.{k}"))
                    for k in GEAR_KEYS}
             w_att = sum(frame.nodes[n].w for n in attach) / len(attach)
             dw_att = sum(frame.nodes[n].dw for n in attach) / len(attach)

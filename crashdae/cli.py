@@ -124,6 +124,8 @@ def _cmd_crash(args) -> int:
 
 
 def _cmd_study(args) -> int:
+    if args.write and args.name != "calibration":
+        raise ConfigError("--write", "", "only the calibration study writes the model file")
     if args.name == "bag":
         from .study import bag_validation
         path = bag_validation.run(args.out, progress=not args.quiet)
@@ -133,6 +135,12 @@ def _cmd_study(args) -> int:
     elif args.name == "sensitivity":
         from .study import sensitivity
         path = sensitivity.run(args.out, quick=args.quick, progress=not args.quiet, jobs=args.jobs)
+    elif args.name == "calibration":
+        from .study import calibration
+        path = calibration.run(args.out, n_screen=16 if args.quick else 256,
+                               max_nfev=3 if args.quick else 40, write=args.write,
+                               max_rounds=1 if args.quick else 12,
+                               n_starts=1 if args.quick else 3)
     elif args.name == "steps":
         from .study import steps
         path = steps.run(args.out, quick=args.quick, progress=not args.quiet, jobs=args.jobs)
@@ -296,8 +304,11 @@ def build_parser() -> argparse.ArgumentParser:
                                    "adaptive vs fixed-step backends side by side. export: "
                                    "every exported C program built and compared with Python. "
                                    "sensitivity: local, sweep and global (SALib) sensitivity "
-                                   "of occupant loads to the bag parameters.")
-    p.add_argument("name", choices=["bag", "paper", "steps", "export", "sensitivity"],
+                                   "of occupant loads to the bag parameters. calibration: "
+                                   "the baseline aircraft fitted on the paper's no-airbag "
+                                   "results (bounded least squares with sensitivities).")
+    p.add_argument("name", choices=["bag", "paper", "steps", "export", "sensitivity",
+                                    "calibration"],
                    help="which study")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress display")
@@ -305,7 +316,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true",
                    help="steps study: the bag designs and one crash case, no 1e-6 s crash run; "
                         "export study: no fixed-step comparison of the crash cases; "
-                        "sensitivity study: test 1 only, small grids and samples")
+                        "sensitivity study: test 1 only, small grids and samples; "
+                        "calibration: 16 screening points, 3 evaluations, one round")
+    p.add_argument("--write", action="store_true",
+                   help="calibration study: write the calibrated multipliers into the "
+                        "[calibration] section of models/eh101.toml")
     p.set_defaults(func=_cmd_study)
     p = sub.add_parser("export", help="the model as C: a standalone simulator on SUNDIALS IDAS + KLU",
                        description="Write the case's symbolic model as CasADi-generated C with "

@@ -13,6 +13,7 @@ parameters (``default_parameters``).  Results are the run's summary rules
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -168,23 +169,33 @@ def _setup(case, rtol, atol):
 
 
 def sensitivities(case, params=None, solver: str = "native", rtol: float | None = None,
-                  atol: float | None = None) -> Sensitivities:
+                  atol: float | None = None, keep_every: int | None = None,
+                  error_control: bool = False) -> Sensitivities:
     """Solve ``case`` (a BagCase or CrashCase) with the forward sensitivities of
-    ``params`` (default: ``default_parameters``) and differentiate its results."""
+    ``params`` (default: ``default_parameters``) and differentiate its results.
+    ``keep_every``: store states and sensitivities on every k-th output point (default:
+    the case's plan); between stored points s is a cubic, so a result read inside a
+    transient shorter than the spacing needs a finer one.  ``error_control``: the
+    sensitivities take part in IDAS's error test (native; about 2x the steps): needed
+    where a result reads s inside a sharp transient (the gear's contact and failure)."""
     from .solve import plan_solver
     from .solve.forward import sensitivity_system
     if solver not in SOLVERS:
         raise ConfigError("--solver", "", f"sensitivities need {' or '.join(SOLVERS)} "
                                           f"(got {solver!r})")
     model, plan, p, values, terminal, run_class = _setup(case, rtol, atol)
+    if keep_every is not None:
+        plan = dataclasses.replace(plan, keep_every=int(keep_every))
     names = default_parameters(case, model) if params is None else list(params)
     if not names:
         raise ConfigError("--params", "", "this case has no airbags: name the parameters")
     names, absent = _check_parameters(model, names, set(values),
                                       {k for k in plan.setting_keys if k})
     inside = tuple(n for n in names if n not in absent)
-    result = plan_solver(solver, model, plan).solve(p, plan.t_end_s, terminal,
-                                                    sensitivities=inside)
+    backend = plan_solver(solver, model, plan)
+    if error_control and hasattr(backend, "sensitivity_error_control"):
+        backend.sensitivity_error_control = True
+    result = backend.solve(p, plan.t_end_s, terminal, sensitivities=inside)
     by_rule = {(r.group, r.key): _key(r) for r in plan.rules}
     if inside:
         found = derivatives(result, sensitivity_system(model, inside), plan.rules)

@@ -5,7 +5,7 @@ gear timeline, each with its tolerance, on the current models/eh101.toml.
     python studies/calibration_targets.py
 """
 from crashdae import crash
-from crashdae.calibration.targets import PEAK_TOL, TEST3, peak_values, gear_timeline
+from crashdae.calibration.targets import PEAK_TOL, TEST3, peak_values, gear_timeline_values
 
 if __name__ == "__main__":
     runs = {t: crash.simulate(crash.load("models/eh101.toml", t, "none"), solver="native")
@@ -14,7 +14,7 @@ if __name__ == "__main__":
     for (test, role), v in peak_values(runs).items():
         print(f"test {test} {role:15s} {v['value']:9.1f} {v['paper']:7.0f} {v['deviation']:+7.0%}  "
               f"{'yes' if abs(v['deviation']) <= PEAK_TOL else 'no':>9s}  {v['on_cut']}")
-    values = gear_timeline(runs[3], runs[2])
+    values = gear_timeline_values(runs[3], runs[2])
     print(f"\n{'Test 3 target':28s} {'ours':>9s} {'target':>9s} {'tol':>7s}  met")
     for tgt in TEST3:
         v = values[tgt.key]

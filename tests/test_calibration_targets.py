@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from crashdae import crash
-from crashdae.calibration.targets import PEAK_TARGETS, TEST3, TimelineTarget, peak_values, gear_timeline
+from crashdae.calibration.targets import PEAK_TARGETS, TEST3, TimelineTarget, peak_values, gear_timeline_values
 
 
 @pytest.fixture(scope="module")
@@ -23,12 +23,13 @@ def test_six_peak_targets_are_the_no_airbag_rows_of_tables_6_and_7(runs):
 
 
 def test_gear_timeline_values_are_measured(runs):
-    values = gear_timeline(runs[3], runs[2])
+    values = gear_timeline_values(runs[3], runs[2])
     assert set(values) == {t.key for t in TEST3}
     assert all(v is not None and np.isfinite(v) for v in values.values())
     r = runs[3].result
     load = np.asarray(r["oleo_force_total_N"])
-    assert values["oleo_peak_time_s"] == r.t[int(np.argmax(load))]
+    # the parabola through the three samples around the maximum moves it by < one step
+    assert abs(values["oleo_peak_time_s"] - r.t[int(np.argmax(load))]) <= r.t[1] - r.t[0]
     assert 0 <= values["oleo_onset_s"] < values["oleo_peak_time_s"]
 
 

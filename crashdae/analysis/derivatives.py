@@ -50,7 +50,7 @@ class ResultDerivative:
 
 
 @dataclass
-class _Trajectory:
+class Trajectory:
     """What the derivative rules read off a solved run."""
 
     result: object
@@ -98,11 +98,11 @@ def _named(names, vec) -> dict[str, float]:
 
 def derivatives(result, system, rules: tuple[SummaryRule, ...]) -> dict[tuple[str, str], ResultDerivative]:
     """Every rule's value and derivative, by (group, key)."""
-    traj = _Trajectory(result, system)
+    traj = Trajectory(result, system)
     return {(rule.group, rule.key): _rule_derivative(traj, rule) for rule in rules}
 
 
-def _window_end(traj: _Trajectory, rule: SummaryRule) -> tuple[int, str]:
+def _window_end(traj: Trajectory, rule: SummaryRule) -> tuple[int, str]:
     """(last output index of the rule's window, the event that bounds it or "")."""
     r = traj.result
     t_ev = r.event_time(rule.before) if rule.before else None
@@ -111,14 +111,14 @@ def _window_end(traj: _Trajectory, rule: SummaryRule) -> tuple[int, str]:
     return len(r.t) - 1, ""
 
 
-def _event_time_derivative(traj: _Trajectory, event: str, t_e: float):
+def _event_time_derivative(traj: Trajectory, event: str, t_e: float):
     _, s_e, de, _ = traj.sensitivity_at(f"event:{event}", t_e)
     if de == 0:
         return None
     return -s_e / de
 
 
-def _sample_derivative(traj: _Trajectory, signal: str, i: int) -> np.ndarray:
+def _sample_derivative(traj: Trajectory, signal: str, i: int) -> np.ndarray:
     """d/dp of the signal's sample i: s at that grid time; the last sample of a run a
     terminal event ended sits at the event time, which moves: + sigma' dt_e/dp."""
     r = traj.result
@@ -130,7 +130,7 @@ def _sample_derivative(traj: _Trajectory, signal: str, i: int) -> np.ndarray:
     return s
 
 
-def _rule_derivative(traj: _Trajectory, rule: SummaryRule) -> ResultDerivative:
+def _rule_derivative(traj: Trajectory, rule: SummaryRule) -> ResultDerivative:
     r, names = traj.result, traj.names
     if rule.kind == NULL:
         return ResultDerivative(None, None, note="not defined for this model")

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..study.paper import PAPER, ROLES
+from .measure import Measured, Signals, crossing, difference, maximum, window_abs_max_ratio
 
 #: Tables 6-7 rows without airbags (g): (test, role) -> paper value
 PEAK_TARGETS = {(test, role): float(PAPER[test]["none"][j]) for test in (1, 2)
@@ -84,31 +85,29 @@ RESPONSE_G = 5.0             # passenger acceleration magnitude: "response" begi
 LATE_S = 0.15
 
 
-def _first(t, mask):
-    i = np.flatnonzero(mask)
-    return float(t[i[0]]) if len(i) else None
-
-
-def gear_timeline(run3, run2) -> dict[str, float | None]:
-    """The six Test 3 values (``TEST3``) of a Test 3 and a Test 2 run without airbags."""
-    r = run3.result
-    t, load = r.t, np.asarray(r["oleo_force_total_N"])
-    i = int(np.argmax(load))
-    peak, t_peak = float(load[i]), float(t[i])
-    t_drop = _first(t[i:], load[i:] < DROP_FRACTION * peak)
-    t_pass = run3.peaks()["passenger"][1]
-    onset = lambda run: _first(run.result.t, np.abs(run.signal("passenger")) > RESPONSE_G)
-    on3, on2 = onset(run3), onset(run2)
-    late = t > LATE_S
+def gear_timeline(sig3: Signals, sig2: Signals) -> dict[str, Measured]:
+    """The six Test 3 values (``TEST3``) of a Test 3 and a Test 2 run without airbags,
+    with derivatives where the Signals carry sensitivities (``measure.py``)."""
+    load = "oleo_force_total_N"
+    peak, t_peak = maximum(sig3, load)
+    frac = lambda f: Measured(f * peak.value, None if peak.grad is None else f * peak.grad)
+    t_drop = crossing(sig3, load, frac(DROP_FRACTION), after=t_peak.value, upward=False)
+    t_pass = maximum(sig3, "passenger_accel_g", sign=-1.0, until=sig3.run.t_rebound)[1]
+    onset = lambda sig: crossing(sig, "passenger_accel_g", Measured(RESPONSE_G, sig.zero()),
+                                 absolute=True)
     return {
-        "oleo_onset_s": _first(t, load > ONSET_FRACTION * peak),
+        "oleo_onset_s": crossing(sig3, load, frac(ONSET_FRACTION)),
         "oleo_peak_time_s": t_peak,
-        "oleo_drop_after_peak_s": None if t_drop is None else t_drop - t_peak,
-        "failure_to_peak_accel_s": None if t_drop is None else t_pass - t_drop,
-        "response_delay_vs_test2_s": None if on3 is None or on2 is None else on3 - on2,
-        "late_load_fraction": (float(np.max(np.abs(load[late])) / peak)
-                               if np.any(late) else None),
+        "oleo_drop_after_peak_s": difference(t_drop, t_peak),
+        "failure_to_peak_accel_s": difference(t_pass, t_drop),
+        "response_delay_vs_test2_s": difference(onset(sig3), onset(sig2)),
+        "late_load_fraction": window_abs_max_ratio(sig3, load, LATE_S, peak),
     }
+
+
+def gear_timeline_values(run3, run2) -> dict[str, float | None]:
+    """``gear_timeline`` of two plain runs: the values only."""
+    return {k: m.value for k, m in gear_timeline(Signals(run3), Signals(run2)).items()}
 
 
 def peak_values(runs: dict) -> dict[tuple[int, str], dict]:
