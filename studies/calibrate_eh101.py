@@ -1,6 +1,6 @@
 """Calibrate the baseline EH101 on the paper's no-airbag evidence (issue 10).
 
-    python studies/calibrate_eh101.py [--out results/calibration] [--write]
+    python studies/calibrate_eh101.py [--out docs/calibration] [--write]
                                       [--screen N] [--max-nfev N]
 
 The same as ``crashdae study calibration``; the steps are in
@@ -18,7 +18,7 @@ from crashdae.study import calibration  # noqa: E402
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="results/calibration")
+    ap.add_argument("--out", default="docs/calibration")
     ap.add_argument("--screen", type=int, default=256, help="Sobol screening points (power of 2)")
     ap.add_argument("--max-nfev", type=int, default=40)
     ap.add_argument("--write", action="store_true",

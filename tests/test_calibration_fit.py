@@ -58,16 +58,19 @@ def test_identifiability_fixes_the_parameter_no_target_moves():
     assert ident.undetermined == ["b"]
 
 
-def test_write_calibration_replaces_only_the_section(tmp_path):
+def test_write_calibration_changes_only_the_fitted_keys(tmp_path):
     src = open(calibration.AIRCRAFT).read()
     path = tmp_path / "eh101.toml"
     path.write_text(src)
     values = {k: v * 1.5 for k, v in calibration.start_values().items()}
     calibration.write_calibration(path, values)
     from crashdae import config
-    raw = config.read_toml(path)
-    assert raw["calibration"] == pytest.approx({k.split(".", 1)[1]: v for k, v in values.items()},
-                                               rel=1e-6)
+    raw = config.read_toml(path)["calibration"]
+    for k, v in values.items():
+        assert raw.pop(k.split(".", 1)[1]) == pytest.approx(v, rel=5e-6)   # 6 digits kept
+    # a key of the section that the fit does not own stays as it was
+    assert raw == {"belly_force_scale": config.read_toml(calibration.AIRCRAFT)[
+        "calibration"]["belly_force_scale"]}
     new = path.read_text()
     strip = lambda t: t[:t.index("[calibration]")] + t[t.index("[regularisation]"):]
     assert strip(new) == strip(src)
@@ -82,3 +85,29 @@ def test_calibration_study_smoke(tmp_path):
     assert len(fit["end"]["rows"]) == 12 and fit["screen"]["points"] == 2
     assert {r["name"] for r in fit["end"]["rows"] if not r["fitted"]} == {
         "test1.engine_peak_g", "test2.engine_peak_g"}
+
+
+def test_shipped_calibration_reproduces_its_fit_report():
+    """models/eh101.toml holds the multipliers of docs/calibration/fit.json (written by
+    studies/calibrate_eh101.py --write), and the shipped model reproduces the report's
+    twelve targets.  Bound: the file keeps 6 significant digits, which moves a target by
+    |dr/dlog m| x 5e-7 < 1e-4 tolerances; 1e-3 leaves room for the runs' rounding."""
+    import json
+    from pathlib import Path
+    from crashdae import config
+    from crashdae.calibration.fit import exclude_cut_values
+    fit = json.loads((Path(calibration.AIRCRAFT).parents[1] / "docs" / "calibration"
+                      / "fit.json").read_text())
+    shipped = config.read_toml(calibration.AIRCRAFT)["calibration"]
+    for key, p in fit["parameters"].items():
+        assert shipped[key.split(".", 1)[1]] == pytest.approx(p["calibrated"], rel=1e-5), key
+    problem = Problem(calibration.AIRCRAFT, (), {})
+    ev = problem.evaluate(np.zeros(0))
+    exclude_cut_values(problem, ev)
+    report = {r["name"]: r for r in fit["end"]["rows"]}
+    for row in ev.rows:
+        assert row.fitted == report[row.name]["fitted"]
+        if row.name in NOISE_ROWS:      # integration noise of the failed strut: met in both
+            assert row.met and report[row.name]["met"]
+            continue
+        assert row.residual == pytest.approx(report[row.name]["residual"], abs=1e-3), row.name

@@ -31,9 +31,9 @@ from ..solve.result import SolverError
 
 AIRCRAFT = str(MODELS_DIR / "eh101.toml")
 #: the start: the earlier Test 1-only calibration (Nelder-Mead on the Test 1 peaks),
-#: the multipliers added for this calibration at 1
-START = {"calibration.belly_force_scale": 1.07025,
-         "calibration.pilot_seat_stiffness_scale": 0.889726,
+#: the multipliers added for this calibration at 1.  That calibration's global
+#: belly_force_scale (1.07025) stays in the file as the base of the regional ones.
+START = {"calibration.pilot_seat_stiffness_scale": 0.889726,
          "calibration.engine_mount_stiffness_scale": 0.0329082,
          "calibration.structural_damping_ratio": 0.0872884}
 SEED = 20261216
@@ -148,8 +148,22 @@ def _summary(first, screened, failed, rounds, fixed, calibrated, seconds, n_scre
                             "table": ident.lines()},
         "fixed": fixed,
         "end": {"cost": result.end.cost, "rows": _rows(result.end)},
+        "determined_by": _determined_by(result.end, sub.keys),
         "seconds": seconds,
     }
+
+
+def _determined_by(ev, keys, share: float = 0.3) -> dict[str, list[str]]:
+    """Per free parameter, the fitted targets that move most with it (|dr/dlog m| at
+    least ``share`` of its largest): what it is calibrated on."""
+    J = np.abs(ev.jacobian)
+    names = [r.name for r in ev.rows]
+    out = {}
+    for j, k in enumerate(keys):
+        col = np.where(ev.fitted, J[:, j], 0.0)
+        top = np.flatnonzero(col >= share * col.max()) if col.max() > 0 else []
+        out[k] = [names[i] for i in sorted(top, key=lambda i: -col[i])]
+    return out
 
 
 def report_lines(s: dict) -> list[str]:
@@ -170,12 +184,14 @@ def report_lines(s: dict) -> list[str]:
     n_met = sum(r["met"] for r in s["end"]["rows"])
     lines += ["", f"Met: {n_met} of {len(s['end']['rows'])} (|residual| <= 1, residual in "
                   "tolerances).", "", "## Parameters", "",
-              "| multiplier | start | calibrated | range | note |", "|---|---:|---:|---|---|"]
+              "| multiplier | start | calibrated | range | note | calibrated on (largest "
+              "dr/dlog m) |", "|---|---:|---:|---|---|---|"]
     for k, p in s["parameters"].items():
         note = ("fixed: not determined by the targets" if p["fixed"] else
                 "at a bound" if p["at_bound"] else "")
+        on = ", ".join(s["determined_by"].get(k, [])) or "-"
         lines.append(f"| {k.split('.')[-1]} | {p['start']:.6g} | {p['calibrated']:.6g} | "
-                     f"{p['low']:g}-{p['high']:g} | {note} |")
+                     f"{p['low']:g}-{p['high']:g} | {note} | {on} |")
     lines += ["", "## Identifiability at the optimum", "",
               f"Singular values of the Jacobian of the fitted residuals (in tolerances) "
               f"with respect to log(multiplier); below {s['identifiability']['threshold']} a "
@@ -199,13 +215,22 @@ def report_lines(s: dict) -> list[str]:
 
 
 def write_calibration(path, values: dict[str, float]) -> None:
-    """Rewrite the [calibration] section of the aircraft file with ``values``, keeping
-    every other line; atomic."""
+    """Set ``values`` in the [calibration] section of the aircraft file (existing lines
+    rewritten in place, new keys appended), keeping every other line; atomic."""
     text = Path(path).read_text()
     m = re.search(r"^\[calibration\][^\n]*\n(.*?)(?=^\[)", text, flags=re.S | re.M)
     if m is None:
         raise ValueError(f"{path}: no [calibration] section")
     header = ("[calibration]                   # calibrated on the paper's no-airbag evidence: "
               "studies/calibrate_eh101.py (docs/models/eh101.md)\n")
-    body = "".join(f"{k.split('.', 1)[1]} = {v:.6g}\n" for k, v in values.items()) + "\n"
+    todo = {k.split(".", 1)[1]: v for k, v in values.items()}
+    lines = []
+    for line in m.group(1).splitlines():
+        key = line.split("=", 1)[0].strip()
+        if "=" in line and key in todo:
+            line = f"{key} = {todo.pop(key):.6g}"
+        if line.strip():
+            lines.append(line)
+    lines += [f"{k} = {v:.6g}" for k, v in todo.items()]
+    body = "\n".join(lines) + "\n\n"
     atomic_write_text(path, text[:m.start()] + header + body + text[m.end():])
