@@ -11,7 +11,8 @@ axle and airframe attachment the oleo, stroke x = z_a + L_oleo - z_att
     A_eff = A_o + phi A_v,  phi = (1 + tanh((dP_o - P_set) / dP_w)) / 2
                                                           crash-release valve
     dP_o = rho/2 (A_h x' / (C_d A_o))^2                   pressure across the orifice
-    d' = (1 - d) max(F_intact / F_fail - 1, 0) / tau_f    failure above F_fail
+    d' = (1 - d) (max(F_intact / F_fail - 1, 0) + d) / tau_f
+                                    failure above F_fail, then self-propagating
 
 d (0 intact, 1 failed) is irreversible: once the strut has failed it carries no
 load (the paper's Fig 15a).  The extension stop holds the gas preload at full
@@ -86,8 +87,11 @@ def add_gear(dae, name, prm, attach_z0, attach_w, attach_dw, gear_height, gravit
     f_damp = rho * A_h**3 / (2 * (cd * A_eff) ** 2) * dx * ca.fabs(dx)
     f_bottom = prm["bottoming_N_per_m"] * ca.fmax(x - prm["stroke_m"], 0)
     f_intact = f_gas + f_damp + f_bottom
-    dae.derivative(damage, (1 - damage) * ca.fmax(ca.fabs(f_intact) / prm["failure_load_N"] - 1, 0)
-                   / failure_time_s)
+    # failure: started by the overload, then self-propagating (the d term), so that it
+    # completes within about failure_time_s x ln(1/overload) however slowly the load
+    # crossed F_fail (a failing strut does not recover)
+    overload = ca.fmax(ca.fabs(f_intact) / prm["failure_load_N"] - 1, 0)
+    dae.derivative(damage, (1 - damage) * (overload + damage) / failure_time_s)
     f_oleo = (1 - damage) * (f_intact + k_stop * ca.fmin(x, 0))
 
     dae.derivative(za, va)
