@@ -8,7 +8,7 @@ from crashdae import crash
 from crashdae.study.paper import PAPER, REGULARISATION_KEYS, ROLES
 
 #: issue bounds
-CALIBRATION_TOL = 0.15        # Test 1 without airbags vs Table 6
+CALIBRATION_TOL = 0.10        # the six no-airbag peaks of Tables 6-7 (issue 10)
 ENERGY_TOL = 1e-4             # energy balance drift / initial kinetic energy
 REGULARISATION_TOL = 0.01     # peaks vs regularisation scale x0.5 / x2
 GRID_TOL = 0.005              # peaks vs a 2x finer output grid
@@ -20,10 +20,12 @@ def summary(test, airbags="none", model="spring", overrides=()):
                                      list(overrides))).summary()
 
 
-def test_calibration_test1_without_airbags():
-    peaks = summary(1)["peaks_g"]
+@pytest.mark.parametrize("test", [1, 2])
+def test_calibrated_no_airbag_peaks(test):
+    """The shipped calibration (docs/calibration/report.md) meets its peak targets."""
+    peaks = summary(test)["peaks_g"]
     for j, role in enumerate(ROLES):
-        assert peaks[role] == pytest.approx(PAPER[1]["none"][j], rel=CALIBRATION_TOL)
+        assert peaks[role] == pytest.approx(PAPER[test]["none"][j], rel=CALIBRATION_TOL)
 
 
 @pytest.mark.parametrize("test", [1, 2])
