@@ -41,8 +41,8 @@ def test_fixed_step_converges_at_second_order():
 
 
 def test_crash_backends_agree_on_the_first_peak():
-    """Test 1 without airbags to 30 ms (past the peaks and the rebound)."""
-    case = lambda: crash.load("models/eh101.toml", 1, overrides=["scenario.t_end_s=0.03"])
+    """Test 1 without airbags to 40 ms (past the peaks and the rebound at 31 ms)."""
+    case = lambda: crash.load("models/eh101.toml", 1, overrides=["scenario.t_end_s=0.04"])
     runs = {s: crash.simulate(case(), solver=s).summary() for s in ("idas", "ida", "fixed")}
     for role, ref in runs["idas"]["peaks_g"].items():
         assert runs["ida"]["peaks_g"][role] == pytest.approx(ref, rel=ADAPTIVE_TOL)
@@ -64,9 +64,9 @@ def test_failures_name_backend_time_and_cause():
     with pytest.raises(SolverError) as err:
         bag.simulate(case, solver="ida")
     assert err.value.backend == "ida" and 0.03 < err.value.t < 0.04
-    with pytest.raises(SolverError) as err:     # 1 ms steps cannot follow belly contact
+    with pytest.raises(SolverError) as err:     # 5 ms steps cannot follow belly contact
         crash.simulate(crash.load("models/eh101.toml", 1, overrides=["scenario.t_end_s=0.03"]),
-                       solver="fixed", dt=1e-3)
+                       solver="fixed", dt=5e-3)
     assert err.value.backend == "fixed" and "Newton" in err.value.cause and err.value.t < 0.03
 
 

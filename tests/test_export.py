@@ -137,11 +137,15 @@ def test_crash_program_reproduces_python(crash_exports, which, test, overrides):
     assert_close(crash_peaks(summary), crash_peaks(run.summary()), PEAK_TOL)
     dev = history_deviation(run.result, header, table)
     assert max(dev.values()) < HISTORY_TOL, sorted(dev.items(), key=lambda kv: -kv[1])[:3]
-    tight = ["scenario.rtol=1e-08", "scenario.atol=1e-10"]
+    # both solvers' tolerances 1000x tighter: the deviation shrinks at least 100x (it
+    # is integration error, not a model difference).  At 100x it need not shrink 10x:
+    # the nose oleo force of test 3 (the crash valve's 1 MPa tanh switch) went 9.5x
+    # at 100x and 149x at 1000x.
+    tight = ["scenario.rtol=1e-09", "scenario.atol=1e-11"]
     _, _, table_t = simulate(folder, *overrides, *tight, out=folder / f"test{test}-tight")
     run_t = crash.simulate(crash.load("models/eh101.toml", test, design, model, tight))
     dev_t = history_deviation(run_t.result, header, table_t)
-    assert max(dev_t.values()) <= max(dev.values()) / 10
+    assert max(dev_t.values()) <= max(dev.values()) / 100
 
 
 def test_crash_fixed_step_reproduces_python_fixed(crash_exports):

@@ -46,6 +46,13 @@ def test_bag_all_default_parameters_match_central_differences():
     assert worst > 0
 
 
+#: crash peaks are parabola vertices through output samples 1e-5 s apart: their
+#: sampling error varies as the peak moves across samples, by about 1e-6 of the peak.
+#: A step of 1e-4 |p| moves a small-elasticity peak by only 2e-3 g (the pilot with
+#: springs, F1[2]: 1.4% off); at 1e-3 |p| it agrees to 0.03%, truncation O(h^2) ~ 1e-6
+CRASH_REL_STEP = 1e-3
+
+
 def _fd_crash(case, model, prm, rtol, atol):
     """Central differences of the crash results by the parameter vector (list entries too)."""
     from crashdae.solve import plan_solver
@@ -53,7 +60,7 @@ def _fd_crash(case, model, prm, rtol, atol):
     backend = plan_solver("native", model, plan)
     p = case.parameters(model)
     j = model.param_names.index(prm)
-    h = REL_STEP * abs(p[j])
+    h = CRASH_REL_STEP * abs(p[j])
     runs = []
     for sign in (1, -1):
         q = p.copy()

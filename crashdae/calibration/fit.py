@@ -33,8 +33,11 @@ TESTS = (1, 2, 3)
 #: less than this (in tolerances) is not determined by the data
 IDENTIFIABLE_SIGMA = 0.1
 #: Test 3's sensitivities are stored on every 2nd output point (2e-5 s): the oleo peak
-#: sits on the failure transient (regularisation.failure_time_s = 1e-4 s), across which
-#: the cubic through points 1e-4 s apart (the plan's default) is 10% off
+#: sits on the failure transient, across which the cubic through points 1e-4 s apart
+#: (the plan's default) was 10% off with failure_time_s = 1e-4 s.  Since the failure
+#: was sharpened to 1e-5 s (= the output step) the maximum is a cusp the output grid
+#: does not resolve, and the derivatives of the rows that read it are off by up to
+#: 60% (tests/test_calibration_fit.py, UNRESOLVED_ROWS): known, not fixed
 TIMELINE_KEEP_EVERY = 2
 #: and take part in IDAS's error test: without it, s read at the contact onset
 #: (oleo_onset_s) depends on which other parameters are integrated (0.013-0.022
