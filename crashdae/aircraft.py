@@ -201,6 +201,7 @@ def load_aircraft(path, overrides=None) -> dict:
     schema = _aircraft_schema(raw, origin)
     origins = {k: origin for k in flat}
     origins[""] = origin
+    cfg.check_repeated(overrides)
     for text in overrides or []:
         key, value = cfg.parse_override(text)
         if key not in schema:
@@ -253,6 +254,7 @@ def _check_topology(v, origins):
 def load_case(aircraft_path, test, airbags: str = "none", airbag_model: str = "gas",
               overrides=None, models_dir: Path = MODELS_DIR) -> CrashCase:
     """``test``: 1, 2, 3 or a scenario file; ``airbags``: none, designN or a file."""
+    cfg.check_repeated(overrides)
     air_o, scen_o, bag_o = _split_overrides(overrides)
     aircraft = load_aircraft(aircraft_path, air_o)
     scen_path = Path(models_dir) / "scenarios" / f"test{test}.toml" if str(test) in "123" \

@@ -25,28 +25,28 @@ from .solve.result import Result
 G0 = 9.80665  # m/s^2, standard gravity for accelerations in g
 
 SCHEMA: dict[str, Field] = {
-    "impactor.mass_kg": Field("number", REQUIRED, cfg.positive, "impactor mass m_I"),
-    "impactor.velocity_mps": Field("number", REQUIRED, cfg.positive, "impact velocity u_0"),
-    "bag.semi_axis_x_m": Field("number", REQUIRED, cfg.positive, "semi-axis X"),
-    "bag.semi_axis_y_m": Field("number", REQUIRED, cfg.positive, "semi-axis Y"),
-    "bag.p0_gauge_Pa": Field("number", REQUIRED, None, "initial gauge pressure"),
-    "bag.stretch_m2_per_N": Field("number", 2e-6, cfg.non_negative, "stretch factor S"),
-    "bag.gamma": Field("number", 1.4, cfg.greater_than(1), "isentropic exponent"),
-    "bag.gas_temperature_K": Field("number", 293.15, cfg.positive, "initial gas temperature"),
-    "bag.gas_constant_J_per_kgK": Field("number", 287.05, cfg.positive, "gas constant"),
+    "impactor.mass_kg": Field("number", REQUIRED, cfg.both(cfg.positive, cfg.within(1.0, 1e5, "kg")), "impactor mass m_I"),
+    "impactor.velocity_mps": Field("number", REQUIRED, cfg.both(cfg.positive, cfg.within(0, 100, "m/s")), "impact velocity u_0"),
+    "bag.semi_axis_x_m": Field("number", REQUIRED, cfg.both(cfg.positive, cfg.within(0.01, 10, "m")), "semi-axis X"),
+    "bag.semi_axis_y_m": Field("number", REQUIRED, cfg.both(cfg.positive, cfg.within(0.01, 10, "m")), "semi-axis Y"),
+    "bag.p0_gauge_Pa": Field("number", REQUIRED, cfg.within(-1e7, 1e6, "Pa"), "initial gauge pressure"),
+    "bag.stretch_m2_per_N": Field("number", 2e-6, cfg.within(0, 1e-3, "m^2/N"), "stretch factor S"),
+    "bag.gamma": Field("number", 1.4, cfg.both(cfg.greater_than(1), cfg.within(1, 2)), "isentropic exponent"),
+    "bag.gas_temperature_K": Field("number", 293.15, cfg.within(150, 1500, "K"), "initial gas temperature"),
+    "bag.gas_constant_J_per_kgK": Field("number", 287.05, cfg.within(50, 5000, "J/(kg K)"), "gas constant"),
     "bag.area_model": Field("string", "exact", cfg.one_of(*AREA_MODELS), "contact area law"),
     "bag.vent.model": Field("string", "constant_rate", cfg.one_of(*VENT_MODELS), "vent law"),
-    "bag.vent.rate_Pa_per_s": Field("number", 0.0, cfg.non_negative, "constant-rate k"),
-    "bag.vent.area_m2": Field("number", 0.0, cfg.non_negative, "orifice area"),
+    "bag.vent.rate_Pa_per_s": Field("number", 0.0, cfg.within(0, 1e8, "Pa/s"), "constant-rate k"),
+    "bag.vent.area_m2": Field("number", 0.0, cfg.within(0, 10, "m^2"), "orifice area"),
     "bag.vent.discharge_coefficient": Field("number", 0.6, cfg.in_range(0, 1), "orifice C_d"),
-    "bag.vent.porosity_m3_per_s_Pa": Field("number", 0.0, cfg.non_negative, "fabric leak"),
-    "bag.vent.regularisation_Pa": Field("number", 1.0, cfg.positive, "orifice regularisation"),
-    "environment.gravity_mps2": Field("number", 9.81, None, "gravity along the impact"),
-    "environment.p_atm_Pa": Field("number", 101325.0, cfg.positive, "ambient pressure"),
-    "simulation.t_end_s": Field("number", 1.0, cfg.positive, "end time if no event stops"),
+    "bag.vent.porosity_m3_per_s_Pa": Field("number", 0.0, cfg.within(0, 1e-2, "m^3/(s Pa)"), "fabric leak"),
+    "bag.vent.regularisation_Pa": Field("number", 1.0, cfg.both(cfg.positive, cfg.within(0, 1e4, "Pa")), "orifice regularisation"),
+    "environment.gravity_mps2": Field("number", 9.81, cfg.within(0, 100, "m/s^2"), "gravity along the impact"),
+    "environment.p_atm_Pa": Field("number", 101325.0, cfg.within(1e3, 1e7, "Pa"), "ambient pressure"),
+    "simulation.t_end_s": Field("number", 1.0, cfg.both(cfg.positive, cfg.within(0, 100, "s")), "end time if no event stops"),
     "simulation.rtol": Field("number", 1e-8, cfg.in_range(1e-14, 0.1), "relative tolerance"),
     "simulation.atol": Field("number", 1e-10, cfg.greater_than(1e-20), "absolute tolerance (scaled)"),
-    "simulation.output_step_s": Field("number", 1e-4, cfg.positive, "output grid step"),
+    "simulation.output_step_s": Field("number", 1e-4, cfg.both(cfg.positive, cfg.within(0, 1, "s")), "output grid step"),
     "simulation.max_step_s": Field("number", 0.0, cfg.non_negative, "max step, 0 = none"),
     "simulation.stop_at_max_compression": Field("bool", True, None,
                                                 "end at maximum compression (v = 0)"),
@@ -215,5 +215,6 @@ class BagRun:
         import json
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
+        from .files import atomic_write_text
         self.result.to_csv(out / "history.csv", HISTORY_COLUMNS)
-        (out / "summary.json").write_text(json.dumps(self.summary(), indent=2) + "\n")
+        atomic_write_text(out / "summary.json", json.dumps(self.summary(), indent=2) + "\n")

@@ -380,15 +380,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .terminal import library_output_captured, summary_line
     args = build_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except SolverError as exc:
-        print(f"error: {getattr(args, 'case', args.command)}: solver: {exc}", file=sys.stderr)
-        return EXIT_SOLVER_FAILED
+    with library_output_captured() as library_text:
+        try:
+            code = args.func(args)
+        except ConfigError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except SolverError as exc:
+            print(f"error: {getattr(args, 'case', args.command)}: solver: {exc}",
+                  file=sys.stderr)
+            return EXIT_SOLVER_FAILED
+        line = summary_line(library_text()) if code == 0 else None
+        if line:
+            print(line, file=sys.stderr)
+        return code
 
 
 if __name__ == "__main__":

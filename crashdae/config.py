@@ -6,6 +6,7 @@ reason, and is raised as :class:`ConfigError`; the CLI prints it as one line
 """
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,6 +52,25 @@ def in_range(lo, hi):
     return lambda v: None if lo < v <= hi else f"must be in ({lo:g}, {hi:g}] (got {v:g})"
 
 
+def within(lo, hi, unit=""):
+    """The range the model is meant for: values outside are refused, with the range."""
+    u = f" {unit}" if unit else ""
+    return lambda v: (None if lo <= v <= hi else
+                      f"must be within [{lo:g}, {hi:g}]{u}, the range the model is meant for "
+                      f"(got {v:g}; docs/validation.md, input checks)")
+
+
+def both(*checks):
+    """The first reason any of ``checks`` gives."""
+    def check(v):
+        for c in checks:
+            reason = c(v)
+            if reason:
+                return reason
+        return None
+    return check
+
+
 def increasing_positive(v):
     if any(b <= a for a, b in zip([0.0] + v, v)):
         return f"must be positive and increasing (got {v})"
@@ -65,6 +85,8 @@ def _typed(kind: str, value: Any) -> str | None:
     if kind == "number":
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             return f"expected a number, got {type(value).__name__} {value!r}"
+        if not math.isfinite(value):
+            return f"must be a finite number (got {value!r})"
     elif kind == "string" and not isinstance(value, str):
         return f"expected a string, got {value!r}"
     elif kind == "bool" and not isinstance(value, bool):
@@ -72,7 +94,19 @@ def _typed(kind: str, value: Any) -> str | None:
     elif kind == "list" and not (isinstance(value, list) and all(
             isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
         return f"expected a list of numbers, got {value!r}"
+    elif kind == "list" and not all(math.isfinite(v) for v in value):
+        return f"every entry must be a finite number (got {value!r})"
     return None
+
+
+def check_repeated(overrides, origin: str = "--set") -> None:
+    """The same key set twice in one request is refused: neither silently wins."""
+    seen = set()
+    for text in overrides or []:
+        key = text.split("=", 1)[0].strip()
+        if key in seen:
+            raise ConfigError(origin, key, "set twice; give each key once")
+        seen.add(key)
 
 
 def flatten(tree: dict, prefix: str = "") -> dict[str, Any]:
@@ -147,6 +181,7 @@ def load(path: str | Path, schema: dict[str, Field], overrides: list[str] | None
     flat = flatten(read_toml(path))
     origins = {key: origin for key in flat}
     origins[""] = origin
+    check_repeated(overrides)
     for text in overrides or []:
         key, value = parse_override(text)
         if key not in schema:

@@ -185,5 +185,6 @@ class CrashRun:
     def write(self, out_dir) -> None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
+        from .files import atomic_write_text
         self.result.to_csv(out / "history.csv", self.history_columns())
-        (out / "summary.json").write_text(json.dumps(self.summary(), indent=2) + "\n")
+        atomic_write_text(out / "summary.json", json.dumps(self.summary(), indent=2) + "\n")

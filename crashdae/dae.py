@@ -230,8 +230,10 @@ class Model:
         z0 = np.array(self._ic_solver(guess, np.concatenate([[t0], x0, p]))).ravel()
         resid = np.array(self.dae_fn(t0, x0, z0, p)[1]).ravel()
         if not np.all(np.isfinite(z0)) or np.max(np.abs(resid)) > 1e-8:
-            raise RuntimeError(
-                f"consistent initial values not found: max |g| = {np.max(np.abs(resid)):.3g}")
+            from .solve.result import SolverError
+            raise SolverError("initial values", t0, dict(zip(self.state_names, x0)),
+                              "consistent initial values not found: max |g| = "
+                              f"{np.max(np.abs(resid)):.3g}")
         return x0, z0
 
     def evaluate_outputs(self, t, x, z, p, names=None) -> np.ndarray:

@@ -69,6 +69,14 @@ BAD = [
     (["bag", DESIGN1, "--set", "novalue"], "--set: novalue: expected KEY=VALUE"),
     (["bag", DESIGN1, "--rtol", "1e-20"], "--rtol: must be in"),
     (["springs", DESIGN1, "--springs-per-bag", "0"], "--springs-per-bag: must be >= 1"),
+    (["bag", DESIGN1, "--set", "bag.p0_gauge_Pa=nan"], "bag.p0_gauge_Pa: must be a finite number"),
+    (["bag", DESIGN1, "--set", "impactor.mass_kg=inf"], "impactor.mass_kg: must be a finite number"),
+    (["bag", DESIGN1, "--set", "bag.p0_gauge_Pa=4000", "--set", "bag.p0_gauge_Pa=5000"],
+     "--set: bag.p0_gauge_Pa: set twice"),
+    (["crash", "models/eh101.toml", "--set", "nodes.u1.mass_kg=-inf"],
+     "nodes.u1.mass_kg: must be a finite number"),
+    (["crash", "models/eh101.toml", "--set", "belly.cabin.force_N=[1e5, nan, 3e5, 4e5]"],
+     "belly.cabin.force_N: every entry must be a finite number"),
 ]
 
 
@@ -149,3 +157,40 @@ def test_crash_bad_aircraft_file(tmp_path):
     out = crashdae("crash", str(path))
     assert out.returncode == 2
     assert f"error: {path}: structure.beams[0]: expected [node, other node, section]" in out.stderr
+
+
+def test_outputs_are_replaced_atomically_and_runs_are_deterministic(tmp_path, monkeypatch):
+    """Two runs of the same command write byte-identical files; a writer interrupted
+    mid-file leaves the earlier result intact and no temporary file behind."""
+    from crashdae import bag
+    case = bag.load_case(DESIGN1)
+    run = bag.simulate(case)
+    run.write(tmp_path)
+    first = (tmp_path / "history.csv").read_bytes(), (tmp_path / "summary.json").read_text()
+    bag.simulate(case).write(tmp_path)
+    assert (tmp_path / "history.csv").read_bytes() == first[0]
+    strip = lambda text: {k: v for k, v in json.loads(text).items() if k != "solver"}
+    assert strip((tmp_path / "summary.json").read_text()) == strip(first[1])
+
+    import csv as csv_module
+    real_writer = csv_module.writer
+
+    class Interrupted(Exception):
+        pass
+
+    def dying_writer(fh):
+        w = real_writer(fh)
+        rows = iter(range(50))
+
+        class W:
+            def writerow(self, row):
+                if next(rows, None) is None:
+                    raise Interrupted
+                w.writerow(row)
+        return W()
+
+    monkeypatch.setattr(csv_module, "writer", dying_writer)
+    with pytest.raises(Interrupted):
+        run.write(tmp_path)
+    assert (tmp_path / "history.csv").read_bytes() == first[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["history.csv", "summary.json"]

@@ -23,7 +23,7 @@ def _rows(out):
 def test_bad_rows_are_recorded_and_the_sweep_exits_non_zero(tmp_path, capsys):
     samples = tmp_path / "rows.csv"
     samples.write_text("bag.semi_axis_y_m,impactor.velocity_mps\n"
-                       "0.5,10\n-0.4,10\nabc,10\n0.5,1e4\n0.55,12\n")
+                       "0.5,10\n-0.4,10\nabc,10\n0.5,30\n0.55,12\n")   # 30 m/s bottoms the bag
     code = main(["sweep", BAG, "--samples", str(samples), "--out", str(tmp_path / "s"),
                  "--workers", "2", "--quiet"])
     err = capsys.readouterr().err.strip().splitlines()

@@ -140,7 +140,8 @@ class Result:
         if hasattr(self.signals, "fetch"):
             self.signals.fetch(columns.values())
         data = [self.t] + [self[sig] for sig in columns.values()]
-        with open(path, "w", newline="") as fh:
+        from ..files import atomic_open
+        with atomic_open(path, "w", newline="") as fh:
             writer = csv.writer(fh)
             writer.writerow(["t_s", *columns])
             for row in zip(*data):
@@ -156,4 +157,5 @@ class Result:
         }
 
     def to_json(self, path, extra: dict | None = None) -> None:
-        Path(path).write_text(json.dumps({**self.summary(), **(extra or {})}, indent=2) + "\n")
+        from ..files import atomic_write_text
+        atomic_write_text(path, json.dumps({**self.summary(), **(extra or {})}, indent=2) + "\n")

@@ -1,0 +1,109 @@
+"""Bad model files are refused before solving (issue 11): property-based mutations of
+the shipped bag files (Hypothesis).  Every invocation either succeeds or exits 2
+with a single `error:` line, and nothing else reaches the terminal (fd-level)."""
+import math
+import tomllib
+from pathlib import Path
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from crashdae.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+BAG_FILES = sorted((ROOT / "models" / "airbags").glob("design*.toml"))
+MUTATIONS = ("delete", "text", 0.0, -1.0, 1e-30, 1e30, math.nan, math.inf, -math.inf)
+
+
+def _flat(tree, prefix=""):
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            yield from _flat(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}", value
+
+
+def _toml_value(v):
+    if isinstance(v, str):
+        return '"' + v + '"'
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float) and not math.isfinite(v):
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(v)
+
+
+def _dump(tree) -> str:
+    lines = [f"{k} = {_toml_value(v)}" for k, v in tree.items() if not isinstance(v, dict)]
+
+    def section(name, table):
+        lines.append(f"[{name}]")
+        lines.extend(f"{k} = {_toml_value(v)}" for k, v in table.items()
+                     if not isinstance(v, dict))
+        for k, v in table.items():
+            if isinstance(v, dict):
+                section(f"{name}.{k}", v)
+    for k, v in tree.items():
+        if isinstance(v, dict):
+            section(k, v)
+    return "\n".join(lines) + "\n"
+
+
+def _mutated(path: Path, changes) -> str:
+    tree = tomllib.loads(path.read_text())
+    for key, how in changes:
+        *parents, leaf = key.split(".")
+        table = tree
+        for p in parents:
+            table = table[p]
+        if leaf not in table:
+            continue                      # deleted by an earlier change of the same key
+        if how == "delete":
+            del table[leaf]
+        elif how == "text":
+            table[leaf] = "abc"
+        elif isinstance(table[leaf], list):
+            table[leaf] = [how] * len(table[leaf])
+        else:
+            table[leaf] = how
+    return _dump(tree)
+
+
+KEYS = {p: [k for k, _ in _flat(tomllib.loads(p.read_text()))] for p in BAG_FILES}
+SEEN: set = set()
+ACCEPTED: list = []
+
+
+@st.composite
+def mutated_bag_file(draw):
+    path = draw(st.sampled_from(BAG_FILES))
+    changes = draw(st.lists(st.tuples(st.sampled_from(KEYS[path]), st.sampled_from(MUTATIONS)),
+                            min_size=1, max_size=3))
+    return path.name, _mutated(path, changes)
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(mutated_bag_file())
+def test_mutated_bag_files_run_or_are_refused_in_one_line(tmp_path, capfd, case):
+    name, text = case
+    path = tmp_path / name
+    path.write_text(text)
+    rc = main(["bag", str(path)])
+    out, err = capfd.readouterr()
+    lines = err.strip().splitlines()
+    SEEN.add(text)
+    ACCEPTED.append(rc == 0)
+    assert rc in (0, 2), (rc, err, text)
+    if rc == 0:
+        assert err == "", err
+    else:
+        assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in err, err
+
+
+def test_the_mutations_reach_both_outcomes():
+    """The property above is not vacuous: it saw accepted and refused files."""
+    print(f"\nmutated bag files: {len(SEEN)} distinct, {sum(ACCEPTED)} of {len(ACCEPTED)} "
+          "runs accepted")
+    assert len(SEEN) >= 20 and any(ACCEPTED) and not all(ACCEPTED)
