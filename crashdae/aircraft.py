@@ -35,45 +35,58 @@ G0 = 9.80665
 AIRBAG_MODELS = ("spring", "gas")
 MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
 
+#: a calibration multiplier: any factor a fit could reach, and well beyond
+SCALE = cfg.both(cfg.positive, cfg.within(0, 100))
 AIRCRAFT_FIXED: dict[str, Field] = {
-    "aircraft.panel_thickness_m": Field("number", REQUIRED, cfg.positive),
-    "aircraft.ground_clearance_m": Field("number", REQUIRED, cfg.positive),
+    "aircraft.panel_thickness_m": Field("number", REQUIRED, cfg.both(cfg.positive, cfg.within(0, 1, "m"))),
+    "aircraft.ground_clearance_m": Field("number", REQUIRED, cfg.both(cfg.positive, cfg.within(0, 10, "m"))),
     "aircraft.lift_node": Field("string", REQUIRED),
-    "aircraft.lift_fraction": Field("number", 1.0, cfg.non_negative),
+    "aircraft.lift_fraction": Field("number", 1.0, cfg.within(0, 2)),
     "aircraft.pilot_node": Field("string", REQUIRED),
     "aircraft.passenger_node": Field("string", REQUIRED),
     "aircraft.engine_node": Field("string", REQUIRED),
     "aircraft.cabin_centre_bag": Field("raw", REQUIRED),
-    "aircraft.pitch_inertia_radius_m": Field("number", 0.3, cfg.positive),
-    "aircraft.gravity_mps2": Field("number", 9.81, cfg.positive),
-    "aircraft.p_atm_Pa": Field("number", 101325.0, cfg.positive),
-    "calibration.belly_force_scale": Field("number", 1.0, cfg.positive),
-    "calibration.pilot_seat_stiffness_scale": Field("number", 1.0, cfg.positive),
-    "calibration.engine_mount_stiffness_scale": Field("number", 1.0, cfg.positive),
-    "calibration.structural_damping_ratio": Field("number", 0.05, cfg.non_negative),
-    "calibration.belly_crush_depth_scale": Field("number", 1.0, cfg.positive),
-    "calibration.belly_bottoming_force_scale": Field("number", 1.0, cfg.positive),
-    "calibration.passenger_seat_stiffness_scale": Field("number", 1.0, cfg.positive),
-    "calibration.oleo_orifice_area_scale": Field("number", 1.0, cfg.positive),
-    "calibration.oleo_gas_pressure_scale": Field("number", 1.0, cfg.positive),
-    "calibration.oleo_stroke_scale": Field("number", 1.0, cfg.positive),
-    "calibration.crash_valve_pressure_scale": Field("number", 1.0, cfg.positive),
-    "calibration.gear_failure_load_scale": Field("number", 1.0, cfg.positive),
-    "regularisation.contact_m": Field("number", 1e-3, cfg.positive),
-    "regularisation.plastic_time_s": Field("number", 1e-4, cfg.positive),
-    "regularisation.failure_time_s": Field("number", 1e-4, cfg.positive),
-    "regularisation.vent_cutoff_Pa": Field("number", 1.0, cfg.positive),
+    "aircraft.pitch_inertia_radius_m": Field("number", 0.3, cfg.both(cfg.positive, cfg.within(0, 10, "m"))),
+    "aircraft.gravity_mps2": Field("number", 9.81, cfg.both(cfg.positive, cfg.within(0, 100, "m/s^2"))),
+    "aircraft.p_atm_Pa": Field("number", 101325.0, cfg.within(1e3, 1e7, "Pa")),
+    "calibration.belly_force_scale": Field("number", 1.0, SCALE),
+    "calibration.pilot_seat_stiffness_scale": Field("number", 1.0, SCALE),
+    "calibration.engine_mount_stiffness_scale": Field("number", 1.0, SCALE),
+    "calibration.structural_damping_ratio": Field("number", 0.05, cfg.within(0, 2)),
+    "calibration.belly_crush_depth_scale": Field("number", 1.0, SCALE),
+    "calibration.belly_bottoming_force_scale": Field("number", 1.0, SCALE),
+    "calibration.passenger_seat_stiffness_scale": Field("number", 1.0, SCALE),
+    "calibration.oleo_orifice_area_scale": Field("number", 1.0, SCALE),
+    "calibration.oleo_gas_pressure_scale": Field("number", 1.0, SCALE),
+    "calibration.oleo_stroke_scale": Field("number", 1.0, SCALE),
+    "calibration.crash_valve_pressure_scale": Field("number", 1.0, SCALE),
+    "calibration.gear_failure_load_scale": Field("number", 1.0, SCALE),
+    "regularisation.contact_m": Field("number", 1e-3, cfg.both(cfg.positive, cfg.within(0, 0.05, "m"))),
+    "regularisation.plastic_time_s": Field("number", 1e-4, cfg.both(cfg.positive, cfg.within(0, 1e-2, "s"))),
+    "regularisation.failure_time_s": Field("number", 1e-4, cfg.both(cfg.positive, cfg.within(0, 1e-2, "s"))),
+    "regularisation.vent_cutoff_Pa": Field("number", 1.0, cfg.both(cfg.positive, cfg.within(0, 1e4, "Pa"))),
     "structure.beams": Field("raw", REQUIRED),
 }
 SCENARIO_SCHEMA: dict[str, Field] = {
-    "scenario.velocity_mps": Field("number", REQUIRED, cfg.positive, "vertical impact velocity"),
+    "scenario.velocity_mps": Field("number", REQUIRED, cfg.both(cfg.positive, cfg.within(0, 100, "m/s")), "vertical impact velocity"),
     "scenario.gear": Field("string", REQUIRED, cfg.one_of("up", "down"), "undercarriage"),
-    "scenario.t_end_s": Field("number", 0.25, cfg.positive),
-    "scenario.output_step_s": Field("number", 1e-5, cfg.positive),
+    "scenario.t_end_s": Field("number", 0.25, cfg.both(cfg.positive, cfg.within(0, 10, "s"))),
+    "scenario.output_step_s": Field("number", 1e-5, cfg.both(cfg.positive, cfg.within(0, 1e-2, "s"))),
     "scenario.rtol": Field("number", 1e-6, cfg.in_range(1e-14, 0.1)),
     "scenario.atol": Field("number", 1e-8, cfg.greater_than(1e-20)),
 }
 GEAR_LISTS = ("tyre_deflection_m", "tyre_force_N")
+#: the range each gear key is meant for (docs/validation.md, input checks)
+GEAR_RANGES = {"axle_mass_kg": (0, 1e4, "kg"), "tyre_radius_m": (0, 3, "m"),
+               "tyre_deflection_m": (2, "m"), "tyre_force_N": (1e8, "N"),
+               "piston_area_m2": (0, 1, "m^2"), "gas_pressure_Pa": (1e4, 1e9, "Pa"),
+               "gas_volume_m3": (0, 10, "m^3"), "polytropic_exponent": (1, 2, ""),
+               "hydraulic_area_m2": (0, 1, "m^2"), "orifice_area_m2": (0, 1, "m^2"),
+               "oil_density_kg_per_m3": (100, 2000, "kg/m^3"),
+               "valve_set_pressure_Pa": (1e4, 1e10, "Pa"), "valve_area_m2": (0, 1, "m^2"),
+               "valve_width_Pa": (1, 1e9, "Pa"), "stroke_m": (0, 3, "m"),
+               "bottoming_N_per_m": (1e3, 1e12, "N/m"), "extension_stop_N_per_m": (1e3, 1e12, "N/m"),
+               "failure_load_N": (1e2, 1e10, "N")}
 #: calibration multipliers common to every leg: gear key -> [calibration] key (the
 #: gas volume follows the stroke, so the strut keeps its compression ratio)
 GEAR_SCALES = {"orifice_area_m2": "oleo_orifice_area_scale",
@@ -91,29 +104,36 @@ def _aircraft_schema(raw: dict, origin: str) -> dict[str, Field]:
     for name in (raw.get("nodes") or {}):
         p = f"nodes.{name}."
         for key in ("x_m", "y_m", "z_m"):
-            schema[p + key] = Field("number", REQUIRED)
-        schema[p + "mass_kg"] = Field("number", REQUIRED, cfg.positive)
+            schema[p + key] = Field("number", REQUIRED, cfg.within(-100, 100, "m"))
+        schema[p + "mass_kg"] = Field("number", REQUIRED, cfg.both(cfg.positive,
+                                                                    cfg.within(0, 1e5, "kg")))
         schema[p + "belly"] = Field("string", "", cfg.one_of("", *belly_names))
         schema[p + "springs_per_bag"] = Field("number", 0, lambda v: None if v in (0, 1, 2, 3)
                                               else f"must be 0 (none), 1, 2 or 3 (got {v:g})")
     for name in (raw.get("sections") or {}):
         p = f"sections.{name}."
         for key in ("EA_N", "EI_Nm2", "GJ_Nm2"):
-            schema[p + key] = Field("number", REQUIRED, cfg.positive)
-        schema[p + "load_limit_N"] = Field("number", 0.0, cfg.non_negative, "0 = elastic")
+            schema[p + key] = Field("number", REQUIRED, cfg.both(cfg.positive,
+                                                                  cfg.within(0, 1e12)))
+        schema[p + "load_limit_N"] = Field("number", 0.0, cfg.within(0, 1e9, "N"), "0 = elastic")
     for name in belly_names:
         p = f"belly.{name}."
-        schema[p + "deflection_m"] = Field("list", REQUIRED, cfg.increasing_positive)
-        schema[p + "force_N"] = Field("list", REQUIRED, cfg.increasing_positive)
-        schema[p + "unloading_N_per_m"] = Field("number", REQUIRED, cfg.positive)
-        schema[f"calibration.belly_force_scale_{name}"] = Field("number", 1.0, cfg.positive)
+        schema[p + "deflection_m"] = Field("list", REQUIRED, cfg.both(
+            cfg.increasing_positive, cfg.each(cfg.within(0, 2, "m"))))
+        schema[p + "force_N"] = Field("list", REQUIRED, cfg.both(
+            cfg.increasing_positive, cfg.each(cfg.within(0, 1e9, "N"))))
+        schema[p + "unloading_N_per_m"] = Field("number", REQUIRED, cfg.both(
+            cfg.positive, cfg.within(0, 1e12, "N/m")))
+        schema[f"calibration.belly_force_scale_{name}"] = Field("number", 1.0, SCALE)
     for name in (raw.get("gear") or {}):
         p = f"gear.{name}."
         schema[p + "nodes"] = Field("raw", REQUIRED)
         for key in GEAR_KEYS:
             kind = "list" if key in GEAR_LISTS else "number"
-            check = cfg.increasing_positive if kind == "list" else (
-                cfg.in_range(0, 1) if key == "discharge_coefficient" else cfg.positive)
+            check = (cfg.both(cfg.increasing_positive, cfg.each(cfg.within(0, *GEAR_RANGES[key])))
+                     if kind == "list" else
+                     cfg.in_range(0, 1) if key == "discharge_coefficient" else
+                     cfg.both(cfg.positive, cfg.within(*GEAR_RANGES[key])))
             schema[p + key] = Field(kind, REQUIRED, check)
     return schema
 
@@ -213,6 +233,38 @@ def load_aircraft(path, overrides=None) -> dict:
     return values
 
 
+def _check_beams_make_one_structure(v, beams, nodes, where):
+    """Conditions that make the frame's stiffness singular, checked on the data: a beam
+    given twice, a beam of zero length, a node no beam connects to the rest."""
+    seen = {}
+    for i, (a, b, _) in enumerate(beams):
+        pair = frozenset((a, b))
+        if pair in seen:
+            raise ConfigError(where("structure.beams"), f"structure.beams[{i}]",
+                              f"{a}-{b} is already beam {seen[pair]}")
+        seen[pair] = i
+        pa = [v[f"nodes.{a}.{c}_m"] for c in "xyz"]
+        pb = [v[f"nodes.{b}.{c}_m"] for c in "xyz"]
+        if sum((x - y) ** 2 for x, y in zip(pa, pb)) < 1e-12:
+            raise ConfigError(where("structure.beams"), f"structure.beams[{i}]",
+                              f"{a} and {b} are at the same place: a beam of zero length")
+    links = {n: set() for n in nodes}
+    for a, b, _ in beams:
+        links[a].add(b)
+        links[b].add(a)
+    start = sorted(nodes)[0]
+    reached, todo = {start}, [start]
+    while todo:
+        for m in links[todo.pop()] - reached:
+            reached.add(m)
+            todo.append(m)
+    lost = sorted(nodes - reached)
+    if lost:
+        raise ConfigError(where(f"nodes.{lost[0]}.mass_kg"), f"nodes.{lost[0]}",
+                          f"no beam connects it to the rest of the structure "
+                          f"({len(lost)} node(s) apart: {', '.join(lost[:5])})")
+
+
 def _check_topology(v, origins):
     nodes = {k[len("nodes."):-len(".mass_kg")] for k in v if k.startswith("nodes.") and k.endswith(".mass_kg")}
     sections = {k.split(".")[1] for k in v if k.startswith("sections.")}
@@ -234,6 +286,7 @@ def _check_topology(v, origins):
         if not ok:
             raise ConfigError(where("structure.beams"), f"structure.beams[{i}]",
                               f"expected [node, other node, section], got {beam!r}")
+    _check_beams_make_one_structure(v, beams, nodes, where)
     for key, val in v.items():
         if key.startswith("gear.") and key.endswith(".nodes"):
             if not (isinstance(val, list) and val and all(n in nodes for n in val)):

@@ -60,6 +60,17 @@ def within(lo, hi, unit=""):
                       f"(got {v:g}; docs/validation.md, input checks)")
 
 
+def each(check):
+    """``check`` on every entry of a list."""
+    def checked(values):
+        for i, v in enumerate(values):
+            reason = check(v)
+            if reason:
+                return f"entry {i}: {reason}"
+        return None
+    return checked
+
+
 def both(*checks):
     """The first reason any of ``checks`` gives."""
     def check(v):

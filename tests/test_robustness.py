@@ -2,6 +2,8 @@
 the shipped bag files (Hypothesis).  Every invocation either succeeds or exits 2
 with a single `error:` line, and nothing else reaches the terminal (fd-level)."""
 import math
+
+import pytest
 import tomllib
 from pathlib import Path
 
@@ -107,3 +109,48 @@ def test_the_mutations_reach_both_outcomes():
     print(f"\nmutated bag files: {len(SEEN)} distinct, {sum(ACCEPTED)} of {len(ACCEPTED)} "
           "runs accepted")
     assert len(SEEN) >= 20 and any(ACCEPTED) and not all(ACCEPTED)
+
+
+AIRCRAFT = ROOT / "models" / "eh101.toml"
+TOPOLOGY = {
+    "duplicated beam": (('  ["u1", "u2", "floor_long"],\n',
+                         '  ["u1", "u2", "floor_long"],\n  ["u2", "u1", "floor_long"],\n'),
+                        "structure.beams[1]: u2-u1 is already beam 0"),
+    "node no beam reaches": (("pilot = { x_m = 1.0",
+                              "lonely = { x_m = 9.0, y_m = 3.0, z_m = 0.0, mass_kg = 10.0 }\n"
+                              "pilot = { x_m = 1.0"),
+                             "nodes.lonely: no beam connects it to the rest"),
+    "zero-length beam": (("u2 = { x_m = 0.6, y_m = 0.6", "u2 = { x_m = 0.2, y_m = 0.6"),
+                         "structure.beams[0]: u1 and u2 are at the same place"),
+    "panel out of range": (("panel_thickness_m = 0.20", "panel_thickness_m = 5.0"),
+                           "aircraft.panel_thickness_m: must be within [0, 1] m"),
+    "stroke out of range": (("stroke_m = 0.35", "stroke_m = 30.0"),
+                            "gear.nose.stroke_m: must be within [0, 3] m"),
+}
+
+
+@pytest.mark.parametrize("what", sorted(TOPOLOGY))
+def test_aircraft_checks_refuse_before_any_model_is_built(tmp_path, capfd, what):
+    (old, new), message = TOPOLOGY[what]
+    text = AIRCRAFT.read_text()
+    assert old in text
+    path = tmp_path / "aircraft.toml"
+    path.write_text(text.replace(old, new, 1))
+    assert main(["crash", str(path), "--test", "3"]) == 2
+    err = capfd.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: {path}: ") and message in err[0]
+
+
+def test_a_zero_length_beam_would_not_have_solved(tmp_path, monkeypatch):
+    """Bypassing the check: the beam's direction is 0/0, the model's equations NaN."""
+    from crashdae import aircraft, crash
+    (old, new), _ = TOPOLOGY["zero-length beam"]
+    path = tmp_path / "aircraft.toml"
+    path.write_text(AIRCRAFT.read_text().replace(old, new, 1))
+    monkeypatch.setattr(aircraft, "_check_beams_make_one_structure", lambda *a: None)
+    case = crash.load(str(path), 1)
+    model = aircraft.crash_model(case)
+    x0, _ = model.initial_state(case.parameters(model))
+    import numpy as np
+    f = np.array(model.dae_fn(0.0, x0, np.zeros(model.nz), case.parameters(model))[0]).ravel()
+    assert not np.all(np.isfinite(f))
