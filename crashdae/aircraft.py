@@ -68,7 +68,7 @@ AIRCRAFT_FIXED: dict[str, Field] = {
     "structure.beams": Field("raw", REQUIRED),
 }
 SCENARIO_SCHEMA: dict[str, Field] = {
-    "scenario.velocity_mps": Field("number", REQUIRED, cfg.both(cfg.positive, cfg.within(0, 100, "m/s")), "vertical impact velocity"),
+    "scenario.velocity_mps": Field("number", REQUIRED, cfg.both(cfg.positive, cfg.within(0.1, 100, "m/s")), "vertical impact velocity"),
     "scenario.gear": Field("string", REQUIRED, cfg.one_of("up", "down"), "undercarriage"),
     "scenario.t_end_s": Field("number", 0.25, cfg.both(cfg.positive, cfg.within(0, 10, "s"))),
     "scenario.output_step_s": Field("number", 1e-5, cfg.both(cfg.positive, cfg.within(0, 1e-2, "s"))),
@@ -313,6 +313,9 @@ def load_case(aircraft_path, test, airbags: str = "none", airbag_model: str = "g
     scen_path = Path(models_dir) / "scenarios" / f"test{test}.toml" if str(test) in "123" \
         else Path(test)
     scenario = cfg.load(scen_path, SCENARIO_SCHEMA, scen_o)
+    cfg.check_output_grid(scenario, "scenario.t_end_s", "scenario.output_step_s",
+                          "--set" if any(o.split("=")[0].strip() in ("scenario.t_end_s", "scenario.output_step_s")
+                                         for o in scen_o or []) else str(scen_path))
     if airbags == "none":
         if bag_o:
             raise ConfigError("--set", bag_o[0].split("=")[0], "no airbags in this case")

@@ -109,6 +109,9 @@ def load_case(path: str | Path, overrides: list[str] | None = None) -> BagCase:
                               f"({values['bag.p0_gauge_Pa']:g} Pa gauge)")
     _check_vent(values, path, overrides or [])
     _check_krash_spring(values, path)
+    cfg.check_output_grid(values, "simulation.t_end_s", "simulation.output_step_s",
+                          "--set" if any(o.split("=")[0].strip() in ("simulation.t_end_s", "simulation.output_step_s")
+                                         for o in overrides or []) else str(path))
     return BagCase(str(path), values)
 
 

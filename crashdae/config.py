@@ -200,3 +200,19 @@ def load(path: str | Path, schema: dict[str, Field], overrides: list[str] | None
         flat[key] = value
         origins[key] = "--set"
     return validate(schema, flat, origins, optional_prefixes)
+
+
+#: output points a run may ask for (memory: 1e7 points x 150 signals x 8 bytes = 12 GB)
+MAX_OUTPUT_POINTS = 1e7
+
+
+def check_output_grid(values, t_end_key, step_key, origin) -> None:
+    """t_end / output step output points at most MAX_OUTPUT_POINTS."""
+    n = values[t_end_key] / values[step_key]
+    if n < 2:
+        raise ConfigError(origin, t_end_key, f"{values[t_end_key]:g} s is less than two output "
+                                             f"steps of {values[step_key]:g} s")
+    if n > MAX_OUTPUT_POINTS:
+        raise ConfigError(origin, step_key, f"{n:.3g} output points up to {t_end_key} = "
+                                            f"{values[t_end_key]:g} s (at most "
+                                            f"{MAX_OUTPUT_POINTS:.0e}): a larger step")

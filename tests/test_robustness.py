@@ -154,3 +154,32 @@ def test_a_zero_length_beam_would_not_have_solved(tmp_path, monkeypatch):
     import numpy as np
     f = np.array(model.dae_fn(0.0, x0, np.zeros(model.nz), case.parameters(model))[0]).ravel()
     assert not np.all(np.isfinite(f))
+
+
+SCENARIO = ROOT / "models" / "scenarios" / "test1.toml"
+SCENARIO_KEYS = [k for k, _ in _flat(tomllib.loads(SCENARIO.read_text()))
+                 if k != "description"]
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.tuples(st.sampled_from(SCENARIO_KEYS), st.sampled_from(MUTATIONS)),
+                min_size=1, max_size=2))
+def test_mutated_scenario_files_run_or_are_refused_in_one_line(tmp_path, capfd, changes):
+    path = tmp_path / "scenario.toml"
+    path.write_text(_mutated(SCENARIO, changes))
+    rc = main(["crash", str(AIRCRAFT), "--test", str(path), "--solver", "native"])
+    out, err = capfd.readouterr()
+    lines = err.strip().splitlines()
+    assert rc in (0, 2), (rc, err, changes)
+    if rc == 2:
+        assert len(lines) == 1 and lines[0].startswith("error: "), err
+    else:
+        assert err == "", err
+
+
+def test_output_grids_too_fine_or_too_short_are_refused(capfd):
+    for setting, message in (("scenario.output_step_s=1e-12", "output points up to"),
+                             ("scenario.t_end_s=1e-6", "less than two output steps")):
+        assert main(["crash", str(AIRCRAFT), "--test", "1", "--set", setting]) == 2
+        err = capfd.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("error: --set: ") and message in err[0]
