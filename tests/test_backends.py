@@ -64,6 +64,9 @@ def test_failures_name_backend_time_and_cause():
     with pytest.raises(SolverError) as err:
         bag.simulate(case, solver="ida")
     assert err.value.backend == "ida" and 0.03 < err.value.t < 0.04
+    with pytest.raises(SolverError) as err:     # the step's system turns NaN: no traceback
+        bag.simulate(case, solver="fixed")
+    assert err.value.backend == "fixed" and "not-a-number" in err.value.cause
     with pytest.raises(SolverError) as err:     # 5 ms steps cannot follow belly contact
         crash.simulate(crash.load("models/eh101.toml", 1, overrides=["scenario.t_end_s=0.03"]),
                        solver="fixed", dt=5e-3)

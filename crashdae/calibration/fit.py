@@ -45,6 +45,8 @@ TIMELINE_KEEP_EVERY = 2
 TIMELINE_ERROR_CONTROL = True
 #: residual of a target whose value is not reached in the run (e.g. no load drop)
 MISSING_RESIDUAL = 10.0
+#: the note of a peak that lies on the before-rebound cut
+ON_CUT = "on the before-rebound cut"
 
 
 @dataclass
@@ -147,23 +149,21 @@ class Problem:
         from ..sensitivity import sensitivities
         from ..solve.forward import sensitivity_system
         params = [k for k in self.keys if test in BY_KEY[k].tests]
-        if not params:          # no free parameter acts on this test: derivatives 0
-            run = crash.simulate(case, solver=self.solver, rtol=self.rtol)
-            zero = np.zeros(len(self.keys))
-            return Signals(run, None, self.keys, differentiable=True), {r: zero for r in ("pilot", "passenger",
-                                                                      "engine")}
-        sens = sensitivities(case, params, solver=self.solver, rtol=self.rtol,
-                             keep_every=TIMELINE_KEEP_EVERY if test == 3 else None,
-                             error_control=TIMELINE_ERROR_CONTROL and test == 3)
-        self.sensitivity_runs += 1
-        inside = tuple(k for k in params if k not in sens.absent)
-        run = sens.run
-        traj = Trajectory(run.result, sensitivity_system(run.model, inside)) if inside else None
-        grads = {}
-        if traj is None:
+        sens = inside = None
+        if params:
+            sens = sensitivities(case, params, solver=self.solver, rtol=self.rtol,
+                                 keep_every=TIMELINE_KEEP_EVERY if test == 3 else None,
+                                 error_control=TIMELINE_ERROR_CONTROL and test == 3)
+            self.sensitivity_runs += 1
+            inside = tuple(k for k in params if k not in sens.absent)
+        if not inside:          # no free parameter acts on this test: derivatives 0
+            run = sens.run if sens else crash.simulate(case, solver=self.solver, rtol=self.rtol)
             return Signals(run, None, self.keys, differentiable=True), {
                 r: np.zeros(len(self.keys)) for r in ("pilot", "passenger", "engine")}
-        signals = Signals(run, traj, self.keys)
+        run = sens.run
+        grads = {}
+        signals = Signals(run, Trajectory(run.result, sensitivity_system(run.model, inside)),
+                          self.keys)
         vector = lambda g: np.array([g.get(k, 0.0) for k in self.keys])
         for role in ("pilot", "passenger", "engine"):
             d = sens.results[f"peaks_g.{role}"]
@@ -193,7 +193,7 @@ class Problem:
             value = run.peaks()[role][0]
             name = f"test{test}.{role}_peak_g"
             on_cut = run.cut_dependence()[role]["on_cut"]
-            note = "on the before-rebound cut" if on_cut else ""
+            note = ON_CUT if on_cut else ""
             fitted = name not in self.excluded
             rows.append(Row(name, value, float(paper), abs(paper) * PEAK_TOL,
                             (value / paper - 1) / PEAK_TOL, fitted, note))
@@ -207,7 +207,7 @@ class Problem:
 
 def exclude_cut_values(problem: Problem, start: Evaluation) -> list[str]:
     """Leave out of the objective the peaks that lie on the cut at the start point."""
-    names = [r.name for r in start.rows if r.note == "on the before-rebound cut"]
+    names = [r.name for r in start.rows if r.note == ON_CUT]
     problem.excluded = set(names)
     for r in start.rows:
         r.fitted = r.name not in problem.excluded

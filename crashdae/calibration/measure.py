@@ -81,11 +81,8 @@ def maximum(sig: Signals, name: str, sign: float = 1.0,
     x = sign * sig.series(name)[:n]
     t = sig.t[:n]
     i = int(np.argmax(x))
-    if not 0 < i < len(t) - 1:
-        grad = sign * sig.at(name, t[i])[1] if sig.differentiable else None
-        return Measured(float(x[i]), grad), Measured(float(t[i]), sig.zero())
-    vertex = _vertex(t[i - 1:i + 2], -x[i - 1:i + 2])
-    if vertex is None:
+    vertex = _vertex(t[i - 1:i + 2], -x[i - 1:i + 2]) if 0 < i < len(t) - 1 else None
+    if vertex is None:          # on the window's edge, or no parabola: the sample
         grad = sign * sig.at(name, t[i])[1] if sig.differentiable else None
         return Measured(float(x[i]), grad), Measured(float(t[i]), sig.zero())
     t_star, curvature = vertex            # of -x: P'' > 0

@@ -32,6 +32,7 @@ import numpy as np
 
 from ..dae import Model
 from .events import crossing_time
+from .quiet import captured_c_output
 from .result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
 
 NEWTON_ITERS = 2
@@ -150,7 +151,16 @@ class FixedStepSolver:
             tn = t0 + dt * (done + 1 + np.arange(self.chunk))
             n_use = min(self.chunk, n_total - done)
             for K, steps in ((self.newton_iters, self._steps), (self.newton_iters_max, self._steps_more)):
-                pairs, recs, evs, norms = steps(pair, ca.DM(tn).T, dt, p)
+                try:
+                    with captured_c_output():       # CasADi's own dump of a failing call
+                        pairs, recs, evs, norms = steps(pair, ca.DM(tn).T, dt, p)
+                except RuntimeError as exc:         # e.g. NaN in the step's sparse system
+                    y_start = np.array(pair[:m.nx + m.nz]).ravel()
+                    reason = str(exc).strip().splitlines()[-1]
+                    raise SolverError(self.name, float(tn[0] - dt),
+                                      dict(zip(m.state_names + m.alg_names, y_start)),
+                                      f"the step equations failed in the next {n_use} steps "
+                                      f"({reason})") from None
                 norms = np.array(norms).ravel()
                 if np.all(norms[:n_use] <= NEWTON_TOL) or K == self.newton_iters_max:
                     break

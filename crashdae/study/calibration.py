@@ -200,16 +200,15 @@ def report_lines(s: dict) -> list[str]:
               f"* start cost {s['start']['cost']:.4g}; screen: {s['screen']['points']} Sobol "
               f"points, {s['screen']['solved']} solved, {s['screen']['failed']} failed, best "
               f"cost {s['screen']['best_cost'] if s['screen']['best_cost'] is None else round(s['screen']['best_cost'], 4)}"]
+    for i, r in enumerate(s.get("starts", [])):
+        lines.append(f"* local fit from screened point {i + 1}: cost {r['start_cost']:.4g} -> "
+                     f"{r['end_cost']:.4g}, {r['evaluations']} evaluations, {r['seconds']:.0f} s")
     for i, r in enumerate(s["rounds"]):
         lines.append(f"* round {i + 1}: {len(r['free'])} free, cost {r['start_cost']:.4g} -> "
                      f"{r['end_cost']:.4g}, {r['evaluations']} evaluations "
                      f"({r['plain_evaluations']} runs of the three tests, "
                      f"{r['sensitivity_runs']} with sensitivities), {r['seconds']:.0f} s; "
                      f"{r['message']}; undetermined: {', '.join(r['undetermined']) or '-'}")
-    for i, r in enumerate(s.get("starts", [])):
-        lines.insert(-len(s["rounds"]), f"* local fit from screened point {i + 1}: cost "
-                     f"{r['start_cost']:.4g} -> {r['end_cost']:.4g}, {r['evaluations']} "
-                     f"evaluations, {r['seconds']:.0f} s")
     lines.append(f"* total {s['seconds']:.0f} s")
     return lines
 
