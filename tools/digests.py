@@ -1,0 +1,169 @@
+"""Digests of a fixed set of runs, to show that a refactor changes no result.
+
+    python tools/digests.py record tools/digests-baseline.json   # before the first move
+    python tools/digests.py compare tools/digests-baseline.json  # after every step
+
+Every run goes through the command line (``crashdae ...``), so the script works
+whatever the package layout.  Each run writes its files into a temporary folder;
+the digest is the sha256 of each file's bytes, except that measured times
+(``wall_s``, ``process_s``) are removed from JSON files and from the sweep's
+``wall_s`` column first: they are measurements, not results.  Digests depend on
+the machine's compiler and libraries: compare only with a record made on the
+same machine.
+"""
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+EH101 = "models/eh101.toml"
+SHORT = ["--set", "scenario.t_end_s=0.05"]          # crash runs on the fixed step / CasADi
+TIMES = {"wall_s", "process_s", "build_s"}
+
+#: name -> (crashdae arguments, files written to --out); {out} is the run's folder
+RUNS: dict[str, tuple[list[str], list[str]]] = {
+    "bag design1 idas": (["bag", "models/airbags/design1.toml"], ["history.csv", "summary.json"]),
+    "bag design2 ida": (["bag", "models/airbags/design2.toml", "--solver", "ida"],
+                        ["history.csv", "summary.json"]),
+    "bag design3 native": (["bag", "models/airbags/design3.toml", "--solver", "native"],
+                           ["history.csv", "summary.json"]),
+    "bag design1 fixed": (["bag", "models/airbags/design1.toml", "--solver", "fixed"],
+                          ["history.csv", "summary.json"]),
+    "springs design2": (["springs", "models/airbags/design2.toml", "--springs-per-bag", "2",
+                         "--json"], []),
+    "crash t1 none idas": (["crash", EH101, "--test", "1", *SHORT], ["history.csv", "summary.json"]),
+    "crash t1 design1 spring ida": (["crash", EH101, "--test", "1", "--airbags", "design1",
+                                     "--airbag-model", "spring", "--solver", "ida", *SHORT],
+                                    ["history.csv", "summary.json"]),
+    "crash t2 design2 gas native": (["crash", EH101, "--test", "2", "--airbags", "design2",
+                                     "--solver", "native"], ["history.csv", "summary.json"]),
+    "crash t3 design3 gas stroking native": (["crash", EH101, "--test", "3", "--airbags",
+                                              "design3", "--seats", "stroking", "--solver",
+                                              "native"], ["history.csv", "summary.json"]),
+    "crash t3 none stroking fixed": (["crash", EH101, "--test", "3", "--seats", "stroking",
+                                      "--solver", "fixed", *SHORT],
+                                     ["history.csv", "summary.json"]),
+    "crash requirement down design2 spring native": (
+        ["crash", EH101, "--test", "models/scenarios/requirement_gear_down.toml", "--airbags",
+         "design2", "--airbag-model", "spring", "--seats", "stroking", "--solver", "native"],
+        ["history.csv", "summary.json"]),
+    "crash t1 design1 gas idas": (["crash", EH101, "--test", "1", "--airbags", "design1",
+                                   "--solver", "idas", *SHORT], ["history.csv", "summary.json"]),
+    "sens bag design1 native": (["sens", "models/airbags/design1.toml", "--json"], []),
+    "sens crash t1 design1 native": (["sens", EH101, "--test", "1", "--airbags", "design1",
+                                      "--json"], []),
+    "sens bag design2 idas": (["sens", "models/airbags/design2.toml", "--solver", "idas",
+                               "--json"], []),
+    "sweep bag design1": (["sweep", "models/airbags/design1.toml", "--param",
+                           "bag.semi_axis_y_m=0.45:0.6:3", "--workers", "1", "--quiet"],
+                          ["runs.csv", "sweep.json"]),
+    "sweep crash t1 design1": (["sweep", EH101, "--test", "1", "--airbags", "design1", "--param",
+                                "airbag.bag.p0_gauge_Pa=3000:5000:2", "--workers", "1",
+                                "--quiet", *SHORT], ["runs.csv", "sweep.json"]),
+}
+#: exported programs: (export arguments, simulate arguments)
+EXPORTS = {
+    "export bag design1 simulate": (["models/airbags/design1.toml"], []),
+    "export crash t3 design1 stroking simulate": (
+        [EH101, "--test", "3", "--airbags", "design1", "--seats", "stroking"], []),
+    "export crash t1 design1 simulate fixed": (
+        [EH101, "--test", "1", "--airbags", "design1", "--set", "scenario.t_end_s=0.02"],
+        ["--fixed", "1e-5"]),
+}
+
+
+def _strip_times(doc):
+    if isinstance(doc, dict):
+        return {k: _strip_times(v) for k, v in doc.items() if k not in TIMES}
+    if isinstance(doc, list):
+        return [_strip_times(v) for v in doc]
+    return doc
+
+
+def _canonical(name: str, data: bytes, folder: Path) -> bytes:
+    """The file's bytes without measured times (and without the run's own folder)."""
+    text = data.decode().replace(str(folder), "<out>")
+    if name.endswith(".json"):
+        return (json.dumps(_strip_times(json.loads(text)), indent=1, sort_keys=True)).encode()
+    if name == "runs.csv":
+        rows = list(csv.reader(io.StringIO(text)))
+        keep = [j for j, c in enumerate(rows[0]) if c != "wall_s"]
+        return "\n".join(",".join(r[j] for j in keep) for r in rows).encode()
+    return text.encode()
+
+
+def _digest(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _crashdae(args: list[str]) -> subprocess.CompletedProcess:
+    exe = Path(sys.executable).with_name("crashdae")
+    done = subprocess.run([str(exe), *args], cwd=ROOT, capture_output=True)
+    if done.returncode:
+        raise RuntimeError(f"crashdae {' '.join(args)} exited {done.returncode}: "
+                           f"{done.stderr.decode().strip()[-400:]}")
+    return done
+
+
+def _run(args: list[str], files: list[str], tmp: Path) -> dict[str, str]:
+    out = tmp / "out"
+    done = _crashdae(args + (["--out", str(out)] if files else []))
+    # printed text holds wall times: only a printed JSON document is compared
+    got = {"stdout": _digest(_canonical("stdout.json", done.stdout, out))} if "--json" in args else {}
+    for name in files:
+        got[name] = _digest(_canonical(name, (out / name).read_bytes(), out))
+    return got
+
+
+def _export(export_args: list[str], simulate_args: list[str], tmp: Path) -> dict[str, str]:
+    folder = tmp / "export"
+    _crashdae(["export", *export_args, "--out", str(folder), "--build"])
+    run = tmp / "run"
+    run.mkdir()
+    subprocess.run([str(folder / "simulate"), "--out", str(run), *simulate_args], check=True,
+                   capture_output=True)
+    return {name: _digest(_canonical(name, (run / name).read_bytes(), run))
+            for name in ("history.csv", "summary.json")}
+
+
+def collect() -> dict[str, dict[str, str]]:
+    out = {}
+    jobs = [(n, lambda tmp, a=a, f=f: _run(a, f, tmp)) for n, (a, f) in RUNS.items()]
+    jobs += [(n, lambda tmp, e=e, s=s: _export(e, s, tmp)) for n, (e, s) in EXPORTS.items()]
+    for name, job in jobs:
+        t0 = time.perf_counter()
+        with tempfile.TemporaryDirectory() as tmp:
+            out[name] = job(Path(tmp))
+        print(f"  {name}: {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
+    return out
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) != 2 or argv[0] not in ("record", "compare"):
+        print(__doc__.strip().splitlines()[2:4], file=sys.stderr)
+        return 2
+    mode, path = argv
+    got = collect()
+    if mode == "record":
+        Path(path).write_text(json.dumps(got, indent=1, sort_keys=True) + "\n")
+        print(f"recorded {sum(len(v) for v in got.values())} digests of {len(got)} runs in {path}")
+        return 0
+    want = json.loads(Path(path).read_text())
+    differ = [(run, f) for run in want for f in want[run] if got.get(run, {}).get(f) != want[run][f]]
+    for run, f in differ:
+        print(f"DIFFERS: {run}: {f}")
+    total = sum(len(v) for v in want.values())
+    print(f"{total - len(differ)} of {total} digests of {len(want)} runs identical")
+    return 1 if differ else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
