@@ -1,12 +1,7 @@
 """crashdae: rotorcraft crash and external-airbag simulation as one symbolic CasADi DAE.
 
-``crashdae.sensitivities(case, params=None)``: local sensitivities of a run's
-results (``crashdae/sensitivity.py``); cases from ``crashdae.bag.load_case`` or
-``crashdae.crash.load``.
+Entry points: ``crashdae.bag`` (the single bag) and ``crashdae.crash`` (the EH101
+crash); any case by its file: ``crashdae.cases.load``; runs, sensitivities,
+sweeps and the C export in ``crashdae.workflows``.  The layers are described in
+docs/design.md.
 """
-
-
-def sensitivities(case, params=None, **kwargs):
-    """See ``crashdae.sensitivity.sensitivities``."""
-    from .sensitivity import sensitivities as run
-    return run(case, params, **kwargs)

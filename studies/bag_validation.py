@@ -6,7 +6,7 @@ Same as `crashdae study bag --out OUT_DIR`.
 """
 import sys
 
-from crashdae.study import bag_validation
+from crashdae.app.study import bag_validation
 
 if __name__ == "__main__":
     print(bag_validation.run(sys.argv[1] if len(sys.argv) > 1 else "out/bag"))

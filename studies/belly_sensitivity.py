@@ -18,7 +18,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from crashdae import aircraft, crash  # noqa: E402
+from crashdae import crash  # noqa: E402
+from crashdae.cases import eh101 as aircraft
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "eh101.toml"
 SCALES = (0.25, 0.5, 1.0, 2.0)

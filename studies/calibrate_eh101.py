@@ -4,8 +4,8 @@
                                       [--screen N] [--max-nfev N]
 
 The same as ``crashdae study calibration``; the steps are in
-crashdae/study/calibration.py, the targets in crashdae/calibration/targets.py,
-the parameters in crashdae/calibration/parameters.py.  Nothing from a run with
+crashdae/app/study/calibration.py, the targets in crashdae/workflows/calibration/targets.py,
+the parameters in crashdae/cases/eh101/calibration_ranges.py.  Nothing from a run with
 airbags is read; no airbag or bag-model number changes.
 """
 import argparse
@@ -14,7 +14,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from crashdae.study import calibration  # noqa: E402
+from crashdae.app.study import calibration  # noqa: E402
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])

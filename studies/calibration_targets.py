@@ -1,11 +1,11 @@
 """The baseline aircraft against its calibration targets (the paper's results without
-airbags; crashdae/calibration/targets.py): the six Tables 6-7 peaks and the Test 3
+airbags; crashdae/workflows/calibration/targets.py): the six Tables 6-7 peaks and the Test 3
 gear timeline, each with its tolerance, on the current models/eh101.toml.
 
     python studies/calibration_targets.py
 """
 from crashdae import crash
-from crashdae.calibration.targets import PEAK_TOL, TEST3, peak_values, gear_timeline_values
+from crashdae.workflows.calibration.targets import PEAK_TOL, TEST3, peak_values, gear_timeline_values
 
 if __name__ == "__main__":
     runs = {t: crash.simulate(crash.load("models/eh101.toml", t, "none"), solver="native")

@@ -1,12 +1,12 @@
 """Morris screening and Sobol indices (SALib) of the peak occupant acceleration over
-the gas-bag parameters in the ranges of crashdae.study.sensitivity.RANGES (test 1).
+the gas-bag parameters in the ranges of crashdae.app.study.sensitivity.RANGES (test 1).
 
     python studies/global_sensitivity.py OUT_DIR
 """
 import sys
 from pathlib import Path
 
-from crashdae.study.sensitivity import morris, plot_global, sobol
+from crashdae.app.study.sensitivity import morris, plot_global, sobol
 
 if __name__ == "__main__":
     out = Path(sys.argv[1] if len(sys.argv) > 1 else "out/global")

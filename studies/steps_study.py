@@ -6,7 +6,7 @@ Same as `crashdae study steps --out OUT_DIR [--quick]`.
 """
 import sys
 
-from crashdae.study import steps
+from crashdae.app.study import steps
 
 if __name__ == "__main__":
     print(steps.run(sys.argv[1] if len(sys.argv) > 1 else "out/steps", quick="--quick" in sys.argv))

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from crashdae.study.sensitivity import height_pressure, plot_height_pressure
+from crashdae.app.study.sensitivity import height_pressure, plot_height_pressure
 
 if __name__ == "__main__":
     out = Path(sys.argv[1] if len(sys.argv) > 1 else "out/height_pressure")

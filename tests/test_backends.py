@@ -2,8 +2,9 @@
 import numpy as np
 import pytest
 
-from crashdae import bag, crash
-from crashdae.solve.result import SolverError
+from crashdae import bag
+from crashdae import crash
+from crashdae.core.result import SolverError
 
 #: issue bounds: all backends within 2% (fixed step 1e-5 s), IDAS vs IDA within 0.5%
 FIXED_TOL, ADAPTIVE_TOL = 0.02, 0.005
@@ -75,7 +76,7 @@ def test_failures_name_backend_time_and_cause():
 
 def test_solve_ivp_with_inner_newton_solves_the_same_equations():
     """The bench's scipy baseline reaches the same maximum compression time."""
-    from crashdae.bench import solve_ivp_bag
+    from crashdae.workflows.bench import solve_ivp_bag
     case = bag.load_case("models/airbags/design1.toml")
     wall, st = solve_ivp_bag(case, "BDF")
     ref = bag.simulate(case).summary()
@@ -87,7 +88,7 @@ def test_bench_and_steps_commands_have_help():
     import subprocess
     import sys
     for sub in (["bench"], ["study", "steps"]):
-        out = subprocess.run([sys.executable, "-m", "crashdae.cli", *sub, "--help"],
+        out = subprocess.run([sys.executable, "-m", "crashdae", *sub, "--help"],
                              capture_output=True, text=True)
         assert out.returncode == 0 and "usage:" in out.stdout
 
@@ -96,7 +97,7 @@ def test_event_functions_hovering_at_zero_do_not_stop_ida():
     """Gas bags that vent to ambient early: 28 'pressure below ambient' functions
     cross zero within microseconds and then hover there.  IDA's root search used to
     stop with IDA_ILL_INPUT ('root found at and very near t') at 8.5 ms; each event
-    fires once, then is held (export/c/driver.c, solve/ida.py).  Found by a Sobol
+    fires once, then is held (codegen/c/driver.c, solve/ida.py).  Found by a Sobol
     sample of the sensitivity study; idas (events on its output grid) always solved it."""
     from crashdae import crash
     case = crash.load("models/eh101.toml", 1, "design1", "gas", [

@@ -3,9 +3,8 @@ differences, the identifiability rule, and the study's smoke run."""
 import numpy as np
 import pytest
 
-from crashdae.calibration.fit import (IDENTIFIABLE_SIGMA, Evaluation, Problem, Row,
-                                      identifiability)
-from crashdae.study import calibration
+from crashdae.workflows.calibration.fit import IDENTIFIABLE_SIGMA, Evaluation, Problem, Row, identifiability
+from crashdae.app.study import calibration
 
 #: parameters whose targets are smooth at the start point (the belly multipliers
 #: sit on a kink of the Test 1 pilot peak there: one-sided differences differ)
@@ -72,7 +71,7 @@ def test_write_calibration_changes_only_the_fitted_keys(tmp_path):
     path.write_text(src)
     values = {k: v * 1.5 for k, v in calibration.start_values().items()}
     calibration.write_calibration(path, values)
-    from crashdae import config
+    from crashdae.core import schema as config
     raw = config.read_toml(path)["calibration"]
     for k, v in values.items():
         assert raw.pop(k.split(".", 1)[1]) == pytest.approx(v, rel=5e-6)   # 6 digits kept
@@ -102,8 +101,8 @@ def test_shipped_calibration_reproduces_its_fit_report():
     |dr/dlog m| x 5e-7 < 1e-4 tolerances; 1e-3 leaves room for the runs' rounding."""
     import json
     from pathlib import Path
-    from crashdae import config
-    from crashdae.calibration.fit import exclude_cut_values
+    from crashdae.core import schema as config
+    from crashdae.workflows.calibration.fit import exclude_cut_values
     fit = json.loads((Path(calibration.AIRCRAFT).parents[1] / "docs" / "calibration"
                       / "fit.json").read_text())
     shipped = config.read_toml(calibration.AIRCRAFT)["calibration"]

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from crashdae import crash
-from crashdae.calibration.targets import PEAK_TARGETS, TEST3, TimelineTarget, peak_values, gear_timeline_values
+from crashdae.workflows.calibration.targets import PEAK_TARGETS, TEST3, TimelineTarget, peak_values, gear_timeline_values
 
 
 @pytest.fixture(scope="module")

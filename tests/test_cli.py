@@ -12,7 +12,7 @@ DESIGN1 = str(ROOT / "models" / "airbags" / "design1.toml")
 
 
 def crashdae(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "crashdae.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "crashdae", *args], capture_output=True,
                           text=True, cwd=cwd or ROOT, timeout=300)
 
 
@@ -247,7 +247,7 @@ MISUSE = [
 @pytest.mark.parametrize("args,message", MISUSE)
 def test_cli_misuse_is_one_line_exit_2_before_any_run(tmp_path, capfd, monkeypatch, args,
                                                       message):
-    from crashdae.cli import main
+    from crashdae.app.cli import main
     monkeypatch.chdir(ROOT)
     (tmp_path / "plain").write_text("")
     fill = lambda s: s.format(file=tmp_path / "plain", dir=tmp_path)
@@ -262,7 +262,7 @@ def test_cli_misuse_is_one_line_exit_2_before_any_run(tmp_path, capfd, monkeypat
 
 
 def test_stroking_seats_need_their_tables_and_only_occupants_have_seats(tmp_path, capfd):
-    from crashdae.cli import main
+    from crashdae.app.cli import main
     text = (ROOT / "models" / "eh101.toml").read_text()
     without = tmp_path / "no_seats.toml"
     without.write_text(text[:text.index("[seats.pilot]")] + text[text.index("[regularisation]"):])
@@ -276,7 +276,7 @@ def test_stroking_seats_need_their_tables_and_only_occupants_have_seats(tmp_path
 
 
 def test_outside_a_checked_range_runs_with_one_warning_line_per_key(capfd):
-    from crashdae.cli import main
+    from crashdae.app.cli import main
     rc = main(["bag", DESIGN1, "--set", "bag.p0_gauge_Pa=2e5", "--set", "bag.semi_axis_y_m=3"])
     err = capfd.readouterr().err.strip().splitlines()
     assert rc in (0, 3)

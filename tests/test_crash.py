@@ -5,7 +5,7 @@ from functools import lru_cache
 import pytest
 
 from crashdae import crash
-from crashdae.study.paper import PAPER, REGULARISATION_KEYS, ROLES
+from crashdae.app.study.paper import PAPER, REGULARISATION_KEYS, ROLES
 
 #: issue bounds
 CALIBRATION_TOL = 0.10        # the six no-airbag peaks of Tables 6-7 (issue 10)
@@ -60,7 +60,7 @@ def test_energy_balance_closes(case):
 
 
 def test_peaks_do_not_depend_on_regularisation_scales():
-    from crashdae.aircraft import load_aircraft
+    from crashdae.cases.eh101 import load_aircraft
     base = load_aircraft("models/eh101.toml")
     ref = summary(3)["peaks_g"]
     for factor in (0.5, 2.0):

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from crashdae import bag
-from crashdae.dae import DAE
+from crashdae.core.dae import DAE
 from crashdae.solve.idas import idas_solver
 
 
@@ -12,8 +12,8 @@ def test_parameters_are_symbols_and_solving_again_rebuilds_nothing(models):
     assert bag.bag_model("constant_rate", "exact") is m1      # cached structure
     # every physical number of the case file is a parameter of the model
     case = bag.load_case(models / "airbags" / "design1.toml")
-    physical = {k for k in case.values if k.split(".")[0] in ("impactor", "bag", "environment")
-                and isinstance(case.values[k], float)}
+    physical = {k for k in case.values_by_key if k.split(".")[0] in ("impactor", "bag", "environment")
+                and isinstance(case.values_by_key[k], float)}
     orifice_only = {"bag.vent.area_m2", "bag.vent.discharge_coefficient",
                     "bag.vent.porosity_m3_per_s_Pa", "bag.vent.regularisation_Pa",
                     "bag.gas_temperature_K", "bag.gas_constant_J_per_kgK"}

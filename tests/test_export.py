@@ -17,17 +17,19 @@ from pathlib import Path
 
 import pytest
 
-from crashdae import bag, crash
-from crashdae.export import verify
+from crashdae import bag
+from crashdae import crash
+from crashdae.workflows import verify
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
 PEAK_TOL, HISTORY_TOL, FIXED_TOL, NATIVE_TOL = 1e-3, 1e-3, 1e-6, 1e-9
-BAG_KEYS = verify.BAG_KEYS
+#: what the bag's program and Python both report (its summary rules and end time)
+BAG_KEYS = tuple(r.key for r in bag.SUMMARY_RULES) + ("end_time_s",)
 
 
 def cli(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "crashdae.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "crashdae", *args], capture_output=True,
                           text=True, cwd=ROOT, timeout=600, **kw)
 
 
@@ -114,9 +116,9 @@ def crash_exports(tmp_path_factory):
                          "--airbags", "design1", "--airbag-model", "gas", "--seats", "stroking")}
 
 
-def crash_peaks(s):
-    """The summary values both write (occupants: crash.occupant_rules)."""
-    return verify.crash_values(s)
+def crash_peaks(s, run):
+    """The summary values both write: the run's summary rules (crash.summary_rules)."""
+    return verify.summary_values(s, run.case.plan(run.model).rules)
 
 
 def assert_close(got, want, rel):
@@ -146,7 +148,7 @@ def test_crash_program_reproduces_python(crash_exports, which, test, overrides):
     design, model, seats = CRASH[which]
     summary, header, table = simulate(folder, *overrides, out=folder / f"test{test}")
     run = crash.simulate(crash.load("models/eh101.toml", test, design, model, seats=seats))
-    assert_close(crash_peaks(summary), crash_peaks(run.summary()), PEAK_TOL)
+    assert_close(crash_peaks(summary, run), crash_peaks(run.summary(), run), PEAK_TOL)
     dev = history_deviation(run.result, header, table)
     if test not in UNRESOLVED_AT_DEFAULT_TOL:
         assert max(dev.values()) < HISTORY_TOL, sorted(dev.items(), key=lambda kv: -kv[1])[:3]
@@ -169,7 +171,7 @@ def test_crash_fixed_step_reproduces_python_fixed(crash_exports):
     window = ["scenario.t_end_s=0.03"]
     summary, header, table = simulate(folder, "--fixed", "1e-5", *window, out=folder / "fixed")
     run = crash.simulate(crash.load("models/eh101.toml", 1, overrides=window), solver="fixed")
-    assert_close(crash_peaks(summary), crash_peaks(run.summary()), FIXED_TOL)
+    assert_close(crash_peaks(summary, run), crash_peaks(run.summary(), run), FIXED_TOL)
     dev = history_deviation(run.result, header, table)
     assert max(dev.values()) < FIXED_TOL, dev
 
@@ -181,7 +183,7 @@ def test_crash_native_matches_the_program(crash_exports, which, test):
     design, model, seats = CRASH[which]
     run = crash.simulate(crash.load("models/eh101.toml", test, design, model, seats=seats),
                          solver="native")
-    assert_close(crash_peaks(run.summary()), crash_peaks(summary), NATIVE_TOL)
+    assert_close(crash_peaks(run.summary(), run), crash_peaks(summary, run), NATIVE_TOL)
     assert run.result.stats["steps"] == summary["solver"]["steps"]
     assert len(run.result.t) == len(table)
 
@@ -203,8 +205,8 @@ def test_export_refuses_bad_requests_and_touches_nothing(tmp_path):
 
 
 def test_missing_sundials_headers_are_named(tmp_path, monkeypatch):
-    from crashdae.config import ConfigError
-    from crashdae.export import case
+    from crashdae.core.schema import ConfigError
+    from crashdae.workflows import export as case
     monkeypatch.setitem(case.HEADERS, "SUNDIALS IDA", str(tmp_path / "nowhere" / "ida.h"))
     with pytest.raises(ConfigError, match="SUNDIALS IDA headers missing"):
         case.export_case("models/airbags/design1.toml", tmp_path / "z")
@@ -247,7 +249,7 @@ def _python_verdict(load, defaults, key, text):
     """What crashdae's loaders say of KEY=TEXT: ("refused", reason) or ("ran", warnings).
     A list entry key[i] is set as the whole list with that entry replaced."""
     import warnings as w
-    from crashdae.config import ConfigError, RangeWarning
+    from crashdae.core.schema import ConfigError, RangeWarning
     name, _, index = key.partition("[")
     override = f"{key}={text}"
     if index:
@@ -332,7 +334,7 @@ def test_crash_program_refuses_what_python_refuses(crash_exports, tmp_path, over
     key, text = override.split("=")
     case = _crash_case()
     defaults = {**case.aircraft, **case.scenario,
-                **{f"airbag.{k}": v for k, v in case.airbag.values.items()}}
+                **{f"airbag.{k}": v for k, v in case.airbag.values_by_key.items()}}
     py = _python_verdict(_crash_case, defaults, key, text)
     prog = _program_verdict(folder, tmp_path, key, text)
     assert py[0] == prog[0] == "refused" and reason in py[1] and reason in prog[1], (py, prog)

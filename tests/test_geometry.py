@@ -3,7 +3,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from crashdae.model import ellipsoid
+from crashdae.components import ellipsoid
 
 X, Y = 0.6, 0.5
 

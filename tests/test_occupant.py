@@ -1,4 +1,4 @@
-"""The DRI spine (crashdae/model/spine.py) against its own analytic solution (issue 12).
+"""The DRI spine (crashdae/components/spine.py) against its own analytic solution (issue 12).
 
 The spine is linear, so its exact response to a rectangular or half-sine pulse is a
 matrix exponential: the state [X, X'] (with, for the half-sine, the pulse itself as
@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from crashdae.model.spine import G_DRI, OMEGA_RAD_S as W, ZETA
-from crashdae.occupant import exact_pulse_dri as exact_dri, pulse_dri
+from crashdae.components.spine import G_DRI, OMEGA_RAD_S as W, ZETA
+from crashdae.workflows.occupant import exact_pulse_dri as exact_dri, pulse_dri
 
 ROOT = Path(__file__).resolve().parents[1]
 BOUND = 0.01
@@ -51,7 +51,7 @@ def test_the_requirement_crash_scenarios_load(gear):
     assert case.scenario["scenario.velocity_mps"] == 13.0 and case.scenario["scenario.gear"] == gear
 
 
-# -- the stroking seat (crashdae/model/seat.py) on a floor pulse -----------------------
+# -- the stroking seat (crashdae/components/seat.py) on a floor pulse -----------------------
 def exact_stroke(peak_g, duration_s, limit_load, mass, elastic_deflection):
     """Elastic-perfectly-plastic absorber on a rectangular floor pulse, exactly: the
     elastic phase (an oscillator under constant A) until the force reaches F_L, then
@@ -70,7 +70,7 @@ def test_seat_stroke_matches_the_exact_elastic_plastic_solution(elastic_deflecti
     """30 g for 30 ms on a 90 kg seat limited at 12 kN: the stroke within 1e-6 (100x the
     solver's rtol 1e-8: the permanent set's relaxation, 1e-5 s, delays the switch at the
     stroke's end; 4e-8 measured), the plateau at F_L / m."""
-    from crashdae.occupant import seat_test
+    from crashdae.workflows.occupant import seat_test
     r = seat_test("rectangular", 30.0, 0.03, {"seat.elastic_deflection_m": elastic_deflection})
     want = exact_stroke(30.0, 0.03, 12e3, 90.0, elastic_deflection)
     assert r["seat.stroke_used_m"].max() == pytest.approx(want, rel=1e-6)
@@ -81,7 +81,7 @@ def test_seat_stroke_matches_the_exact_elastic_plastic_solution(elastic_deflecti
 
 
 def test_a_seat_that_runs_out_of_stroke_bottoms_and_says_so():
-    from crashdae.occupant import seat_test
+    from crashdae.workflows.occupant import seat_test
     r = seat_test("rectangular", 30.0, 0.03, {"seat.stroke_m": 0.1})
     assert r["seat.stroke_margin_m"].min() < 0                   # stroke used up
     assert r["seat_accel_g"].max() > 2 * 12e3 / 90.0 / G_DRI     # the bottoming spike
@@ -89,7 +89,7 @@ def test_a_seat_that_runs_out_of_stroke_bottoms_and_says_so():
 
 def test_the_stroking_seat_lowers_the_dri_of_a_floor_pulse():
     """The same 30 g, 30 ms floor pulse: a rigid seat passes it to the spine whole."""
-    from crashdae.occupant import seat_test
+    from crashdae.workflows.occupant import seat_test
     stroking = seat_test("rectangular", 30.0, 0.03)["occupant_dri"].max()
     rigid = pulse_dri("rectangular", 30.0, 0.03)
     assert stroking < 0.8 * rigid
@@ -117,7 +117,7 @@ def test_time_above_counts_every_excursion_and_the_longest():
     assert total == pytest.approx(0.4, abs=1e-4) and longest == pytest.approx(0.3, abs=1e-4)
 
 
-# -- occupants in the crash model (crashdae/aircraft.py) --------------------------------
+# -- occupants in the crash model (crashdae/cases/eh101/assemble.py) --------------------------------
 @pytest.fixture(scope="module")
 def stroking_run():
     from crashdae import crash

@@ -12,7 +12,7 @@ from pathlib import Path
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from crashdae.cli import main
+from crashdae.app.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 BAG_FILES = (sorted((ROOT / "models" / "airbags").glob("design*.toml"))
@@ -167,7 +167,8 @@ def test_aircraft_checks_refuse_before_any_model_is_built(tmp_path, capfd, what)
 
 def test_a_zero_length_beam_would_not_have_solved(tmp_path, monkeypatch):
     """Bypassing the check: the beam's direction is 0/0, the model's equations NaN."""
-    from crashdae import aircraft, crash
+    from crashdae import crash
+    from crashdae.cases import eh101 as aircraft
     (old, new), _ = TOPOLOGY["zero-length beam"]
     path = tmp_path / "aircraft.toml"
     path.write_text(AIRCRAFT.read_text().replace(old, new, 1))
@@ -311,7 +312,7 @@ def _bag_bypassing_checks(**values):
     from crashdae import bag
     base = bag.load_case(D1, ["bag.vent.model=orifice", "bag.vent.rate_Pa_per_s=0",
                               "bag.vent.area_m2=0.01"] if values.pop("orifice", False) else [])
-    return bag.BagCase(base.source, {**base.values, **values})
+    return bag.BagCase(base.source, {**base.values_by_key, **values})
 
 
 BAG_BYPASSED = {  # refused value -> how the run fails without its check
@@ -325,7 +326,7 @@ BAG_BYPASSED = {  # refused value -> how the run fails without its check
 @pytest.mark.parametrize("what", sorted(BAG_BYPASSED))
 def test_refused_bag_values_fail_when_the_check_is_bypassed(what):
     from crashdae import bag
-    from crashdae.solve.result import SolverError
+    from crashdae.core.result import SolverError
     with pytest.raises(SolverError):
         bag.simulate(_bag_bypassing_checks(**dict(BAG_BYPASSED[what])), solver="native")
 
@@ -357,7 +358,7 @@ CRASH_BYPASSED = {  # refused value, and the backend that shows the failure soon
 @pytest.mark.parametrize("what", sorted(CRASH_BYPASSED))
 def test_refused_aircraft_values_fail_when_the_check_is_bypassed(what):
     from crashdae import crash
-    from crashdae.solve.result import SolverError
+    from crashdae.core.result import SolverError
     part, key, value, solver = CRASH_BYPASSED[what]
     with pytest.raises(SolverError):
         crash.simulate(_crash_bypassing_checks(part, key, value), solver=solver)

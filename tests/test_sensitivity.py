@@ -12,9 +12,11 @@ import json
 import numpy as np
 import pytest
 
-from crashdae import aircraft, bag, crash
-from crashdae.cli import main
-from crashdae.sensitivity import sensitivities
+from crashdae import crash
+from crashdae.cases import eh101 as aircraft
+from crashdae import bag
+from crashdae.app.cli import main
+from crashdae.workflows.sensitivity import sensitivities
 
 FD_BOUND = 0.01
 REL_STEP = 1e-4

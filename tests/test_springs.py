@@ -4,7 +4,7 @@ import pytest
 
 from crashdae import bag
 from crashdae.analysis.springfit import fit_krash_spring
-from crashdae.study.bag_validation import spring_comparison
+from crashdae.app.study.bag_validation import spring_comparison
 
 #: the issue's bound: forces at the paper's S1, S3 within 10% of F1, F2
 TABLE_TOL = 0.10

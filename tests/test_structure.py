@@ -5,9 +5,9 @@ import pytest
 
 from crashdae.analysis.filters import cfc_filter
 from crashdae.analysis.peaks import negative_peak
-from crashdae.dae import DAE
-from crashdae.model.crush import piecewise_linear, smooth_ramp
-from crashdae.model.frame import Frame
+from crashdae.core.dae import DAE
+from crashdae.components.crush import piecewise_linear, smooth_ramp
+from crashdae.components.frame import Frame
 
 EA, EI, GJ, L = 2e8, 4e6, 2e6, 0.8
 

@@ -1,7 +1,7 @@
 """The bag validation and sensitivity studies write their reports and figures."""
 import numpy as np
 
-from crashdae.study import bag_validation
+from crashdae.app.study import bag_validation
 
 
 def test_bag_study_writes_report_and_figures(tmp_path):
@@ -18,7 +18,7 @@ def test_bag_study_writes_report_and_figures(tmp_path):
 def test_sensitivity_study_parts_smoke(tmp_path):
     """The sensitivity study's parts on tiny sizes: local table, sweeps, Morris and
     Sobol through SALib, the conclusions; the full study is `crashdae study sensitivity`."""
-    from crashdae.study import sensitivity as st
+    from crashdae.app.study import sensitivity as st
     rows = st.local_table(tests=(1,), representations=("gas",))
     assert {r["airbags"] for r in rows} == {"design1", "design2", "design3"}
     assert all(r["pilot_elasticity"] is None or np.isfinite(r["pilot_elasticity"]) for r in rows)
@@ -39,7 +39,7 @@ def test_occupant_study_parts_smoke(tmp_path, monkeypatch):
     stroking: its checks of the DRI against the exact solution, the tables, the claim,
     the figures; the full study is `crashdae study occupant`."""
     from pathlib import Path
-    from crashdae.study import occupant as st
+    from crashdae.app.study import occupant as st
     test1 = Path(st.MODELS / "scenarios" / "test1.toml").read_text()
     short = tmp_path / "test1_60ms.toml"
     short.write_text("\n".join("t_end_s = 0.06" if line.startswith("t_end_s") else line

@@ -8,12 +8,13 @@ import time
 
 import pytest
 
-from crashdae import sweep
-from crashdae.cli import main
+from crashdae import bag
+from crashdae.workflows import sweep
+from crashdae.app.cli import main
 
 BAG = "models/airbags/design1.toml"
 GRID = ["--param", "bag.semi_axis_y_m=0.45:0.6:4", "--param", "bag.p0_gauge_Pa=2000:8000:4"]
-RESULTS = sweep.BAG_RESULTS
+RESULTS = bag.load_case(BAG).sweep_columns()
 
 
 def _rows(out):
@@ -45,7 +46,7 @@ def test_interrupted_sweep_resumes_to_the_same_rows(tmp_path):
     whole = tmp_path / "whole"
     assert main(["sweep", BAG, *GRID, "--out", str(whole), "--workers", "1", "--quiet"]) == 0
     cut = tmp_path / "cut"
-    cmd = [sys.executable, "-m", "crashdae.cli", "sweep", BAG, *GRID, "--out", str(cut),
+    cmd = [sys.executable, "-m", "crashdae", "sweep", BAG, *GRID, "--out", str(cut),
            "--workers", "1", "--quiet", "--solver", "idas"]
     # idas (slower per run) so that the kill lands mid-sweep
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -99,8 +100,8 @@ def test_dask_local_cluster_gives_the_local_rows(tmp_path):
 
 
 def test_unreachable_scheduler_is_refused_before_any_file(tmp_path):
-    from crashdae.config import ConfigError
-    spec = sweep.SweepSpec(BAG, True, keys=["bag.semi_axis_y_m"], rows=[["0.5"]])
+    from crashdae.core.schema import ConfigError
+    spec = sweep.SweepSpec(BAG, keys=["bag.semi_axis_y_m"], rows=[["0.5"]])
     out = tmp_path / "s"
     with pytest.raises(ConfigError, match="cannot connect"):
         sweep.run(spec, out, scheduler="tcp://127.0.0.1:9", progress=False,

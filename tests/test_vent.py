@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from crashdae.model import vent
+from crashdae.components import vent
 
 GAMMA, PA = 1.4, 101325.0
 

@@ -105,8 +105,7 @@ def _digest(data: bytes) -> str:
 
 
 def _crashdae(args: list[str]) -> subprocess.CompletedProcess:
-    exe = Path(sys.executable).with_name("crashdae")
-    done = subprocess.run([str(exe), *args], cwd=ROOT, capture_output=True)
+    done = subprocess.run([sys.executable, "-m", "crashdae", *args], cwd=ROOT, capture_output=True)
     if done.returncode:
         raise RuntimeError(f"crashdae {' '.join(args)} exited {done.returncode}: "
                            f"{done.stderr.decode().strip()[-400:]}")

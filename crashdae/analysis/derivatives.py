@@ -1,6 +1,6 @@
 """Derivatives of a run's scalar results from its forward sensitivities.
 
-A run's scalar results are its summary rules (``solve/plan.py``: a peak, a
+A run's scalar results are its summary rules (``core/plan.py``: a peak, a
 maximum, a value at another signal's maximum, an event time), read off the
 output grid.  With s = dy/dp on the stored-state points (``solve/forward.py``;
 eq. (3) there gives the sensitivity s_sigma of any signal sigma), each has the
@@ -30,7 +30,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..solve.plan import AT_MAX_OF, EVENT_TIME, MAX, MIN_REFINED, NEG_MIN, NULL, SummaryRule
+from crashdae.core.plan import AT_MAX_OF, EVENT_TIME, MAX, MIN_REFINED, NEG_MIN, NULL, SummaryRule
+from crashdae.analysis.peaks import negative_peak
 
 #: two extrema closer than this (relative) make the peak a kink: no derivative
 TIE_REL = 1e-6
@@ -201,8 +202,7 @@ def _competing_extremum(x: np.ndarray, i: int):
 
 
 def _reported_value(r, rule: SummaryRule, last: int) -> float:
-    """The value as summary.json reports it (crash.py, bag.py and the C driver's rules)."""
-    from .peaks import negative_peak
+    """The value as summary.json reports it (cases/eh101/crash.py, cases/bag/__init__.py and the C driver's rules)."""
     t = r.t[:last + 1]
     if rule.kind == MIN_REFINED:
         return negative_peak(t, np.asarray(r[rule.signal])[:last + 1])[0]

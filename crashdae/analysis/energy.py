@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..solve.result import Result
+from crashdae.core.result import Result
 
 
 @dataclass

@@ -1,6 +1,10 @@
 """Solver backends, interchangeable: every one takes the same Model and returns
 the same Result (signals, events, statistics)."""
 from __future__ import annotations
+from crashdae.solve.idas import idas_solver
+from crashdae.solve.ida import IdaSolver
+from crashdae.solve.native import NativeSolver
+from crashdae.solve.fixed import FixedStepSolver
 
 BACKENDS = ("idas", "ida", "native", "fixed")
 
@@ -10,19 +14,15 @@ def make_solver(backend: str, model, *, rtol: float, atol: float, output_step_s:
                 chunk_points: int = 50):
     """The named backend for ``model`` (IDAS and the fixed step are cached per model)."""
     if backend == "idas":
-        from .idas import idas_solver
         return idas_solver(model, rtol, atol, max_step_s, chunk_points * output_step_s,
                            chunk_points, record=record, keep_every=keep_every)
     if backend == "ida":
-        from .ida import IdaSolver
         return IdaSolver(model, rtol, atol, max_step_s, output_step_s, record=record,
                          keep_every=keep_every)
     if backend == "native":
-        from .native import NativeSolver
         return NativeSolver(model, rtol, atol, max_step_s, output_step_s, record=record,
                             keep_every=keep_every)
     if backend == "fixed":
-        from .fixed import FixedStepSolver
         return FixedStepSolver(model, dt, record=record,
                                keep_every=max(1, round(keep_every * output_step_s / dt)),
                                record_every=max(1, round(output_step_s / dt)))
@@ -30,7 +30,7 @@ def make_solver(backend: str, model, *, rtol: float, atol: float, output_step_s:
 
 
 def plan_solver(backend: str, model, plan, dt: float = 1e-5):
-    """The named backend with the settings of a RunPlan (``solve/plan.py``)."""
+    """The named backend with the settings of a RunPlan (``core/plan.py``)."""
     return make_solver(backend, model, rtol=plan.rtol, atol=plan.atol,
                        output_step_s=plan.output_step_s, dt=dt, record=plan.record,
                        keep_every=plan.keep_every, max_step_s=plan.max_step_s or None,

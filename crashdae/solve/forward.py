@@ -1,7 +1,7 @@
 """Forward sensitivities of a model's solution: the sensitivity system, its
 initial values, and derivatives of signals along a solved trajectory.
 
-Differentiating F(t, y, y', p) = 0 (``dae.py``: F = [x' - f; g]) along the
+Differentiating F(t, y, y', p) = 0 (``core/dae.py``: F = [x' - f; g]) along the
 solution with respect to a chosen parameter p_j gives, for s_j = dy/dp_j,
 
     dF/dy s_j + dF/dy' s_j' + dF/dp_j = 0                         (1)
@@ -27,6 +27,7 @@ the state and s are stored.
 """
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import subprocess
 import shutil
@@ -38,7 +39,10 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..dae import Model
+from crashdae.core.dae import Model
+from crashdae.codegen.ccode import LibraryFunction
+from crashdae.codegen.generate import model_functions
+from crashdae.codegen.ccode import CACHE_DIR
 
 LIBRARY = "libcrashdae_sens.so"
 
@@ -147,14 +151,11 @@ class NativeSensitivity:
     dF/dp_j = dF/dp_j|q + dF/dq dq/dp_j over the q's that depend on the p_j.
 
     Built from the model library's own hoisted residual and q (``model_functions``
-    of ``export/generate.py``), cached by the SHA-1 of its C source like the model
+    of ``codegen/generate.py``), cached by the SHA-1 of its C source like the model
     library, and loaded beside it; ``dq_dp(p)`` gives its last input, once per run."""
 
     def __init__(self, model: Model, record: tuple[str, ...], names: tuple[str, ...],
                  cache_dir: Path):
-        import ctypes
-        from ..export.ccode import LibraryFunction
-        from ..export.generate import model_functions
         fns = {f.name(): f for f in model_functions(model, record)}
         system = sensitivity_system(model, names)
         m = model
@@ -225,5 +226,4 @@ def _compile_shared(source: Path, library: Path) -> None:
 
 @lru_cache(maxsize=32)
 def native_sensitivity(model: Model, record: tuple[str, ...], names: tuple[str, ...]):
-    from ..export.ccode import CACHE_DIR
     return NativeSensitivity(model, record, names, CACHE_DIR)

@@ -24,11 +24,11 @@ from functools import lru_cache
 import numpy as np
 from scikits.odes import dae as odes_dae
 
-from ..dae import Model
-from ..export.ccode import LibraryFunction
-from .result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
-from .idas import check_tolerances
-from .native import native_library
+from crashdae.core.dae import Model
+from crashdae.codegen.ccode import LibraryFunction
+from crashdae.core.result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
+from crashdae.solve.idas import check_tolerances
+from crashdae.solve.native import native_library
 
 #: internal steps before the run is given up as too much work
 MAX_STEPS = 200_000
@@ -86,7 +86,7 @@ class IdaSolver:
         def roots(t, y, yp, g):
             # an event fires once; then its function is held at 1 for IDA (one that
             # hovers at zero would stop IDA's root search with IDA_ILL_INPUT), as
-            # export/c/driver.c
+            # codegen/c/driver.c
             g[:] = np.where(fired_once, 1.0, ev_c(t, y[:nx], y[nx:], p, q)[0])
             return 0
 

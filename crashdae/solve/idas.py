@@ -21,10 +21,11 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import brentq
 
-from ..dae import Model
-from .quiet import captured_c_output
-from .events import crossing_time
-from .result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
+from crashdae.core.dae import Model
+from crashdae.core.quiet import captured_c_output
+from crashdae.solve.events import crossing_time
+from crashdae.core.result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
+from crashdae.solve.forward import StateSensitivities, sensitivity_system
 
 #: Tolerances below these are not attainable in double precision (IDAS's
 #: Newton iteration and error test then stall or loop in IDACalcIC).
@@ -172,7 +173,6 @@ class IdasSolver:
         """s = dy/dp on the stored points of a solved run, by chain rule across
         segments: from each stored point, CasADi's forward derivative of the
         integrator over the next stored points, seeded with s there."""
-        from .forward import StateSensitivities, sensitivity_system
         m = self.model
         system = sensitivity_system(m, names)
         chunk, step, fwd = self._scaled_integrators()

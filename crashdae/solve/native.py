@@ -1,7 +1,7 @@
 """The compiled model as a backend: the exported C (``crashdae export``) in-process.
 
 The model's CasADi Functions and crashdae's C driver (SUNDIALS IDA with the
-KLU sparse direct solver, ``export/c/driver.c``) are built once per model
+KLU sparse direct solver, ``codegen/c/driver.c``) are built once per model
 structure into a shared library, cached by the content of the generated
 sources (so a changed generator or model rebuilds it), and called through
 ctypes with the parameter vector as input: a new parameter value never
@@ -22,12 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..dae import Model
-from ..export.ccode import CACHE_DIR
-from ..export.generate import STRUCTURE_FILES, write_sources
-from .forward import StateSensitivities, native_sensitivity
-from .idas import check_tolerances
-from .result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
+from crashdae.core.dae import Model
+from crashdae.codegen.ccode import CACHE_DIR
+from crashdae.codegen.generate import STRUCTURE_FILES, write_sources
+from crashdae.solve.forward import StateSensitivities, native_sensitivity
+from crashdae.solve.idas import check_tolerances
+from crashdae.core.result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
 
 LIBRARY = "libcrashdae_model.so"
 _dp, _ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)

@@ -1,0 +1,273 @@
+"""The single-bag case (AIRBAGSIM, paper Fig 1-3): schema, loading, model, run plan,
+summary.
+
+>>> case = load_case("models/airbags/design1.toml", ["bag.stretch_m2_per_N=0"])
+>>> crashdae.bag.simulate(case).summary()["peak_force_N"]
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from crashdae.core import schema as cfg
+from crashdae.core import relations as validity
+from crashdae.core.schema import Field, REQUIRED
+from crashdae.core.dae import DAE, Model
+from crashdae.components.airbag import add_airbag, declare_bag_parameters
+from crashdae.components.ellipsoid import AREA_MODELS
+from crashdae.components.impactor import add_impactor
+from crashdae.components.vent import VENT_MODELS
+from crashdae.core.plan import AT_MAX_OF, MAX, NEG_MIN, RunPlan, SummaryRule
+from crashdae.analysis.summary import read_rules
+from crashdae.cases.base import Run
+
+G0 = 9.80665  # m/s^2, standard gravity for accelerations in g
+#: where the bag model was checked against evidence (outside: a warning, the run goes on)
+VALIDATED_DROPS = "of the bag validations (Nieboer drops at 4.7 and 24 m/s, designs at 10 m/s)"
+BAG_SIZES = "of the validated bag (0.16-0.3 m) and the paper's designs (0.5-0.75 m)"
+
+SCHEMA: dict[str, Field] = {
+    "impactor.mass_kg": Field("number", REQUIRED, cfg.both(cfg.positive, cfg.within(1.0, 1e5, "kg")), "impactor mass m_I"),
+    "impactor.velocity_mps": Field("number", REQUIRED, cfg.both(cfg.positive, cfg.within(0, 100, "m/s")), "impact velocity u_0",
+                                   cfg.checked_on(1, 30, "m/s", VALIDATED_DROPS)),
+    "bag.semi_axis_x_m": Field("number", REQUIRED, cfg.both(cfg.positive, cfg.within(0.01, 10, "m")), "semi-axis X",
+                               cfg.checked_on(0.1, 2, "m", BAG_SIZES)),
+    "bag.semi_axis_y_m": Field("number", REQUIRED, cfg.both(cfg.positive, cfg.within(0.01, 10, "m")), "semi-axis Y",
+                               cfg.checked_on(0.1, 2, "m", BAG_SIZES)),
+    "bag.p0_gauge_Pa": Field("number", REQUIRED, cfg.within(-1e7, 1e6, "Pa"), "initial gauge pressure",
+                              cfg.checked_on(0, 1e5, "Pa", "of inflated fabric bags (the paper's "
+                                             "4 kPa designs; below 0 the bag is slack at contact)")),
+    "bag.stretch_m2_per_N": Field("number", 2e-6, cfg.within(0, 1e-3, "m^2/N"), "stretch factor S",
+                                  cfg.checked_on(0, 2e-5, "m^2/N", "up to 10x the Nieboer fabric "
+                                                 "value the bag model was validated with")),
+    "bag.gamma": Field("number", 1.4, cfg.both(cfg.greater_than(1), cfg.within(1, 2)), "isentropic exponent"),
+    "bag.gas_temperature_K": Field("number", 293.15, cfg.within(150, 1500, "K"), "initial gas temperature",
+                                   cfg.checked_on(200, 600, "K", "of ambient to warm inflator gas "
+                                                  "(ideal gas, constant gamma)")),
+    "bag.gas_constant_J_per_kgK": Field("number", 287.05, cfg.within(50, 5000, "J/(kg K)"), "gas constant"),
+    "bag.area_model": Field("string", "exact", cfg.one_of(*AREA_MODELS), "contact area law"),
+    "bag.vent.model": Field("string", "constant_rate", cfg.one_of(*VENT_MODELS), "vent law"),
+    "bag.vent.rate_Pa_per_s": Field("number", 0.0, cfg.within(0, 1e8, "Pa/s"), "constant-rate k"),
+    "bag.vent.area_m2": Field("number", 0.0, cfg.within(0, 10, "m^2"), "orifice area"),
+    "bag.vent.discharge_coefficient": Field("number", 0.6, cfg.in_range(0, 1), "orifice C_d"),
+    "bag.vent.porosity_m3_per_s_Pa": Field("number", 0.0, cfg.within(0, 1e-2, "m^3/(s Pa)"), "fabric leak"),
+    "bag.vent.regularisation_Pa": Field("number", 1.0, cfg.both(cfg.positive, cfg.within(0, 1e4, "Pa")), "orifice regularisation"),
+    "environment.gravity_mps2": Field("number", 9.81, cfg.within(0, 100, "m/s^2"), "gravity along the impact"),
+    "environment.p_atm_Pa": Field("number", 101325.0, cfg.within(1e3, 1e7, "Pa"), "ambient pressure"),
+    "simulation.t_end_s": Field("number", 1.0, cfg.both(cfg.positive, cfg.within(0, 100, "s")), "end time if no event stops"),
+    "simulation.rtol": Field("number", 1e-8, cfg.in_range(1e-14, 0.1), "relative tolerance"),
+    "simulation.atol": Field("number", 1e-10, cfg.greater_than(1e-20), "absolute tolerance (scaled)"),
+    "simulation.output_step_s": Field("number", 1e-4, cfg.both(cfg.positive, cfg.within(0, 1, "s")), "output grid step"),
+    "simulation.max_step_s": Field("number", 0.0, cfg.non_negative, "max step, 0 = none"),
+    "simulation.stop_at_max_compression": Field("bool", True, None,
+                                                "end at maximum compression (v = 0)"),
+    # KRASH spring of this design (paper Tables 2-4), columns: 1, 2, 3 springs per bag
+    "krash_spring.table": Field("string", "", None, "where the values come from"),
+    "krash_spring.S1_m": Field("number", 0.0, cfg.non_negative, "breakpoint S1 = S2"),
+    "krash_spring.S3_m": Field("number", 0.0, cfg.non_negative, "breakpoint S3 = S4"),
+    "krash_spring.F1_N": Field("list", [], None, "force at S1 per spring"),
+    "krash_spring.F2_N": Field("list", [], None, "force at S3 per spring"),
+    "krash_spring.Kx_N_per_m": Field("list", [], None, "slope beyond S3 per spring"),
+}
+
+#: history.csv columns -> model signal names
+HISTORY_COLUMNS = {
+    "displacement_m": "displacement_m",
+    "velocity_mps": "velocity_mps",
+    "force_N": "bag.force_N",
+    "pressure_gauge_Pa": "bag.pressure_gauge_Pa",
+    "volume_m3": "bag.volume_m3",
+    "accel_g": "accel_g",
+    "contact_area_m2": "bag.contact_area_m2",
+}
+
+FIG3_EVENTS = {"bag.volume_exhausted", "bag.pressure_below_ambient", "bag.bottomed_out",
+               "bag_left"}
+
+
+def load_case(path: str | Path, overrides: list[str] | None = None) -> "BagCase":
+    values = cfg.load(path, SCHEMA, overrides)
+    where = cfg.origin_of(overrides, path)
+    validity.check(relations(values), values, where)
+    _check_vent(values, where)
+    _check_krash_spring(values, path)
+    cfg.check_output_grid(values, "simulation.t_end_s", "simulation.output_step_s", where)
+    return BagCase(str(path), values)
+
+
+def load(source, options: dict, overrides: list[str]) -> "BagCase":
+    """The CaseKind loader (cases/base.py): a bag file takes no options."""
+    return load_case(source, overrides)
+
+
+def _check_krash_spring(values, path):
+    lists = [values[f"krash_spring.{k}"] for k in ("F1_N", "F2_N", "Kx_N_per_m")]
+    if not any(lists):
+        return
+    if len({len(v) for v in lists}) != 1:
+        raise cfg.ConfigError(str(path), "krash_spring",
+                              "F1_N, F2_N and Kx_N_per_m need one value per springs-per-bag column")
+    if not values["krash_spring.S1_m"] > 0:
+        raise cfg.ConfigError(str(path), "krash_spring.S1_m", "need 0 < S1_m < S3_m")
+
+
+def relations(values: dict, prefix: str = "") -> list:
+    """The conditions between a bag file's keys (crashdae/core/relations.py); ``prefix``
+    names them inside a crash case (``airbag.``)."""
+    out = validity.bag_relations(prefix, f"{prefix}environment.p_atm_Pa")
+    if values.get("krash_spring.F1_N"):
+        out += validity.krash_spring_relations(prefix)
+    return out
+
+
+def _check_vent(values, origin):
+    model = values["bag.vent.model"]
+    if model == "constant_rate":
+        for key in ("bag.vent.area_m2", "bag.vent.porosity_m3_per_s_Pa"):
+            if values[key] > 0:
+                raise cfg.ConfigError(origin(key), key,
+                                      "only used by vent model 'orifice' (model is 'constant_rate')")
+    elif values["bag.vent.rate_Pa_per_s"] > 0:
+        raise cfg.ConfigError(origin("bag.vent.rate_Pa_per_s"), "bag.vent.rate_Pa_per_s",
+                              "only used by vent model 'constant_rate' (model is 'orifice')")
+
+
+@lru_cache(maxsize=None)
+def bag_model(vent_model: str = "constant_rate", area_model: str = "exact") -> Model:
+    """Impactor on one bag; built once per structure (parameters stay symbolic)."""
+    dae = DAE(f"airbagsim[{vent_model},{area_model}]")
+    p_atm = dae.parameter("environment.p_atm_Pa", 101325.0, "Pa", "ambient pressure")
+    imp = add_impactor(dae)
+    prm = declare_bag_parameters(dae, "bag", vent_model, p_atm)
+    bag = add_airbag(dae, prm, imp.displacement, imp.velocity, name="bag", area_model=area_model)
+    imp.apply_force(dae, bag.force)
+    # along the impact direction: negative while the bag decelerates the impactor
+    dae.output("accel_g", (imp.gravity - bag.force / imp.mass) / G0)
+    return dae.build()
+
+
+#: summary.json values as the exported C program reads them (the same as BagRun.summary)
+SUMMARY_RULES = (
+    SummaryRule("", "peak_force_N", MAX, "bag.force_N"),
+    SummaryRule("", "displacement_at_peak_force_m", AT_MAX_OF, "displacement_m", of="bag.force_N"),
+    SummaryRule("", "max_displacement_m", MAX, "displacement_m"),
+    SummaryRule("", "peak_deceleration_g", NEG_MIN, "accel_g"),
+    SummaryRule("", "peak_pressure_gauge_Pa", MAX, "bag.pressure_gauge_Pa"),
+)
+SETTING_KEYS = ("simulation.t_end_s", "simulation.output_step_s", "simulation.rtol",
+                "simulation.atol", "simulation.max_step_s")
+
+
+def plan(case: "BagCase", rtol: float | None = None, atol: float | None = None) -> RunPlan:
+    """Settings, recorded signals and terminal events of a bag run (Fig 3 criteria end it)."""
+    v = case.values_by_key
+    terminal = set(FIG3_EVENTS)
+    if v["simulation.stop_at_max_compression"]:
+        terminal.add("max_compression")
+    return RunPlan(t_end_s=v["simulation.t_end_s"], rtol=rtol or v["simulation.rtol"],
+                   atol=atol or v["simulation.atol"], output_step_s=v["simulation.output_step_s"],
+                   max_step_s=v["simulation.max_step_s"], terminal=frozenset(terminal),
+                   setting_keys=SETTING_KEYS,
+                   terminal_keys={"max_compression": "simulation.stop_at_max_compression"},
+                   history=dict(HISTORY_COLUMNS), rules=SUMMARY_RULES)
+
+
+
+
+def sensitivity_keys(prefix: str, vent_model: str) -> list[str]:
+    """The airbag design's own parameters: semi-axes, initial pressure, vent, stretch."""
+    vent = (["vent.rate_Pa_per_s"] if vent_model == "constant_rate"
+            else ["vent.area_m2", "vent.discharge_coefficient"])
+    return [prefix + k for k in ["semi_axis_x_m", "semi_axis_y_m", "p0_gauge_Pa", *vent,
+                                 "stretch_m2_per_N"]]
+
+
+@dataclass
+class BagCase:
+    """A validated single-bag case file: values by dotted key, plus its origin."""
+
+    source: str
+    values_by_key: dict
+    kind = "bag"
+
+    @property
+    def vent_model(self) -> str:
+        return self.values_by_key["bag.vent.model"]
+
+    @property
+    def area_model(self) -> str:
+        return self.values_by_key["bag.area_model"]
+
+    def options(self) -> dict:
+        return {}
+
+    def model(self) -> Model:
+        return bag_model(self.vent_model, self.area_model)
+
+    def plan(self, model: Model | None = None, rtol: float | None = None,
+             atol: float | None = None) -> RunPlan:
+        return plan(self, rtol, atol)
+
+    def parameters(self, model: Model) -> np.ndarray:
+        return model.parameter_vector(
+            {k: v for k, v in self.values_by_key.items() if k in model.param_names})
+
+    def values(self) -> dict[str, float]:
+        return {k: float(v) for k, v in self.values_by_key.items()
+                if isinstance(v, (int, float)) and not isinstance(v, bool)}
+
+    def schema(self) -> dict[str, Field]:
+        return SCHEMA
+
+    def relations(self) -> list:
+        return relations(self.values_by_key)
+
+    def sensitivity_parameters(self, model: Model) -> list[str]:
+        return sensitivity_keys("bag.", self.vent_model)
+
+    def command(self, verb: str) -> str:
+        return f"crashdae {verb} {self.source}"
+
+    def sweep_columns(self) -> dict[str, str]:
+        return {k: k for k in SWEEP_RESULTS}
+
+    def run(self, model: Model, result) -> "BagRun":
+        return BagRun(self, model, result)
+
+    def reference(self) -> dict:
+        """The stored KRASH spring (paper Tables 2-4), empty if the file has none."""
+        ref = {k[len("krash_spring."):]: v for k, v in self.values_by_key.items()
+               if k.startswith("krash_spring.")}
+        return ref if ref.get("F1_N") else {}
+
+
+#: a sweep's result columns (summary keys)
+SWEEP_RESULTS = ("peak_force_N", "max_displacement_m", "peak_deceleration_g",
+                 "peak_pressure_gauge_Pa")
+
+
+@dataclass
+class BagRun(Run):
+    """A solved bag case; its summary is its rules' values (SUMMARY_RULES)."""
+
+    def summary(self) -> dict:
+        r = self.result
+        return {"case": self.case.source, **read_rules(r, SUMMARY_RULES),
+                "end_reason": r.end_reason, "end_time_s": r.t_end,
+                "events": [{"name": e.name, "t_s": e.t} for e in r.events],
+                "solver": {"name": r.backend, **r.stats}}
+
+    def history_columns(self) -> dict[str, str]:
+        return dict(HISTORY_COLUMNS)
+
+    def describe(self) -> str:
+        s = self.summary()
+        return (f"{self.case.source}: peak force {s['peak_force_N'] / 1e3:.3f} kN at "
+                f"{s['displacement_at_peak_force_m']:.4f} m, max displacement "
+                f"{s['max_displacement_m']:.4f} m, peak deceleration "
+                f"{s['peak_deceleration_g']:.2f} g; end: {s['end_reason']} at "
+                f"t = {s['end_time_s']:.6f} s ({s['solver']['name']}, "
+                f"{s['solver']['steps']} steps)")

@@ -1,0 +1,134 @@
+"""The EH101 crash case: aircraft, scenario and airbag-design files -> one DAE.
+
+Three files make a case (each validated against its schema; errors name the
+file or ``--set``, the key and the reason):
+
+* the aircraft (``models/eh101.toml``): keys as in the file, e.g.
+  ``nodes.u9.mass_kg``, ``sections.frame.EA_N``, ``gear.nose.stroke_m``;
+* the scenario (``models/scenarios/testN.toml``): ``scenario.velocity_mps`` ...;
+* the airbag design (``models/airbags/designN.toml``): its keys prefixed with
+  ``airbag.``, e.g. ``airbag.bag.semi_axis_y_m``.
+
+``--set`` addresses any of them by that dotted path.  Every number becomes a
+CasADi parameter of the same name (list entries as ``key[i]``); the topology
+(which nodes, beams, gears, airbags and how they are represented) is the
+model's structure, and models are cached per structure.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from crashdae.cases import bag as bagcase
+from crashdae.cases.eh101.case import CrashCase
+from crashdae.cases.eh101.checks import _check_topology
+from crashdae.cases.eh101.schema import (AIRBAG_MODELS, OCCUPANTS, SCENARIO_SCHEMA, SEAT_MODELS,
+                                         _aircraft_schema)
+from crashdae.core import schema as cfg
+from crashdae.core.files import MODELS_DIR
+from crashdae.core.schema import ConfigError
+
+
+def _split_overrides(overrides):
+    """--set keys go to the file their namespace names."""
+    air, scen, bag = [], [], []
+    for text in overrides or []:
+        key = text.split("=", 1)[0].strip()
+        if key.startswith("scenario."):
+            scen.append(text)
+        elif key.startswith("airbag."):
+            bag.append(text[len("airbag."):].lstrip())
+        else:
+            air.append(text)
+    return air, scen, bag
+
+
+def load_aircraft(path, overrides=None) -> dict:
+    origin = str(path)
+    raw = cfg.read_toml(path)
+    flat = cfg.flatten(raw)
+    # inline tables of nodes are flattened too; lists stay lists
+    schema = _aircraft_schema(raw, origin)
+    origins = {k: origin for k in flat}
+    origins[""] = origin
+    cfg.check_repeated(overrides)
+    for text in overrides or []:
+        key, value = cfg.parse_override(text)
+        if key not in schema:
+            raise ConfigError("--set", key, "unknown key")
+        flat[key] = value
+        origins[key] = "--set"
+    values = cfg.validate(schema, flat, origins, ("description",))
+    _check_topology(values, origins)
+    return values
+
+
+PAPER_TESTS = ("1", "2", "3")
+
+
+def scenario_path(test, models_dir: Path = MODELS_DIR) -> Path:
+    """Paper Table 5 test 1, 2 or 3 (the shipped scenario files), or a scenario file."""
+    if str(test) in PAPER_TESTS:
+        return Path(models_dir) / "scenarios" / f"test{test}.toml"
+    if not str(test).endswith(".toml") and not Path(str(test)).exists():
+        raise ConfigError("--test", str(test), "not a paper test (1, 2 or 3) nor a scenario file")
+    return Path(test)
+
+
+def airbag_design_path(airbags: str, models_dir: Path = MODELS_DIR) -> Path:
+    """A shipped design by name (design1-3) or an airbag design file."""
+    if str(airbags).endswith(".toml"):
+        return Path(airbags)
+    shipped = Path(models_dir) / "airbags" / f"{airbags}.toml"
+    if not shipped.is_file():
+        names = ", ".join(sorted(p.stem for p in (Path(models_dir) / "airbags").glob("*.toml")))
+        raise ConfigError("--airbags", str(airbags), f"not none, a shipped design ({names}) "
+                                                     "nor an airbag design file (.toml)")
+    return shipped
+
+
+def load_case(aircraft_path, test, airbags: str = "none", airbag_model: str = "gas",
+              overrides=None, models_dir: Path = MODELS_DIR, seats: str = "rigid") -> CrashCase:
+    """``test``: 1, 2, 3 or a scenario file; ``airbags``: none, designN or a file;
+    ``seats``: rigid (the paper's) or stroking (the aircraft file's [seats.<occupant>])."""
+    cfg.check_repeated(overrides)
+    if seats not in SEAT_MODELS:
+        raise ConfigError("--seats", str(seats), f"must be one of {', '.join(SEAT_MODELS)}")
+    air_o, scen_o, bag_o = _split_overrides(overrides)
+    aircraft = load_aircraft(aircraft_path, air_o)
+    missing = [r for r in OCCUPANTS if f"seats.{r}.stroking_mass_kg" not in aircraft]
+    if seats == "stroking" and missing:
+        raise ConfigError(str(aircraft_path), f"seats.{missing[0]}",
+                          "needed by --seats stroking (no such table in the aircraft file)")
+    scen_path = scenario_path(test, models_dir)
+    scenario = cfg.load(scen_path, SCENARIO_SCHEMA, scen_o)
+    cfg.check_output_grid(scenario, "scenario.t_end_s", "scenario.output_step_s",
+                          cfg.origin_of(scen_o, scen_path))
+    if airbags == "none":
+        if bag_o:
+            raise ConfigError("--set", "airbag." + bag_o[0].split("=")[0].strip(),
+                              "no airbags in this case")
+        return CrashCase(str(aircraft_path), aircraft, scenario, None, "none", "none", seats,
+                         str(test), "none")
+    if airbag_model not in AIRBAG_MODELS:
+        raise ConfigError("--airbag-model", "", f"must be one of {', '.join(AIRBAG_MODELS)}")
+    bag_path = airbag_design_path(airbags, models_dir)
+    try:
+        design = bagcase.load_case(bag_path, bag_o)
+    except ConfigError as exc:
+        if exc.origin == "--set":
+            raise ConfigError("--set", f"airbag.{exc.key}", exc.reason) from None
+        raise
+    if airbag_model == "spring" and not design.reference():
+        raise ConfigError(str(bag_path), "krash_spring", "no KRASH spring stored for --airbag-model spring")
+    return CrashCase(str(aircraft_path), aircraft, scenario, design, airbag_model,
+                     Path(bag_path).stem, seats, str(test), str(airbags))
+
+
+def load(source, options: dict, overrides: list[str]) -> CrashCase:
+    """The CaseKind loader (cases/base.py): options test (1), airbags (none),
+    airbag_model (gas), seats (rigid)."""
+    if options.get("airbag_model") is not None and options.get("airbags", "none") == "none":
+        raise ConfigError("--airbag-model", "", "needs --airbags")
+    return load_case(source, options.get("test", "1"), options.get("airbags", "none"),
+                     options.get("airbag_model", "gas"), overrides,
+                     seats=options.get("seats", "rigid"))

@@ -1,1 +1,0 @@
-"""Export of the symbolic model: C code generation and compiled evaluation."""

@@ -1,1 +1,0 @@
-"""Symbolic building blocks. Each module adds one physical component to a DAE."""

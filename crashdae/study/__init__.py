@@ -1,1 +1,0 @@
-"""Studies behind `crashdae study ...`; scripts in studies/ call these."""

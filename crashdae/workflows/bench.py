@@ -1,0 +1,254 @@
+"""`crashdae bench`: the same cases through every backend, side by side, as ratios.
+
+Also times what a Python user would otherwise write: scipy's solve_ivp (Radau
+and BDF) on the bag's differential states, with volume and pressure found by
+an inner Newton iteration on the stretch and gas constraints at every
+right-hand-side evaluation (the paper's Fig 3 iteration).  It uses the
+model's own CasADi Functions for f, g and dg/dz, so the equations are the
+same and nothing is written twice.  Medians of repeated runs.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import scikits.odes as so
+import scipy
+from scipy.integrate import solve_ivp
+
+from crashdae import cases
+from crashdae.core.files import MODELS_DIR
+from crashdae.workflows import sweep
+from crashdae.workflows.export import export_case
+from crashdae.workflows.run import simulate
+from crashdae.workflows.sensitivity import default_parameters, sensitivities
+from crashdae.workflows.verify import build
+
+MODELS = MODELS_DIR
+
+
+def _versions() -> str:
+    try:
+        sundials = subprocess.run(["dpkg-query", "-W", "-f=${Version}", "libsundials-dev"],
+                                  capture_output=True, text=True).stdout or "unknown"
+    except FileNotFoundError:
+        sundials = "unknown"
+    return (f"python {platform.python_version()}, numpy {np.__version__}, casadi {ca.__version__}, "
+            f"scipy {scipy.__version__}, scikits.odes {getattr(so, '__version__', '3.0.0')}, "
+            f"system SUNDIALS {sundials}")
+
+
+def _crash(test, airbags: str, airbag_model: str, overrides):
+    """An EH101 crash case of the shipped aircraft."""
+    return cases.load(MODELS / "eh101.toml", {"test": str(test), "airbags": airbags,
+                      "airbag_model": airbag_model if airbags != "none" else None}, overrides)
+
+
+def _median(fn, repeats):
+    runs = [fn() for _ in range(repeats)]
+    return statistics.median(r[0] for r in runs), runs[-1][1]
+
+
+def solve_ivp_bag(case, method: str):
+    """solve_ivp on x' = f(x, z(x)), z(x) by Newton on g(x, z) = 0 per evaluation."""
+    m = case.model()
+    p = case.parameters(m)
+    g_z = ca.Function("g_z", [m.t_sym, m.x_sym, m.z_sym, m.p_sym],
+                      [m.g_expr, ca.jacobian(m.g_expr, m.z_sym)])
+    counts = {"rhs": 0, "newton": 0}
+    z_last = [m.initial_state(p)[1]]
+
+    def z_of(t, x):
+        z = z_last[0].copy()
+        for _ in range(50):
+            g, J = g_z(t, x, z, p)
+            dz = np.linalg.solve(np.array(J), np.array(g).ravel())
+            z -= dz
+            counts["newton"] += 1
+            if np.max(np.abs(dz)) < 1e-12:
+                break
+        z_last[0] = z
+        return z
+
+    def rhs(t, x):
+        counts["rhs"] += 1
+        return np.array(m.dae_fn(t, x, z_of(t, x), p)[0]).ravel()
+
+    idx = m.event_fn  # maximum compression: velocity crosses zero (index in model.events)
+    k = [e.name for e in m.events].index("max_compression")
+
+    def max_compression(t, x):
+        return float(idx(t, x, z_of(t, x), p)[k])
+    max_compression.terminal, max_compression.direction = True, -1
+    x0, _ = m.initial_state(p)
+    t0 = time.perf_counter()
+    sol = solve_ivp(rhs, (0, 1.0), x0, method=method, rtol=1e-8, atol=1e-10 * m.x_scale,
+                    events=max_compression)
+    wall = time.perf_counter() - t0
+    return wall, {"steps": int(len(sol.t) - 1), "residual_evals": counts["rhs"],
+                  "newton_iters": counts["newton"], "t_end": float(sol.t[-1])}
+
+
+def run(quick: bool = False, out=sys.stdout) -> None:
+    repeats = 1 if quick else 3
+    say = lambda s="": print(s, file=out, flush=True)
+    say(f"crashdae bench ({'quick' if quick else 'full'}; median of {repeats})")
+    say(f"machine: {platform.machine()}, {platform.system()} {platform.release()}, "
+        f"{os.cpu_count()} cores; {_versions()}")
+    designs = ("design1",) if quick else ("design1", "design2", "design3")
+    for design in designs:
+        case = cases.load(MODELS / "airbags" / f"{design}.toml")
+        row = {}
+        for solver, dt in (("idas", None), ("ida", None), ("fixed", 1e-5)):
+            def once():
+                r = simulate(case, solver=solver, dt=dt or 1e-5).result
+                return r.stats["wall_s"], r.stats
+            row[solver] = _median(once, repeats)
+        for method in ("Radau", "BDF"):
+            row[method] = _median(lambda: solve_ivp_bag(case, method), repeats)
+        _print_rows(say, f"bag {design}", row)
+    crash_cases = [(1, "none")] if quick else [(1, "none"), (1, "design1"), (3, "none")]
+    for test, design in crash_cases:
+        c = _crash(test, design, "spring", ["scenario.t_end_s=0.05"] if quick else [])
+        row = {}
+        for solver in ("idas", "ida", "fixed"):
+            def once():
+                r = simulate(c, solver=solver).result
+                return r.stats["wall_s"], r.stats
+            row[solver] = _median(once, repeats)
+        _print_rows(say, f"crash test {test} {design}{' (to 0.05 s)' if quick else ''}", row)
+    compiled_model(say, repeats, quick)
+    sensitivity_cost(say, repeats, quick)
+    sweep_throughput(say, quick)
+
+
+#: the compiled-model comparison (issue 8): no airbags, design-1 springs, design-1 gas bags
+COMPILED_CASES = ((1, "none", "gas"), (1, "design1", "spring"), (3, "design1", "gas"))
+
+
+def _standalone(folder: Path, overrides) -> tuple[float, dict]:
+    """One run of the exported program; its own solver time and statistics."""
+    t0 = time.perf_counter()
+    subprocess.run([str(folder / "simulate"), "--out", str(folder), *overrides], check=True,
+                   capture_output=True)
+    process = time.perf_counter() - t0
+    st = json.loads((folder / "summary.json").read_text())["solver"]
+    return st["wall_s"], {**st, "process_s": process}
+
+
+def compiled_model(say, repeats: int, quick: bool) -> None:
+    """idas, ida, native and the standalone exported program on the same crash runs."""
+    cases = COMPILED_CASES[:1] if quick else COMPILED_CASES
+    overrides = ["scenario.t_end_s=0.05"] if quick else []
+    for test, design, model in cases:
+        c = _crash(test, design, model, overrides)
+        row = {}
+        for solver in ("idas", "ida", "native"):
+            simulate(c, solver=solver)            # builds/loads compiled code once
+            def once():
+                r = simulate(c, solver=solver).result
+                return r.stats["wall_s"], r.stats
+            row[solver] = _median(once, repeats)
+        with tempfile.TemporaryDirectory() as tmp:
+            folder = export_case(MODELS / "eh101.toml", Path(tmp) / "export",
+                                 {"test": str(test), "airbags": design,
+                                  "airbag_model": model if design != "none" else None},
+                                 overrides)
+            build(folder)
+            row["C program"] = _median(lambda: _standalone(folder, overrides), repeats)
+        title = f"compiled model: crash test {test} {design}" + (
+            f" ({model})" if design != "none" else "") + (" (to 0.05 s)" if quick else "")
+        say()
+        say(title)
+        say(f"  {'backend':10s} {'wall (s)':>10s} {'steps':>8s} {'res evals':>10s} {'jac evals':>10s}")
+        for name, (wall, st) in row.items():
+            say(f"  {name:10s} {wall:10.4f} {st['steps']:8d} {st['residual_evals']:10d} "
+                f"{st['jacobian_evals']:10d}")
+        nat = row["native"][0]
+        say(f"  idas / native: wall {row['idas'][0] / nat:.1f}x;  ida / native: wall "
+            f"{row['ida'][0] / nat:.1f}x;  native / C program: wall {nat / row['C program'][0]:.2f}x "
+            f"(C program's solver time; whole process incl. history.csv "
+            f"{row['C program'][1]['process_s']:.3f} s)")
+
+
+def _print_rows(say, title, row):
+    say()
+    say(f"{title}")
+    say(f"  {'backend':10s} {'wall (s)':>10s} {'steps':>8s} {'res evals':>10s}")
+    for name, (wall, st) in row.items():
+        say(f"  {name:10s} {wall:10.4f} {st['steps']:8d} {st['residual_evals']:10d}")
+    ref = row["idas"]
+    fx = row["fixed"]
+    say(f"  fixed 1e-5 s / idas: wall {fx[0] / ref[0]:.1f}x, residual evals "
+        f"{fx[1]['residual_evals'] / ref[1]['residual_evals']:.1f}x;  fixed / ida: wall "
+        f"{fx[0] / row['ida'][0]:.1f}x, residual evals "
+        f"{fx[1]['residual_evals'] / row['ida'][1]['residual_evals']:.1f}x")
+    for method in ("Radau", "BDF"):
+        if method in row:
+            say(f"  solve_ivp {method} + inner Newton / idas: wall {row[method][0] / ref[0]:.1f}x")
+
+
+def sensitivity_cost(say, repeats: int, quick: bool) -> None:
+    """All default bag-parameter sensitivities of one gas-bag crash run against one
+    plain run and against the 2 x n plain runs of the central differences they replace."""
+    overrides = ["scenario.t_end_s=0.05"] if quick else []
+    for test in ((1,) if quick else (1, 2)):
+        c = _crash(test, "design1", "gas", overrides)
+        n = len(default_parameters(c, c.model()))
+        simulate(c, solver="native")
+        sensitivities(c)                               # builds the sensitivity library once
+        timed = lambda result: (result.stats["wall_s"], result.stats)
+        plain = _median(lambda: timed(simulate(c, solver="native").result), repeats)
+        sens = _median(lambda: timed(sensitivities(c).run.result), repeats)
+        say()
+        say(f"sensitivities: crash test {test} design1 (gas), the {n} default bag parameters"
+            + (" (to 0.05 s)" if quick else ""))
+        for name, (wall, st) in (("plain run", plain), ("with sensitivities", sens)):
+            say(f"  {name:20s} {wall:8.4f} s  {st['steps']:6d} steps  {st['residual_evals']:6d} "
+                f"residual evals  {st.get('sens_residual_evals', 0):6d} sensitivity residual evals")
+        say(f"  sensitivities / plain: {sens[0] / plain[0]:.2f}x (target <= 3x);  central "
+            f"differences ({2 * n} plain runs) / sensitivities: {2 * n * plain[0] / sens[0]:.2f}x")
+
+
+def sweep_throughput(say, quick: bool) -> None:
+    """Runs per second of a sweep on 1 and 2 local processes and on a Dask LocalCluster
+    (2 workers), for the single bag and a crash case; worker start-up included."""
+    bag_rows = [[repr(float(y))] for y in np.linspace(0.45, 0.6, 8 if quick else 40)]
+    crash_rows = [[repr(float(y))] for y in np.linspace(0.45, 0.6, 4 if quick else 12)]
+    cases = (("bag design1", sweep.SweepSpec(str(MODELS / "airbags" / "design1.toml"),
+                                             keys=["bag.semi_axis_y_m"], rows=bag_rows)),
+             ("crash test 1 design1 (gas)", sweep.SweepSpec(
+                 str(MODELS / "eh101.toml"), {"test": "1", "airbags": "design1"},
+                 overrides=["scenario.t_end_s=0.05"] if quick else [],
+                 keys=["airbag.bag.semi_axis_y_m"], rows=crash_rows)))
+    for title, spec in cases:
+        say()
+        say(f"sweep throughput: {title}, {len(spec.rows)} runs (native; worker start-up included)")
+        rates = {}
+        for label, kw in (("1 process", {"workers": 1}), ("2 processes", {"workers": 2}),
+                          ("Dask LocalCluster, 2 workers", {"dask": 2})):
+            with tempfile.TemporaryDirectory() as tmp:
+                t0 = time.perf_counter()
+                if "dask" in kw:
+                    from distributed import LocalCluster
+                    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                      dashboard_address=None) as cluster:
+                        t0 = time.perf_counter()
+                        sweep.run(spec, tmp, scheduler=cluster.scheduler_address, progress=False)
+                else:
+                    sweep.run(spec, tmp, workers=kw["workers"], progress=False)
+                counts = sweep.summarise(Path(tmp), spec)
+                if counts["failed"]:
+                    raise RuntimeError(f"bench sweep: {counts['failed']} runs failed")
+                rates[label] = len(spec.rows) / (time.perf_counter() - t0)
+            say(f"  {label:30s} {rates[label]:8.2f} runs/s")
+        say(f"  2 processes / 1 process: {rates['2 processes'] / rates['1 process']:.2f}x")

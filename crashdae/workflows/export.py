@@ -1,0 +1,86 @@
+"""`crashdae export`: a crash or bag case as a standalone C program in a folder.
+
+>>> export_case("models/eh101.toml", "out/t1", {"test": "1", "airbags": "design1"})
+>>> # then: make -C out/t1 && out/t1/simulate --out out/t1
+
+Everything is checked before the folder is touched: the case (as for
+``crashdae crash`` / ``crashdae bag``), the folder (new, empty, or an earlier
+export), and what building needs (a C compiler, make, the SUNDIALS and KLU
+headers).  A failure removes what this call wrote.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+from crashdae import cases
+from crashdae.core import relations as validity
+from crashdae.core.schema import ConfigError
+from crashdae.codegen.generate import DRIVER_FILES, write_sources
+
+#: what an export folder holds; anything else in DIR makes the request bad
+EXPORT_FILES = set(DRIVER_FILES) | {"model.c", "model_derived.c", "model_info.c", "model_run.c",
+                                      "model_checks.c", "model_margins.c",
+                                    "parameters.txt", "README.md"}
+BUILD_FILES = {"simulate", "libcrashdae_model.so", "history.csv", "summary.json"}
+HEADERS = {"SUNDIALS IDAS": "/usr/include/idas/idas.h",
+           "SUNDIALS KLU linear solver": "/usr/include/sunlinsol/sunlinsol_klu.h",
+           "SuiteSparse KLU": "/usr/include/suitesparse/klu.h"}
+
+
+def check_build_tools() -> None:
+    for tool, package in (("cc", "gcc"), ("make", "make")):
+        if shutil.which(tool) is None:
+            raise ConfigError("export", "", f"no {tool} found (apt-get install {package}); "
+                              "the exported program is built with it")
+    for what, header in HEADERS.items():
+        if not Path(header).is_file():
+            raise ConfigError("export", "", f"{what} headers missing ({header}); "
+                              "apt-get install libsundials-dev")
+
+
+def check_folder(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise ConfigError("--out", str(out), "exists and is not a folder")
+    if out.is_dir():
+        other = sorted(p.name for p in out.iterdir()
+                       if p.name not in EXPORT_FILES | BUILD_FILES and p.suffix != ".o")
+        if other:
+            raise ConfigError("--out", str(out), f"exists and holds other files "
+                              f"({', '.join(other[:3])}{', ...' if len(other) > 3 else ''}); "
+                              "choose a new or empty folder")
+
+
+def export_case(source, out_dir, options: dict | None = None, overrides=None,
+                build: bool = False) -> Path:
+    """Write ``out_dir`` (see the module doc) for the case ``source`` with ``options``
+    (cases/base.py); with ``build`` also run make in it."""
+    overrides = list(overrides or [])
+    case = cases.load(source, options, overrides)
+    model = case.model()
+    plan, p = case.plan(model), case.parameters(model)
+    origin = case.command("export") + "".join(f" --set {o}" for o in overrides)
+    out = Path(out_dir)
+    check_folder(out)
+    check_build_tools()
+    created = not out.exists()
+    try:
+        checks = validity.export_checks(model, case.schema(), case.values(), case.relations())
+        write_sources(model, plan.recorded(model), out, plan, p, origin, checks)
+        if build:
+            _make(out)
+    except BaseException:
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+    return out
+
+
+def _make(out: Path) -> None:
+    done = subprocess.run(["make", "-C", str(out), "-s", f"-j{os.cpu_count() or 1}"],
+                          capture_output=True, text=True)
+    if done.returncode:
+        raise ConfigError("export", str(out), "make failed: "
+                          + " ".join(done.stderr.strip().splitlines()[-2:]))

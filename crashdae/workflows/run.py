@@ -1,0 +1,21 @@
+"""One run of any case (cases/base.py): its model, plan and backend, solved.
+
+>>> from crashdae.cases import load
+>>> run = simulate(load("models/eh101.toml", {"test": "1"}), solver="native")
+>>> run.summary()
+"""
+from __future__ import annotations
+
+from crashdae.cases.base import Case, Run
+from crashdae.solve import plan_solver
+
+
+def simulate(case: Case, solver: str = "idas", dt: float = 1e-5, rtol: float | None = None,
+             atol: float | None = None) -> Run:
+    """Solve ``case`` with backend ``solver`` (idas, ida, native, or fixed with step
+    ``dt``) from t = 0 to its end time or a terminal event of its plan."""
+    model = case.model()
+    run_plan = case.plan(model, rtol, atol)
+    backend = plan_solver(solver, model, run_plan, dt)
+    result = backend.solve(case.parameters(model), run_plan.t_end_s, set(run_plan.terminal))
+    return case.run(model, result)

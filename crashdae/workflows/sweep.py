@@ -1,0 +1,282 @@
+"""Parameter sweeps: a full factorial grid or rows from a CSV, run in parallel
+(local processes, or an existing Dask distributed cluster), each finished run
+appended at once to DIR/runs.csv.
+
+An interrupted sweep resumes where it stopped: rows already in runs.csv are not
+run again, a torn last line is dropped, nothing is counted twice.  A failing run
+(bad value, solver failure) is recorded with its one-line reason and the sweep
+goes on.  Each worker process builds the model and its compiled library once
+(``aircraft.crash_model`` and the native library are cached per structure), so a
+run costs a solve, not a build.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import json
+import os
+import time
+import warnings
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from multiprocessing import get_context
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from crashdae import cases
+from crashdae.core.result import SolverError
+from crashdae.core.schema import ConfigError
+from crashdae.core.terminal import warning_lines
+from crashdae.solve import plan_solver
+from crashdae.workflows.run import simulate
+
+SPEC_FILE = "sweep.json"
+RUNS_FILE = "runs.csv"
+@dataclass
+class SweepSpec:
+    """What a sweep runs: the case (source, options, overrides), and one dict of --set
+    values per row."""
+
+    source: str
+    options: dict = field(default_factory=dict)
+    overrides: list = field(default_factory=list)
+    solver: str = "native"
+    keys: list = field(default_factory=list)
+    rows: list = field(default_factory=list)     # list of lists of value strings
+
+    def case(self, overrides: list[str] | None = None):
+        """The sweep's case with ``overrides`` (default: the sweep's own)."""
+        return cases.load(self.source, self.options,
+                          self.overrides if overrides is None else overrides)
+
+    @property
+    def results(self) -> dict[str, str]:
+        """Result column -> its dotted place in the run's summary."""
+        if getattr(self, "_results", None) is None:
+            self._results = self.case().sweep_columns()
+        return self._results
+
+    def columns(self) -> list[str]:
+        return ["row", *self.keys, "status", "error", *self.results, "wall_s"]
+
+
+def parse_range(text: str) -> tuple[str, list[str]]:
+    """``KEY=start:stop:n`` -> (KEY, n values from start to stop)."""
+    if "=" not in text:
+        raise ConfigError("--param", text, "expected KEY=start:stop:n")
+    key, rng = (s.strip() for s in text.split("=", 1))
+    parts = rng.split(":")
+    try:
+        start, stop, n = float(parts[0]), float(parts[1]), int(parts[2])
+        if len(parts) != 3:
+            raise ValueError
+    except (ValueError, IndexError):
+        raise ConfigError("--param", key, f"expected start:stop:n, got {rng!r}") from None
+    if n < 1 or not (np.isfinite(start) and np.isfinite(stop)):
+        raise ConfigError("--param", key, f"need finite start and stop and n >= 1 (got {rng!r})")
+    return key, [repr(float(v)) for v in np.linspace(start, stop, n)]
+
+
+def grid_rows(ranges: list[str]) -> tuple[list[str], list[list[str]]]:
+    pairs = [parse_range(r) for r in ranges]
+    keys = [k for k, _ in pairs]
+    return keys, [list(row) for row in itertools.product(*[v for _, v in pairs])]
+
+
+def sample_rows(path) -> tuple[list[str], list[list[str]]]:
+    """Rows of a CSV with a header of --set keys; values kept as text (a bad one fails
+    its row, not the sweep)."""
+    try:
+        with open(path, newline="") as fh:
+            table = list(csv.reader(fh))
+    except OSError as exc:
+        raise ConfigError(str(path), "", f"cannot read: {exc.strerror}") from None
+    if not table or not table[0]:
+        raise ConfigError(str(path), "", "no header row of keys")
+    keys = [k.strip() for k in table[0]]
+    rows = [r for r in table[1:] if any(c.strip() for c in r)]
+    for i, r in enumerate(rows):
+        if len(r) != len(keys):
+            raise ConfigError(str(path), f"row {i + 1}", f"{len(r)} values for {len(keys)} keys")
+    return keys, [[c.strip() for c in r] for r in rows]
+
+
+# -- one run -------------------------------------------------------------------------
+def run_row(spec: SweepSpec, index: int) -> dict:
+    """Run row ``index``; never raises: failures come back as status and reason (the
+    reason column of a row that ran holds its range warnings, if any)."""
+    values = spec.rows[index]
+    out = {"row": index, **dict(zip(spec.keys, values)), "status": "ok", "error": ""}
+    wall0 = time.perf_counter()
+    try:
+        overrides = list(spec.overrides) + [f"{k}={v}" for k, v in zip(spec.keys, values)]
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            out.update(_simulate(spec, overrides))
+        out["error"] = "; ".join(warning_lines(caught))[:300]    # status ok: warnings only
+    except ConfigError as exc:
+        out.update(status="bad input", error=str(exc))
+    except SolverError as exc:
+        out.update(status="solver failed", error=str(exc).splitlines()[0][:300])
+    except (ValueError, RuntimeError, ArithmeticError) as exc:
+        out.update(status="failed", error=f"{type(exc).__name__}: {str(exc).splitlines()[0][:300]}")
+    out["wall_s"] = f"{time.perf_counter() - wall0:.4f}"
+    return out
+
+
+def check_keys(spec: SweepSpec, origin: str) -> None:
+    """Refused before any run: no rows, a key swept twice, a swept key also given by --set,
+    a key the case does not have.  A bad *value* fails only its own row."""
+    if not spec.rows:
+        raise ConfigError(origin, "", "no rows to run")
+    given = {o.split("=", 1)[0].strip() for o in spec.overrides}
+    for i, key in enumerate(spec.keys):
+        if key in spec.keys[:i]:
+            raise ConfigError(origin, key, "swept twice")
+        if key in given:
+            raise ConfigError("--set", key, f"also swept by {origin}; give it once")
+        try:
+            spec.case(list(spec.overrides) + [f"{key}={spec.rows[0][i]}"])
+        except ConfigError as exc:
+            if exc.key.endswith(key) and exc.reason in ("unknown key", "no airbags in this case"):
+                raise ConfigError(origin, key, exc.reason) from None
+
+
+def _simulate(spec: SweepSpec, overrides: list[str]) -> dict:
+    summary = simulate(spec.case(overrides), solver=spec.solver).summary()
+    return {column: _at(summary, path) for column, path in spec.results.items()}
+
+
+def _at(doc: dict, path: str):
+    for part in path.split("."):
+        doc = doc[part]
+    return doc
+
+
+# -- the runs file ---------------------------------------------------------------------
+def _line(spec: SweepSpec, row: dict) -> str:
+    buf = io.StringIO()
+    cell = lambda v: "" if v is None else (repr(v) if isinstance(v, float) else str(v))
+    csv.writer(buf).writerow([cell(row.get(c)) for c in spec.columns()])
+    return buf.getvalue()
+
+
+def finished_rows(out: Path, spec: SweepSpec) -> set[int]:
+    """Rows runs.csv already holds; a torn last line (an interrupted write) is cut off."""
+    path = out / RUNS_FILE
+    if not path.exists():
+        path.write_text(_line(spec, {c: c for c in spec.columns()}))
+        return set()
+    text = path.read_text()
+    complete = text[:text.rfind("\n") + 1] if not text.endswith("\n") else text
+    if complete != text:
+        path.write_text(complete)
+    rows = list(csv.reader(io.StringIO(complete)))
+    if not rows or rows[0] != spec.columns():
+        raise ConfigError(str(path), "", "its columns do not match this sweep")
+    done = set()
+    for r in rows[1:]:
+        if len(r) == len(rows[0]):
+            done.add(int(r[0]))
+    return done
+
+
+def _check_spec(out: Path, spec: SweepSpec) -> None:
+    """A folder holds one sweep: resuming needs the same request."""
+    path = out / SPEC_FILE
+    doc = asdict(spec)
+    if path.exists():
+        if json.loads(path.read_text()) != doc:
+            raise ConfigError(str(path), "", "this folder holds a different sweep "
+                                             "(resume needs the same request, or a new --out)")
+        return
+    path.write_text(json.dumps(doc, indent=1) + "\n")
+
+
+def run(spec: SweepSpec, out_dir, workers: int = 1, scheduler: str | None = None,
+        progress: bool = True, connect_timeout_s: float = 20.0) -> dict:
+    """Run every row not yet in DIR/runs.csv; returns counts of the whole sweep."""
+    client = _dask_client(scheduler, connect_timeout_s) if scheduler else None  # before any file
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    _check_spec(out, spec)
+    done = finished_rows(out, spec)
+    todo = [i for i in range(len(spec.rows)) if i not in done]
+    bar = tqdm(total=len(spec.rows), initial=len(done), unit="run", disable=not progress,
+               dynamic_ncols=True, desc="sweep")
+    with open(out / RUNS_FILE, "a", newline="") as fh:
+        def record(row):
+            fh.write(_line(spec, row))
+            fh.flush()
+            os.fsync(fh.fileno())
+            bar.update(1)
+        if client is not None:
+            _run_dask(spec, todo, client, record)
+        elif workers <= 1:
+            warm(spec)
+            for i in todo:
+                record(run_row(spec, i))
+        else:
+            _run_local(spec, todo, workers, record)
+    bar.close()
+    return summarise(out, spec)
+
+
+def warm(spec: SweepSpec) -> None:
+    """Build the base case's model and solver once in this process: forked local
+    workers inherit them (Dask workers build their own, once each)."""
+    try:
+        case = spec.case()
+        model = case.model()
+        plan_solver(spec.solver, model, case.plan(model))
+    except ConfigError:
+        pass                            # the rows themselves will say what is wrong
+
+
+def _run_local(spec, todo, workers, record) -> None:
+    warm(spec)
+    # fork: the workers start with the built model and compiled library of this process
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork")) as pool:
+        futures = [pool.submit(run_row, spec, i) for i in todo]
+        try:
+            for fut in as_completed(futures):
+                record(fut.result())
+        except KeyboardInterrupt:
+            for fut in futures:
+                fut.cancel()
+            raise
+
+
+def _dask_client(scheduler: str, timeout_s: float):
+    from distributed import Client
+    try:
+        return Client(scheduler, timeout=f"{timeout_s}s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ConfigError("--scheduler", scheduler, f"cannot connect: {exc}") from None
+
+
+def _run_dask(spec, todo, client, record) -> None:
+    from distributed import as_completed
+    try:
+        futures = [client.submit(run_row, spec, i, pure=False) for i in todo]
+        for fut in as_completed(futures):
+            record(fut.result())
+    finally:
+        client.close()
+
+
+def summarise(out: Path, spec: SweepSpec) -> dict:
+    with open(out / RUNS_FILE, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    failed = [r for r in rows if r["status"] != "ok"]
+    return {"rows": len(spec.rows), "finished": len(rows), "failed": len(failed),
+            "runs_csv": str(out / RUNS_FILE)}
+
+
+def read_runs(out_dir) -> list[dict]:
+    """runs.csv as dicts, ordered by row."""
+    with open(Path(out_dir) / RUNS_FILE, newline="") as fh:
+        return sorted(csv.DictReader(fh), key=lambda r: int(r["row"]))
