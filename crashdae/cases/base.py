@@ -18,6 +18,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
+from crashdae.analysis.summary import read_rules
 from crashdae.core.dae import Model
 from crashdae.core.files import atomic_write_text
 from crashdae.core.plan import RunPlan
@@ -74,7 +75,11 @@ class Run:
     result: Result
 
     def summary(self) -> dict:
-        raise NotImplementedError
+        """The plan's summary rules' values, the end time and the solver statistics (a
+        case kind adds its own readings by overriding this)."""
+        r = self.result
+        return {**read_rules(r, self.case.plan(self.model).rules), "end_time_s": r.t_end,
+                "solver": {"name": r.backend, **r.stats}}
 
     def history_columns(self) -> dict[str, str]:
         """history.csv column -> signal (the case's plan)."""
