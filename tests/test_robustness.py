@@ -169,10 +169,11 @@ def test_a_zero_length_beam_would_not_have_solved(tmp_path, monkeypatch):
     """Bypassing the check: the beam's direction is 0/0, the model's equations NaN."""
     from crashdae import crash
     from crashdae.cases import eh101 as aircraft
+    from crashdae.cases.eh101 import checks
     (old, new), _ = TOPOLOGY["zero-length beam"]
     path = tmp_path / "aircraft.toml"
     path.write_text(AIRCRAFT.read_text().replace(old, new, 1))
-    monkeypatch.setattr(aircraft, "_check_beams_make_one_structure", lambda *a: None)
+    monkeypatch.setattr(checks, "_check_beams_make_one_structure", lambda *a: None)
     case = crash.load(str(path), 1)
     model = aircraft.crash_model(case)
     x0, _ = model.initial_state(case.parameters(model))
@@ -288,10 +289,11 @@ def test_interrupt_and_disk_errors_are_one_line(tmp_path, capfd, monkeypatch):
     """Ctrl-C: exit 130 and one line; a write that fails (disk full): exit 2 and one line;
     neither leaves a result file."""
     from crashdae import bag
+    from crashdae.app import cli
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt
-    monkeypatch.setattr(bag, "simulate", interrupted)
+    monkeypatch.setattr(cli, "simulate", interrupted)
     assert main(["bag", D1, "--out", str(tmp_path / "a")]) == 130
     err = capfd.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: interrupted"), err
