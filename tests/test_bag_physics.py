@@ -21,7 +21,7 @@ def test_analytic_sealed_unstretched_no_gravity(models):
     case = bag.load_case(models / "airbags" / "design1.toml",
                          ["bag.stretch_m2_per_N=0", "bag.vent.rate_Pa_per_s=0",
                           "environment.gravity_mps2=0"])
-    v = case.values
+    v = case.values()
     X, Y, m, u0 = (v["bag.semi_axis_x_m"], v["bag.semi_axis_y_m"],
                    v["impactor.mass_kg"], v["impactor.velocity_mps"])
     Pa, gam = v["environment.p_atm_Pa"], v["bag.gamma"]
@@ -111,7 +111,7 @@ def test_event_located_to_microsecond(models):
 def test_stretch_constraint_and_initial_state(models):
     case = bag.load_case(models / "airbags" / "design1.toml")
     run = bag.simulate(case)
-    r, v = run.result, case.values
+    r, v = run.result, case.values()
     X, Y, S = v["bag.semi_axis_x_m"], v["bag.semi_axis_y_m"], v["bag.stretch_m2_per_N"]
     Vr = lambda s: 2 * np.pi * X**2 * ((Y - s / 2) - (Y - s / 2) ** 3 / (3 * Y**2))
     # V0 = V_r(0) (1 + S p0): consistent initial values, computed

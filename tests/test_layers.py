@@ -44,3 +44,10 @@ def test_imports_inside_functions_only_for_the_lazy_libraries():
                     continue
                 found += [f"{name}:{node.lineno} {t}" for t in tops if t not in LAZY]
     assert found == []
+
+
+def test_no_function_is_longer_than_a_screen():
+    """A function past 60 lines (def to last line, docstring included) holds several
+    steps that deserve names (issue 19)."""
+    assert import_graph.MAX_FUNCTION_LINES == 60
+    assert import_graph.long_functions() == []

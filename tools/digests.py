@@ -2,11 +2,12 @@
 
     python tools/digests.py record tools/digests-baseline.json   # before the first move
     python tools/digests.py compare tools/digests-baseline.json  # after every step
+    python tools/digests.py compare tools/digests-baseline.json ida fixed  # runs named so
 
 Every run goes through the command line (``crashdae ...``), so the script works
 whatever the package layout.  Each run writes its files into a temporary folder;
 the digest is the sha256 of each file's bytes, except that measured times
-(``wall_s``, ``process_s``) are removed from JSON files and from the sweep's
+(``wall_s``, ``*_wall_s``, ``process_s``, ``build_s``) are removed from JSON files and from the sweep's
 ``wall_s`` column first: they are measurements, not results.  Digests depend on
 the machine's compiler and libraries: compare only with a record made on the
 same machine.
@@ -82,15 +83,18 @@ EXPORTS = {
 
 def _strip_times(doc):
     if isinstance(doc, dict):
-        return {k: _strip_times(v) for k, v in doc.items() if k not in TIMES}
+        return {k: _strip_times(v) for k, v in doc.items()
+                if k not in TIMES and not k.endswith("_wall_s")}
     if isinstance(doc, list):
         return [_strip_times(v) for v in doc]
     return doc
 
 
-def _canonical(name: str, data: bytes, folder: Path) -> bytes:
-    """The file's bytes without measured times (and without the run's own folder)."""
-    text = data.decode().replace(str(folder), "<out>")
+def _canonical(name: str, data: bytes, *folders: Path) -> bytes:
+    """The file's bytes without measured times and without the run's temporary folders."""
+    text = data.decode()
+    for folder in folders:
+        text = text.replace(str(folder), "<out>")
     if name.endswith(".json"):
         return (json.dumps(_strip_times(json.loads(text)), indent=1, sort_keys=True)).encode()
     if name == "runs.csv":
@@ -129,14 +133,16 @@ def _export(export_args: list[str], simulate_args: list[str], tmp: Path) -> dict
     run.mkdir()
     subprocess.run([str(folder / "simulate"), "--out", str(run), *simulate_args], check=True,
                    capture_output=True)
-    return {name: _digest(_canonical(name, (run / name).read_bytes(), run))
+    return {name: _digest(_canonical(name, (run / name).read_bytes(), run, folder))
             for name in ("history.csv", "summary.json")}
 
 
-def collect() -> dict[str, dict[str, str]]:
+def collect(words: list[str]) -> dict[str, dict[str, str]]:
+    """The digests of every run whose name holds one of ``words`` (all runs if none)."""
     out = {}
     jobs = [(n, lambda tmp, a=a, f=f: _run(a, f, tmp)) for n, (a, f) in RUNS.items()]
     jobs += [(n, lambda tmp, e=e, s=s: _export(e, s, tmp)) for n, (e, s) in EXPORTS.items()]
+    jobs = [(n, job) for n, job in jobs if not words or any(w in n.split() for w in words)]
     for name, job in jobs:
         t0 = time.perf_counter()
         with tempfile.TemporaryDirectory() as tmp:
@@ -146,16 +152,19 @@ def collect() -> dict[str, dict[str, str]]:
 
 
 def main(argv: list[str]) -> int:
-    if len(argv) != 2 or argv[0] not in ("record", "compare"):
-        print(__doc__.strip().splitlines()[2:4], file=sys.stderr)
+    if len(argv) < 2 or argv[0] not in ("record", "compare"):
+        print("\n".join(__doc__.strip().splitlines()[2:5]), file=sys.stderr)
         return 2
-    mode, path = argv
-    got = collect()
+    mode, path, words = argv[0], argv[1], argv[2:]
+    if mode == "record" and words:
+        print("a record holds every run: no run names with record", file=sys.stderr)
+        return 2
+    got = collect(words)
     if mode == "record":
         Path(path).write_text(json.dumps(got, indent=1, sort_keys=True) + "\n")
         print(f"recorded {sum(len(v) for v in got.values())} digests of {len(got)} runs in {path}")
         return 0
-    want = json.loads(Path(path).read_text())
+    want = {run: d for run, d in json.loads(Path(path).read_text()).items() if run in got}
     differ = [(run, f) for run in want for f in want[run] if got.get(run, {}).get(f) != want[run][f]]
     for run, f in differ:
         print(f"DIFFERS: {run}: {f}")

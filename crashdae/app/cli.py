@@ -261,13 +261,7 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(
-        prog="crashdae",
-        description="Rotorcraft crash and external-airbag simulation as symbolic CasADi DAEs "
-                    "solved with adaptive SUNDIALS IDAS.")
-    sub = parser.add_subparsers(dest="command", required=True)
-
+def _add_bag_command(sub) -> None:
     p = sub.add_parser("bag", help="one airbag under an impactor (AIRBAGSIM, paper Figs 1-5)",
                        description="Simulate one airbag under a falling impactor until "
                                    "maximum compression or a Fig 3 criterion.")
@@ -278,6 +272,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_solver(p, "default: file or 1e-8")
     p.set_defaults(func=_cmd_bag)
 
+
+def _add_springs_command(sub) -> None:
     p = sub.add_parser("springs", help="fit the paper's KRASH three-region spring to a bag",
                        description="Fit S1, S3, F1, F2, Kx (paper Figs 9-10) to the bag's "
                                    "force-displacement curve and compare with Tables 2-4.")
@@ -288,6 +284,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the fit as JSON")
     p.set_defaults(func=_cmd_springs)
 
+
+def _add_crash_command(sub) -> None:
     p = sub.add_parser("crash", help="EH101 crash with or without airbags (paper Tables 5-7)",
                        description="Simulate the KRASH-style EH101 model in one of the paper's "
                                    "crash tests and report peak accelerations before rebound.")
@@ -307,6 +305,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_solver(p, "default: scenario file or 1e-6")
     p.set_defaults(func=_cmd_crash)
 
+
+def _add_study_command(sub) -> None:
     p = sub.add_parser("study", help="run a study and write report.md with figures",
                        description="bag: Nieboer validation (Figs 4-5), spring fits "
                                    "(Tables 2-4, Fig 10), energy audit. paper: everything "
@@ -336,6 +336,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="calibration study: write the calibrated multipliers into the "
                         "[calibration] section of models/eh101.toml")
     p.set_defaults(func=_cmd_study)
+
+
+def _add_export_command(sub) -> None:
     p = sub.add_parser("export", help="the model as C: a standalone simulator on SUNDIALS IDAS + KLU",
                        description="Write the case's symbolic model as CasADi-generated C with "
                                    "a driver (SUNDIALS IDAS + KLU, or fixed-step BDF2), a "
@@ -346,6 +349,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", required=True, help="folder to write (new or empty)")
     p.add_argument("--build", action="store_true", help="also run make in DIR")
     p.set_defaults(func=_cmd_export)
+
+
+def _add_sens_command(sub) -> None:
     p = sub.add_parser("sens", help="local sensitivities of a run's results (IDAS forward "
                                     "sensitivities)",
                        description="Derivatives of every scalar result of a run (peaks, their "
@@ -365,6 +371,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="write DIR/sensitivities.json and DIR/tornado.png")
     p.add_argument("--json", action="store_true", help="print the sensitivities as JSON")
     p.set_defaults(func=_cmd_sens)
+
+
+def _add_sweep_command(sub) -> None:
     p = sub.add_parser("sweep", help="run a case over a grid or sample of parameter values",
                        description="A full factorial grid (--param KEY=start:stop:n, repeated) "
                                    "or the rows of a CSV (--samples) in parallel; every finished "
@@ -384,12 +393,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", required=True, help="folder of runs.csv and sweep.json")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_sweep)
+
+
+def _add_bench_command(sub) -> None:
     p = sub.add_parser("bench", help="time the backends side by side and print ratios",
                        description="IDAS, IDA and the 1e-5 s fixed step on the same cases, "
                                    "plus scipy solve_ivp with an inner Newton iteration; "
                                    "medians of repeated runs, ratios printed.")
     p.add_argument("--quick", action="store_true", help="one bag and a short crash run, once")
     p.set_defaults(func=_cmd_bench)
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="crashdae",
+        description="Rotorcraft crash and external-airbag simulation as symbolic CasADi DAEs "
+                    "solved with adaptive SUNDIALS IDAS.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add_command in (_add_bag_command, _add_springs_command, _add_crash_command, _add_study_command,
+                        _add_export_command, _add_sens_command, _add_sweep_command, _add_bench_command):
+        add_command(sub)
     return parser
 
 

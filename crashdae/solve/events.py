@@ -1,7 +1,10 @@
-"""Event timing on a grid of solution points (IDAS's dense output, the fixed step's steps)."""
+"""Events: which fire and when (one tracker for every Python backend), and their timing
+on a grid of solution points (IDAS's dense output, the fixed step's steps)."""
 from __future__ import annotations
 
 import numpy as np
+
+from crashdae.core.result import EventHit
 
 
 def crossing_time(ts, values, k, t_before, value_before) -> float:
@@ -25,3 +28,67 @@ def crossing_time(ts, values, k, t_before, value_before) -> float:
     roots = np.roots(np.polyfit((t4 - a) / (b - a), v4, 3))     # on the unit bracket
     inside = [a + (b - a) * r.real for r in roots if abs(r.imag) < 1e-9 and 0 <= r.real <= 1]
     return float(min(inside, key=lambda r: abs(r - linear))) if inside else float(linear)
+
+
+class EventTracker:
+    """Which of a model's events fire, and when: the one rule every Python backend
+    uses (codegen/c/driver.c mirrors it for the native one).
+
+    An event is armed once its function is positive and fires the first time it
+    then comes down to zero; it fires once.  Of terminal events that fire at the
+    same point, the first in the model's order ends the run.  ``root_tol``: how
+    far above zero still counts as zero, relative to max(1, |g before|); SUNDIALS
+    IDA stops on the root it located, where g can be left a rounding error above
+    zero.
+    """
+
+    def __init__(self, events, terminal: set[str], g_start=None, root_tol: float = 0.0):
+        self.events, self.terminal, self.root_tol = events, terminal, root_tol
+        self._fired = np.zeros(len(events), bool)
+        self.hits: list[EventHit] = []
+        if g_start is not None:
+            self.arm(g_start)
+
+    def arm(self, g_start) -> None:
+        """Arm the events positive at the run's first point (values ``g_start``)."""
+        self._g = np.array(g_start, float)
+        self._armed = self._g > 0
+
+    @property
+    def fired_once(self) -> np.ndarray:
+        """Which events have fired (IDA holds their functions at 1 after that)."""
+        return self._fired
+
+    def fire(self, g) -> list[int]:
+        """Indices of the events that fire at the point where they take values ``g``."""
+        g = np.asarray(g, float)
+        fired = self._armed & ~self._fired & (g <= self.root_tol * np.maximum(1, np.abs(self._g)))
+        self._armed |= g > 0
+        self._fired |= fired
+        self._g = g.copy()
+        return list(np.flatnonzero(fired))
+
+    def is_terminal(self, i: int) -> bool:
+        return self.events[i].name in self.terminal
+
+    def record(self, i: int, t: float) -> EventHit:
+        """Event i's hit at time t."""
+        e = self.events[i]
+        hit = EventHit(e.name, float(t), e.name in self.terminal, e.doc)
+        self.hits.append(hit)
+        return hit
+
+    def hits_until(self, t_last: float) -> list[EventHit]:
+        """The hits up to the solution's last point, in time order."""
+        return sorted((h for h in self.hits if h.t <= t_last), key=lambda h: h.t)
+
+
+def terminal_events(model, terminal: set[str] | None) -> set[str]:
+    """The names of the events that end a run: the model's own choice unless given;
+    a name the model does not have is refused."""
+    if terminal is None:
+        return {e.name for e in model.events if e.terminal}
+    unknown = set(terminal) - {e.name for e in model.events}
+    if unknown:
+        raise ValueError(f"unknown event(s) {sorted(unknown)}")
+    return set(terminal)

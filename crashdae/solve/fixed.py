@@ -32,9 +32,9 @@ import numpy as np
 
 from crashdae.codegen.bdf2 import CHUNK, NEWTON_TOL, bdf2_functions
 from crashdae.core.dae import Model
-from crashdae.solve.events import crossing_time
 from crashdae.core.quiet import captured_c_output
-from crashdae.core.result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
+from crashdae.core.result import RecordedSignals, Result, SolverError, StateTrajectory
+from crashdae.solve.events import EventTracker, crossing_time, terminal_events
 
 NEWTON_ITERS = 2
 NEWTON_ITERS_MAX = 3
@@ -80,8 +80,6 @@ class FixedStepSolver:
     def solve(self, p, t_end: float, terminal: set[str] | None = None, t0: float = 0.0) -> Result:
         m, dt = self.model, self.dt
         p = np.asarray(p, float)
-        if terminal is None:
-            terminal = {e.name for e in m.events if e.terminal}
         wall0 = time.perf_counter()
         x0, z0 = m.initial_state(p, t0)
         y0 = np.concatenate([x0, z0])
@@ -91,55 +89,16 @@ class FixedStepSolver:
         T, REC = [np.array([t0])], [np.array(m.output_subset_fn(self.record)(t0, x0, z0, p)).reshape(1, -1)]
         TS, YS = [np.array([t0])], [y0[None]]
         ev_prev = np.array(m.event_fn(t0, x0, z0, p)).ravel()
-        armed = ev_prev > 0
-        seen: set[str] = set()
-        hits, end_reason, done = [], "t_end", 0
+        events = EventTracker(m.events, terminal_events(m, terminal), ev_prev)
+        end_reason, done = "t_end", 0
         work = {"residual_evals": 0, "newton_iters": 0, "redone_chunks": 0}
         while done < n_total and end_reason == "t_end":
             tn = t0 + dt * (done + 1 + np.arange(self.chunk))
             n_use = min(self.chunk, n_total - done)
-            for K, steps in ((self.newton_iters, self._steps), (self.newton_iters_max, self._steps_more)):
-                try:
-                    with captured_c_output():       # CasADi's own dump of a failing call
-                        pairs, recs, evs, norms = steps(pair, ca.DM(tn).T, dt, p)
-                except RuntimeError as exc:         # e.g. NaN in the step's sparse system
-                    y_start = np.array(pair[:m.nx + m.nz]).ravel()
-                    reason = str(exc).strip().splitlines()[-1]
-                    raise SolverError(self.name, float(tn[0] - dt),
-                                      dict(zip(m.state_names + m.alg_names, y_start)),
-                                      f"the step equations failed in the next {n_use} steps "
-                                      f"({reason})") from None
-                norms = np.array(norms).ravel()
-                if np.all(norms[:n_use] <= NEWTON_TOL) or K == self.newton_iters_max:
-                    break
-                work["redone_chunks"] += 1      # the rejected attempt's work counts
-                work["residual_evals"] += n_use * (K + 1)
-                work["newton_iters"] += n_use * K
+            pairs, recs, evs, norms, K = self._chunk(pair, tn, n_use, p, work)
             evs = np.array(evs).T.reshape(self.chunk, -1)
-            cut = n_use
-            for k in range(n_use):
-                fired = armed & (evs[k] <= 0)
-                armed = (armed | (evs[k] > 0)) & ~fired     # each event fires once
-                for i in np.flatnonzero(fired):
-                    e = m.events[i]
-                    if e.name in seen:
-                        continue
-                    seen.add(e.name)
-                    te = crossing_time(tn[:n_use], evs[:n_use, i], k, tn[0] - dt, ev_prev[i])
-                    hits.append(EventHit(e.name, te, e.name in terminal, e.doc))
-                    if e.name in terminal:
-                        end_reason = e.name
-                if end_reason != "t_end":
-                    cut = k + 1
-                    break
-            bad = np.flatnonzero(~(norms[:cut] <= NEWTON_TOL))
-            if len(bad):
-                k = bad[0]
-                y_bad = np.array(pairs[:m.nx + m.nz, k]).ravel()
-                raise SolverError(self.name, float(tn[k]),
-                                  dict(zip(m.state_names + m.alg_names, y_bad)),
-                                  f"Newton ({K} iterations) left |F| = "
-                                  f"{norms[k]:.3g} > {NEWTON_TOL:g}: step dt = {dt:g} s too large")
+            cut, end_reason = self._events_in_chunk(events, tn, n_use, evs, ev_prev)
+            self._check_newton(norms[:cut], pairs, tn, K)
             ev_prev = evs[n_use - 1]
             rec = [j for j in range(cut) if (done + j + 1) % self.record_every == 0 or j == cut - 1]
             T.append(tn[rec])
@@ -158,5 +117,52 @@ class FixedStepSolver:
                                   same_grid=self.keep_every == self.record_every == 1)
         stats = {"steps": done, **work, "jacobian_evals": work["newton_iters"],
                  "wall_s": time.perf_counter() - wall0}
-        return Result(m.name, self.name, T, signals, sorted(hits, key=lambda h: h.t), end_reason,
+        return Result(m.name, self.name, T, signals, events.hits_until(np.inf), end_reason,
                       stats, dict(zip(m.param_names, map(float, p))), states)
+
+    def _chunk(self, pair, tn, n_use, p, work):
+        """The next chunk of steps from ``pair``, with NEWTON_ITERS iterations per step,
+        redone with NEWTON_ITERS_MAX if a step of it (of the first n_use) left
+        |F| > NEWTON_TOL; returns pairs, outputs, events, |F| and the iterations."""
+        m, dt = self.model, self.dt
+        for K, steps in ((self.newton_iters, self._steps), (self.newton_iters_max, self._steps_more)):
+            try:
+                with captured_c_output():       # CasADi's own dump of a failing call
+                    pairs, recs, evs, norms = steps(pair, ca.DM(tn).T, dt, p)
+            except RuntimeError as exc:         # e.g. NaN in the step's sparse system
+                y_start = np.array(pair[:m.nx + m.nz]).ravel()
+                reason = str(exc).strip().splitlines()[-1]
+                raise SolverError(self.name, float(tn[0] - dt),
+                                  dict(zip(m.state_names + m.alg_names, y_start)),
+                                  f"the step equations failed in the next {n_use} steps "
+                                  f"({reason})") from None
+            norms = np.array(norms).ravel()
+            if np.all(norms[:n_use] <= NEWTON_TOL) or K == self.newton_iters_max:
+                return pairs, recs, evs, norms, K
+            work["redone_chunks"] += 1      # the rejected attempt's work counts
+            work["residual_evals"] += n_use * (K + 1)
+            work["newton_iters"] += n_use * K
+
+    def _events_in_chunk(self, events, tn, n_use, evs, ev_prev):
+        """Record the chunk's event hits (cubic crossing times); returns the steps to
+        keep (up to a terminal event's step) and the end reason."""
+        for k in range(n_use):
+            reason = None
+            for i in events.fire(evs[k]):
+                te = crossing_time(tn[:n_use], evs[:n_use, i], k, tn[0] - self.dt, ev_prev[i])
+                hit = events.record(i, te)
+                reason = reason or (hit.name if hit.terminal else None)   # the first terminal one
+            if reason:
+                return k + 1, reason
+        return n_use, "t_end"
+
+    def _check_newton(self, norms, pairs, tn, K):
+        """A kept step whose Newton iteration did not converge ends the run."""
+        bad = np.flatnonzero(~(norms <= NEWTON_TOL))
+        if len(bad):
+            m, k = self.model, bad[0]
+            y_bad = np.array(pairs[:m.nx + m.nz, k]).ravel()
+            raise SolverError(self.name, float(tn[k]), dict(zip(m.state_names + m.alg_names, y_bad)),
+                              f"Newton ({K} iterations) left |F| = "
+                              f"{norms[k]:.3g} > {NEWTON_TOL:g}: step dt = {self.dt:g} s too large")
+

@@ -26,12 +26,16 @@ from scikits.odes import dae as odes_dae
 
 from crashdae.core.dae import Model
 from crashdae.codegen.ccode import LibraryFunction
-from crashdae.core.result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
+from crashdae.core.result import RecordedSignals, Result, SolverError, StateTrajectory
+from crashdae.solve.events import EventTracker, terminal_events
 from crashdae.solve.idas import check_tolerances
 from crashdae.solve.native import native_library
 
 #: internal steps before the run is given up as too much work
 MAX_STEPS = 200_000
+#: IDA stops on the root it located, where an event's function may be left a
+#: rounding error above zero: up to this much of max(1, |g before|) counts as zero
+IDA_ROOT_TOL = 1e-12
 
 
 @lru_cache(maxsize=16)
@@ -62,13 +66,52 @@ class IdaSolver:
     def solve(self, p, t_end: float, terminal: set[str] | None = None, t0: float = 0.0) -> Result:
         m = self.model
         p = np.asarray(p, float)
-        if terminal is None:
-            terminal = {e.name for e in m.events if e.terminal}
         wall0 = time.perf_counter()
         counts = {"residual_evals": 0, "jacobian_evals": 0}
-        res_c, jac_c, rows, cols, ev_c = self._res, self._jac, self._rows, self._cols, self._ev
         q = self._derived(p)[0].copy()      # the parameter-only subexpressions, once
-        nx = m.nx
+        events = EventTracker(m.events, terminal_events(m, terminal), root_tol=IDA_ROOT_TOL)
+        solver, y0 = self._start(p, q, t_end, t0, counts, events)
+        first = solver.init_step(t0, y0[0], y0[1])
+        if first.flag < 0:
+            raise SolverError(self.name, t0, self._state(y0[0]), f"SUNDIALS IDA {first.message}")
+        y_now = np.array(first.values.y, float)
+        T, Y, YP = [float(first.values.t)], [y_now], [np.array(first.values.ydot, float)]
+        events.arm(self._ev(t0, y_now[:m.nx], y_now[m.nx:], p, q)[0])
+        end_reason, steps = "t_end", 0
+        while True:
+            out = solver.step(t_end)
+            steps += 1
+            if out.flag < 0:
+                t_err = out.errors.t if out.errors.t is not None else T[-1]
+                raise SolverError(self.name, float(t_err), self._state(Y[-1]),
+                                  f"SUNDIALS IDA {out.message}", t_state=float(T[-1]))
+            t, y, yp = float(out.values.t), np.array(out.values.y, float), np.array(out.values.ydot, float)
+            if t > T[-1]:
+                T.append(t), Y.append(y), YP.append(yp)
+            stop = [i for i in events.fire(self._ev(t, y[:m.nx], y[m.nx:], p, q)[0])
+                    if events.record(i, t).terminal]
+            if stop:
+                end_reason = m.events[stop[0]].name      # the first terminal one
+                break
+            if t >= t_end * (1 - 1e-14):
+                break
+            if steps >= MAX_STEPS:
+                raise SolverError(self.name, t, self._state(y),
+                                  f"{MAX_STEPS} internal steps before t_end = {t_end:g} s "
+                                  "(too much work: a stiff or singular region)")
+        stats = {"steps": steps, **counts, "newton_iters": None, "wall_s": 0.0}
+        result = self._dense_output(np.array(T), np.array(Y), np.array(YP), p,
+                                    events.hits_until(np.inf), end_reason)
+        stats["wall_s"] = time.perf_counter() - wall0
+        result.stats = stats
+        result.step_times = np.array(T)         # IDA's own steps (step-size studies)
+        return result
+
+    def _start(self, p, q, t_end, t0, counts, events):
+        """scikits-odes' IDA on the compiled residual, iteration matrix and events;
+        returns it with the consistent-in-x start (y0, y'0)."""
+        m = self.model
+        res_c, jac_c, rows, cols, ev_c = self._res, self._jac, self._rows, self._cols, self._ev
 
         def residual(t, y, yp, out):
             counts["residual_evals"] += 1
@@ -81,13 +124,11 @@ class IdaSolver:
             J[rows, cols] = jac_c(t, y, yp, p, cj, q)[0]
             return 0
 
-        fired_once = np.zeros(len(m.events), bool)
-
         def roots(t, y, yp, g):
             # an event fires once; then its function is held at 1 for IDA (one that
             # hovers at zero would stop IDA's root search with IDA_ILL_INPUT), as
             # codegen/c/driver.c
-            g[:] = np.where(fired_once, 1.0, ev_c(t, y[:nx], y[nx:], p, q)[0])
+            g[:] = np.where(events.fired_once, 1.0, ev_c(t, y[:m.nx], y[m.nx:], p, q)[0])
             return 0
 
         x0, z0 = m.initial_state(p, t0)
@@ -96,7 +137,7 @@ class IdaSolver:
         yp0 = np.concatenate([f0, np.zeros(m.nz)])
         atol = self.atol * np.concatenate([m.x_scale, m.z_scale])
         opts = dict(rtol=self.rtol, atol=atol, jacfn=jacobian, old_api=False,
-                    algebraic_vars_idx=list(range(nx, nx + m.nz)) or None,
+                    algebraic_vars_idx=list(range(m.nx, m.nx + m.nz)) or None,
                     compute_initcond="yp0" if m.nz else None,
                     compute_initcond_t0=min(1e-6, t_end / 10),
                     one_step_compute=True, max_steps=MAX_STEPS, tstop=t_end)
@@ -104,54 +145,7 @@ class IdaSolver:
             opts.update(rootfn=roots, nr_rootfns=len(m.events))
         if self.max_step_s:
             opts["max_step_size"] = self.max_step_s
-        solver = odes_dae("ida", residual, **opts)
-        first = solver.init_step(t0, y0, yp0)
-        if first.flag < 0:
-            raise SolverError(self.name, t0, self._state(y0), f"SUNDIALS IDA {first.message}")
-        y_now = np.array(first.values.y, float)
-        T, Y, YP = [float(first.values.t)], [y_now], [np.array(first.values.ydot, float)]
-        g_prev = ev_c(t0, y_now[:nx], y_now[nx:], p, q)[0].copy()
-        armed = g_prev > 0
-        hits, end_reason, steps = [], "t_end", 0
-        while True:
-            out = solver.step(t_end)
-            steps += 1
-            if out.flag < 0:
-                t_err = out.errors.t if out.errors.t is not None else T[-1]
-                raise SolverError(self.name, float(t_err), self._state(Y[-1]),
-                                  f"SUNDIALS IDA {out.message}", t_state=float(T[-1]))
-            t, y, yp = float(out.values.t), np.array(out.values.y, float), np.array(out.values.ydot, float)
-            if t > T[-1]:
-                T.append(t), Y.append(y), YP.append(yp)
-            g = ev_c(t, y[:nx], y[nx:], p, q)[0]
-            fired = armed & (g <= 1e-12 * np.maximum(1, np.abs(g_prev)))
-            armed = armed | (g > 0)
-            stop = None
-            for i in np.flatnonzero(fired):
-                e = m.events[i]
-                if e.name in {h.name for h in hits}:
-                    continue
-                hits.append(EventHit(e.name, t, e.name in terminal, e.doc))
-                fired_once[i] = True
-                if e.name in terminal:
-                    stop = e.name
-            armed &= ~fired
-            g_prev = g.copy()
-            if stop:
-                end_reason = stop
-                break
-            if t >= t_end * (1 - 1e-14):
-                break
-            if steps >= MAX_STEPS:
-                raise SolverError(self.name, t, self._state(y),
-                                  f"{MAX_STEPS} internal steps before t_end = {t_end:g} s "
-                                  "(too much work: a stiff or singular region)")
-        stats = {"steps": steps, **counts, "newton_iters": None, "wall_s": 0.0}
-        result = self._dense_output(np.array(T), np.array(Y), np.array(YP), p, hits, end_reason)
-        stats["wall_s"] = time.perf_counter() - wall0
-        result.stats = stats
-        result.step_times = np.array(T)         # IDA's own steps (step-size studies)
-        return result
+        return odes_dae("ida", residual, **opts), (y0, yp0)
 
     def _evaluate_record(self, grid, X, Z, p) -> np.ndarray:
         """Recorded outputs at every grid point, in one call of the compiled library."""

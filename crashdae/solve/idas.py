@@ -23,8 +23,8 @@ from scipy.optimize import brentq
 
 from crashdae.core.dae import Model
 from crashdae.core.quiet import captured_c_output
-from crashdae.solve.events import crossing_time
-from crashdae.core.result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
+from crashdae.core.result import RecordedSignals, Result, SolverError, StateTrajectory
+from crashdae.solve.events import EventTracker, crossing_time, terminal_events
 from crashdae.solve.forward import StateSensitivities, sensitivity_system
 
 #: Tolerances below these are not attainable in double precision (IDAS's
@@ -220,96 +220,70 @@ class IdasSolver:
                t0: float = 0.0) -> Result:
         m = self.model
         p = np.asarray(p, float)
-        if terminal is None:
-            terminal = {e.name for e in m.events if e.terminal}
-        unknown = terminal - {e.name for e in m.events}
-        if unknown:
-            raise ValueError(f"unknown event(s) {sorted(unknown)}")
+        terminal = terminal_events(m, terminal)
         wall0 = time.perf_counter()
         self._stats = {}
         x, z = m.initial_state(p, t0)
-        rec_fn, keep = self._record_fn, self.keep_every
-        T, Y = [np.array([t0])], [np.array(rec_fn(t0, x, z, p)).reshape(1, -1)]
-        TS, XS, ZS = [np.array([t0])], [x[None]], [z[None]]
+        kept = _Kept(m, t0, np.array(self._record_fn(t0, x, z, p)).reshape(1, -1), x, z)
         e_prev = np.array(m.event_fn(t0, x, z, p)).ravel()
-        armed = e_prev > 0
-        hits: list[EventHit] = []
-        seen: set[str] = set()
-        end_reason, t = "t_end", t0
-        h = self.chunk_s
+        events = EventTracker(m.events, terminal, e_prev)
+        end_reason, t, h = "t_end", t0, self.chunk_s
         while t < t_end - 1e-15 and end_reason == "t_end":
-            try:
-                xs, zs = self._call(self._chunk_int, t, h, x, z, p)
-            except SolverError:
-                # a terminal event may lie before the failure (the model can be
-                # undefined beyond it): retry shorter chunks before giving up
-                if h <= self.chunk_s * 1e-4:
-                    raise
-                h /= 10
-                continue
-            h_used = h
-            h = min(self.chunk_s, 2 * h)
+            h_used, xs, zs = self._advance(t, h, x, z, p)
+            h = min(self.chunk_s, 2 * h_used)
             ts = t + h_used * self._grid
             trow = ca.DM(ts).T
             ev = np.array(m.event_fn(trow, xs, zs, p)).T.reshape(len(ts), -1)
-            ys = np.array(rec_fn(trow, xs, zs, p)).T.reshape(len(ts), -1)
-            column = lambda k: (np.array(xs[:, k]).ravel(), np.array(zs[:, k]).ravel())
-            cut = None
-            for k in range(len(ts)):
-                fired = armed & (ev[k] <= 0)
-                armed |= ev[k] > 0
-                for i in np.flatnonzero(fired):
-                    e = m.events[i]
-                    if e.name in seen:
-                        continue
-                    seen.add(e.name)
-                    stop = e.name in terminal
-                    if not stop:
-                        # recorded only: no restart, the root of the dense output's cubic
-                        hits.append(EventHit(e.name, crossing_time(ts, ev[:, i], k, t, e_prev[i]),
-                                             False, e.doc))
-                        continue
-                    tk0, (xk0, zk0) = ((t, (x, z)) if k == 0 else (ts[k - 1], column(k - 1)))
-                    te, xe, ze = self._locate(i, tk0, ts[k] - tk0, xk0, zk0, p)
-                    hits.append(EventHit(e.name, te, True, e.doc))
-                    if cut is None or te < cut[0]:
-                        cut = (te, xe, ze, k, e.name)
-                if cut is not None:
-                    break
-            n_keep = cut[3] if cut is not None else len(ts)
-            idx = np.arange(keep - 1, n_keep, keep)
-            T.append(ts[:n_keep])
-            Y.append(ys[:n_keep])
-            if len(idx):
-                TS.append(ts[idx])
-                XS.append(np.array(xs[:, list(idx)]).T.reshape(len(idx), m.nx))
-                ZS.append(np.array(zs[:, list(idx)]).T.reshape(len(idx), m.nz))
+            ys = np.array(self._record_fn(trow, xs, zs, p)).T.reshape(len(ts), -1)
+            cut = self._events_in_chunk(events, t, x, z, ts, xs, zs, ev, e_prev, p)
+            kept.add(ts, ys, xs, zs, cut[3] if cut is not None else len(ts), self.keep_every)
             if cut is not None:
-                te, xe, ze, k, name = cut
-                hits = [hit for hit in hits if hit.t <= te]
-                T.append(np.array([te]))
-                Y.append(np.array(rec_fn(te, xe, ze, p)).reshape(1, -1))
-                TS.append(np.array([te]))
-                XS.append(xe[None])
-                ZS.append(ze[None])
-                end_reason = name
+                te, xe, ze, _, end_reason = cut
+                kept.end(te, np.array(self._record_fn(te, xe, ze, p)).reshape(1, -1), xe, ze)
                 break
             t = ts[-1]
-            x, z = column(len(ts) - 1)
+            x, z = _column(xs, zs, len(ts) - 1)
             e_prev = ev[-1]
-        T, Y = np.concatenate(T), np.concatenate(Y)
-        TS, XS = np.concatenate(TS), np.concatenate(XS)
-        ZS = np.concatenate(ZS).reshape(len(TS), m.nz)
-        if end_reason == "t_end":
-            keep_t, keep_s = T <= t_end + 1e-12, TS <= t_end + 1e-12
-            T, Y, TS, XS, ZS = T[keep_t], Y[keep_t], TS[keep_s], XS[keep_s], ZS[keep_s]
+        T, Y, TS, XS, ZS = kept.arrays(t_end if end_reason == "t_end" else None)
         self._stats["wall_s"] = time.perf_counter() - wall0
         states = StateTrajectory(m, TS, XS, ZS, p)
         signals = RecordedSignals({n: Y[:, j] for j, n in enumerate(self.record)}, states,
-                                  same_grid=keep == 1)
-        return Result(m.name, self.name, T, signals, sorted(hits, key=lambda e: e.t),
-                      end_reason, dict(self._stats), dict(zip(m.param_names, map(float, p))),
-                      states)
+                                  same_grid=self.keep_every == 1)
+        hits = events.hits_until(cut[0] if end_reason != "t_end" else np.inf)
+        return Result(m.name, self.name, T, signals, hits, end_reason, dict(self._stats),
+                      dict(zip(m.param_names, map(float, p))), states)
+
+    def _advance(self, t, h, x, z, p):
+        """The next chunk from t: its length and the solution on its grid.  A terminal
+        event may lie before a failure (the model can be undefined beyond it): a
+        failed chunk is retried ten times shorter, down to 1e-4 of a chunk."""
+        while True:
+            try:
+                xs, zs = self._call(self._chunk_int, t, h, x, z, p)
+                return h, xs, zs
+            except SolverError:
+                if h <= self.chunk_s * 1e-4:
+                    raise
+                h /= 10
+
+    def _events_in_chunk(self, events, t, x, z, ts, xs, zs, ev, e_prev, p):
+        """Record the chunk's event hits; returns the earliest terminal one as
+        (t, x, z, grid index, name), or None.  A recorded-only event is timed by the
+        root of the dense output's cubic (no restart); a terminal one by Brent."""
+        cut = None
+        for k in range(len(ts)):
+            for i in events.fire(ev[k]):
+                if not events.is_terminal(i):
+                    events.record(i, crossing_time(ts, ev[:, i], k, t, e_prev[i]))
+                    continue
+                tk0, (xk0, zk0) = (t, (x, z)) if k == 0 else (ts[k - 1], _column(xs, zs, k - 1))
+                te, xe, ze = self._locate(i, tk0, ts[k] - tk0, xk0, zk0, p)
+                events.record(i, te)
+                if cut is None or te < cut[0]:
+                    cut = (te, xe, ze, k, events.events[i].name)
+            if cut is not None:
+                return cut
+        return None
 
     def _locate(self, i, t0, dt, x0, z0, p):
         """First root of event i in (t0, t0 + dt], by Brent on the step length."""
@@ -339,3 +313,45 @@ def idas_solver(model: Model, rtol: float = 1e-8, atol: float = 1e-8,
     """One IdasSolver per model and options: built once, reused for every solve."""
     return IdasSolver(model, rtol, atol, max_step_s, chunk_points, chunk_s,
                       record=record, keep_every=keep_every)
+
+
+def _column(xs, zs, k):
+    """Grid point k of a chunk's solution as flat arrays."""
+    return np.array(xs[:, k]).ravel(), np.array(zs[:, k]).ravel()
+
+
+class _Kept:
+    """The recorded outputs on every grid point and the states on every keep-th,
+    chunk by chunk."""
+
+    def __init__(self, m, t0, y0, x0, z0):
+        self.m = m
+        self.T, self.Y = [np.array([t0])], [y0]
+        self.TS, self.XS, self.ZS = [np.array([t0])], [x0[None]], [z0[None]]
+
+    def add(self, ts, ys, xs, zs, n_keep, keep):
+        idx = np.arange(keep - 1, n_keep, keep)
+        self.T.append(ts[:n_keep])
+        self.Y.append(ys[:n_keep])
+        if len(idx):
+            self.TS.append(ts[idx])
+            self.XS.append(np.array(xs[:, list(idx)]).T.reshape(len(idx), self.m.nx))
+            self.ZS.append(np.array(zs[:, list(idx)]).T.reshape(len(idx), self.m.nz))
+
+    def end(self, te, ye, xe, ze):
+        """The terminal event's point."""
+        self.T.append(np.array([te]))
+        self.Y.append(ye)
+        self.TS.append(np.array([te]))
+        self.XS.append(xe[None])
+        self.ZS.append(ze[None])
+
+    def arrays(self, t_end=None):
+        """T, Y, TS, XS, ZS; cut at t_end (a chunk may end past it) when given."""
+        T, Y = np.concatenate(self.T), np.concatenate(self.Y)
+        TS, XS = np.concatenate(self.TS), np.concatenate(self.XS)
+        ZS = np.concatenate(self.ZS).reshape(len(TS), self.m.nz)
+        if t_end is None:
+            return T, Y, TS, XS, ZS
+        keep_t, keep_s = T <= t_end + 1e-12, TS <= t_end + 1e-12
+        return T[keep_t], Y[keep_t], TS[keep_s], XS[keep_s], ZS[keep_s]

@@ -28,6 +28,7 @@ from crashdae.codegen.generate import STRUCTURE_FILES, write_sources
 from crashdae.solve.forward import StateSensitivities, native_sensitivity
 from crashdae.solve.idas import check_tolerances
 from crashdae.core.result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
+from crashdae.solve.events import terminal_events
 
 LIBRARY = "libcrashdae_model.so"
 _dp, _ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
@@ -135,8 +136,7 @@ class NativeSolver:
         m = self.model
         wall0 = time.perf_counter()
         p = np.ascontiguousarray(p, dtype=float)
-        if terminal is None:
-            terminal = {e.name for e in m.events if e.terminal}
+        terminal = terminal_events(m, terminal)
         term = (ctypes.c_int * max(1, len(m.events)))(*[int(e.name in terminal) for e in m.events])
         opt = _Options(t0, t_end, self.output_step_s, self.rtol, self.atol, self.max_step_s,
                        0.0, self.keep_every, term)          # fixed_dt 0: adaptive IDAS
@@ -149,7 +149,8 @@ class NativeSolver:
         try:
             if res.status:
                 names = m.state_names + m.alg_names
-                state = dict(zip(names, np.ctypeslib.as_array(res.y_state, (len(names),)).copy()))
+                state = (dict(zip(names, np.ctypeslib.as_array(res.y_state, (len(names),)).copy()))
+                         if res.y_state else {})      # none when the set-up ran out of memory
                 raise SolverError(self.name, res.t_fail, state, res.message.decode(),
                                   t_state=res.t_state)
             result = self._result(res, p)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from crashdae.core.files import MODELS_DIR
 from crashdae.workflows.verify import Case, verify_case
-from crashdae.core.progress import Progress
+from tqdm import tqdm
 
 CASES = ([Case(f"bag {d}", str(MODELS_DIR / "airbags" / f"{d}.toml"))
           for d in ("design1", "design2", "design3")]
@@ -44,12 +44,15 @@ def run(out_dir, quick: bool = False, progress: bool = True, jobs: int = 2) -> P
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     todo = [(c, c.kind == "bag" or not quick) for c in CASES]
-    prog = Progress(len(todo), "export", enabled=progress)
+    prog = tqdm(total=len(todo), desc="export", unit="run", disable=not progress)
     results = {}
     with mp.get_context("fork").Pool(max(1, jobs)) as pool:
         for case, r in pool.imap_unordered(_one, todo):
             results[case] = r
-            prog.step(case.label + (f": {r['error']}" if "error" in r else ""))
+            prog.set_postfix_str(case.label + (f": {r['error']}" if "error" in r else ""),
+                                 refresh=False)
+            prog.update()
+    prog.close()
     rows = [results[c] for c in CASES]
     path = out / "report.md"
     path.write_text(report(rows, quick))

@@ -25,7 +25,7 @@ import numpy as np  # noqa: E402
 from crashdae import crash  # noqa: E402
 from crashdae.components.spine import G_DRI  # noqa: E402
 from crashdae.workflows.occupant import DRI_LIMIT, LUMBAR_LIMIT_N, PEAK_LIMIT_G, exact_pulse_dri, pulse_dri, short_pulse_factor
-from crashdae.core.progress import Progress  # noqa: E402
+from tqdm import tqdm  # noqa: E402
 
 MODELS = MODELS_DIR
 AIRCRAFT = str(MODELS / "eh101.toml")
@@ -96,14 +96,16 @@ def run(out_dir, quick: bool = False, progress: bool = True, jobs: int = 2) -> P
     start = time.perf_counter()
     checks = dri_checks()
     todo = specs(quick)
-    prog = Progress(len(todo), "occupant", enabled=progress)
+    prog = tqdm(total=len(todo), desc="occupant", unit="run", disable=not progress)
     results = {}
     with mp.get_context("fork").Pool(max(1, jobs)) as pool:
         for res in pool.imap_unordered(run_one, todo):
             results[res["key"]] = res
             occ = res["summary"]["occupants"]
-            prog.step(f"{' '.join(res['key'])}: DRI pilot {occ['pilot']['dri']:.1f}, "
-                      f"passenger {occ['passenger']['dri']:.1f}")
+            prog.set_postfix_str(f"{' '.join(res['key'])}: DRI pilot {occ['pilot']['dri']:.1f}, "
+                                 f"passenger {occ['passenger']['dri']:.1f}", refresh=False)
+            prog.update()
+    prog.close()
     figures = [_plot_criteria(out, results, sc) for sc in _scenarios(results)]
     figures.append(_plot_histories(out, results, _scenarios(results)[0], "design2"))
     path = out / "report.md"

@@ -24,7 +24,7 @@ import numpy as np  # noqa: E402
 
 from crashdae import crash  # noqa: E402
 from crashdae.cases.eh101.paper_tables import PAPER  # noqa: E402,F401
-from crashdae.core.progress import Progress  # noqa: E402
+from tqdm import tqdm  # noqa: E402
 from crashdae.app.study import bag_validation  # noqa: E402
 from crashdae.cases.eh101 import load_aircraft
 from crashdae.workflows.calibration.fit import Problem, exclude_cut_values
@@ -100,7 +100,7 @@ def run(out_dir, progress: bool = True, jobs: int = 2) -> Path:
     specs = matrix_specs() + check_specs()
     # most expensive first (gas bags), for an even load on the pool
     specs.sort(key=lambda s: (s[0][2] != "gas", s[0][3] != ""))
-    prog = Progress(len(specs), "crash", enabled=progress)
+    prog = tqdm(total=len(specs), desc="crash", unit="run", disable=not progress)
     results = {}
     ctx = mp.get_context("fork")
     with ctx.Pool(max(1, jobs)) as pool:
@@ -108,8 +108,10 @@ def run(out_dir, progress: bool = True, jobs: int = 2) -> Path:
             results[res["key"]] = res
             t, d, r_, tag = res["key"]
             pk = res["summary"]["peaks_g"]
-            prog.step(f"test {t} {d} {r_} {tag}: pilot {pk['pilot']:.1f} g, passenger "
-                      f"{pk['passenger']:.1f} g, engine {pk['engine']:.1f} g")
+            prog.set_postfix_str(f"test {t} {d} {r_} {tag}: pilot {pk['pilot']:.1f} g, passenger "
+                                 f"{pk['passenger']:.1f} g, engine {pk['engine']:.1f} g", refresh=False)
+            prog.update()
+    prog.close()
     report = _report(out, results, bag_report, calibration_rows(), time.perf_counter() - start)
     path = out / "report.md"
     path.write_text(report)
@@ -296,76 +298,88 @@ def _report(out, results, bag_report, calibration_rows, elapsed) -> str:
     bag_text = bag_text.replace("](", "](bag/")
     L += ["## Part 1: the bag model", bag_text, ""]
 
-    # calibration
     L += ["## Part 2: crash matrix", ""] + _calibration_section(calibration_rows)
-    # tables 6, 7
     for rep in REPRESENTATIONS:
-        L += [f"### Tables 6 and 7, airbags as `{rep}`", ""]
-        for test in (1, 2):
-            L += _table(results, test, rep) + [""]
-        airbag_devs = []
-        for test in (1, 2):
-            for design in DESIGNS[1:]:
-                for j, role in enumerate(ROLES):
-                    airbag_devs.append(_dev(peak(results, test, design, rep, role), PAPER[test][design][j]))
-        within = sum(abs(d) <= TABLE_TOL for d in airbag_devs)
-        within25 = sum(abs(d) <= TABLE_TOL_TIGHT for d in airbag_devs)
-        lowest = all(peak(results, test, "design2", rep, role) >= max(
-            peak(results, test, d, rep, role) for d in ("design1", "design3"))
-            for test in (1, 2) for role in ROLES)
-        L += [f"Predictions (no number was changed after seeing them), airbags as `{rep}`:", "",
-              f"- Airbag peaks (18 of Tables 6-7) within {TABLE_TOL:.0%} of the paper: "
-              f"**{within} of {len(airbag_devs)}**, within {TABLE_TOL_TIGHT:.0%}: "
-              f"**{within25} of {len(airbag_devs)}**; mean |deviation| "
-              f"{100 * np.mean(np.abs(airbag_devs)):.0f}%, max "
-              f"{100 * max(abs(d) for d in airbag_devs):.0f}%.",
-              f"- Design 2 gives the lowest peak at every point in tests 1 and 2 (paper): "
-              f"**{'yes' if lowest else 'no'}**.", ""]
-        L += [f"Peaks are unfiltered; beside them SAE J211 CFC 180 and CFC 60 (`{rep}`):", ""]
-        for test in (1, 2, 3):
-            L += _filtered_table(results, test, rep) + [""]
-        for test in (1, 2, 3):
-            L += [f"![Test {test} {rep}]({_plot_histories(out, results, test, rep)})", ""]
-
+        L += _tables_section(out, results, rep)
     L += _cut_table(results)
-
-    # test 3 in words and numbers
     L += ["### Test 3 (15 m/s, gear down): the paper's findings checked", ""]
     for rep in REPRESENTATIONS:
-        red_up = np.mean([1 - peak(results, 2, d, rep, r) / peak(results, 2, "none", "none", r)
-                          for d in DESIGNS[1:] for r in ROLES])
-        red_down = np.mean([1 - peak(results, 3, d, rep, r) / peak(results, 3, "none", "none", r)
-                            for d in DESIGNS[1:] for r in ROLES])
-        lag21 = _lag(results, "design1", "design2", rep)
-        lag23 = _lag(results, "design3", "design2", rep)
-        lag_ok = all(abs(lag - LAG_TARGET_S) <= LAG_TOL_S for lag in (lag21, lag23))
-        oleo_none = results[_key(3, "none", "none")]["summary"]["oleo_peak_N"]
-        oleo = {d: results[_key(3, d, rep)]["summary"]["oleo_peak_N"] for d in DESIGNS[1:]}
-        settle = {d: _oleo_settle_time(results[_key(3, d, "none" if d == "none" else rep)]["hist"])
-                  for d in DESIGNS}
-        oleo_ok = (all(v < oleo_none for v in oleo.values())
-                   and all(settle[d] < settle["none"] for d in DESIGNS[1:]))
-        tp = {d: results[_key(3, d, "none" if d == "none" else rep)]["summary"]["t_peak_s"]["passenger"]
-              for d in DESIGNS}
-        L += [f"Predictions, airbags as `{rep}`:", "",
-              f"1. Mean peak reduction by the airbags (3 designs x 3 points): gear up (test 2) "
-              f"{100 * red_up:.0f}%, gear down (test 3) {100 * red_down:.0f}%. Paper: airbags "
-              f"reduce peaks far less with the gear down: **{'yes' if red_down < red_up else 'no'}**.",
-              f"2. Design 2's passenger history lags design 1's by {1e3 * lag21:.0f} ms and design "
-              f"3's by {1e3 * lag23:.0f} ms (cross-correlation). Paper: about 30 ms (read "
-              f"+-{1e3 * LAG_TOL_S:.0f} ms): **{'yes' if lag_ok else 'no'}**. Passenger peak "
-              f"times: " + ", ".join(f"{d} {1e3 * v:.0f} ms" for d, v in tp.items()) + ".",
-              f"3. Oleo peak load (3 legs): without airbags {oleo_none / 1e3:.0f} kN; with "
-              + ", ".join(f"{d} {v / 1e3:.0f} kN" for d, v in oleo.items())
-              + ". The load is last above 5% of its maximum at: "
-              + ", ".join(f"{d} {1e3 * v:.0f} ms" for d, v in settle.items())
-              + f". Paper: lower with airbags, and down to zero earlier (0.12 s against 0.15 s): "
-                f"**{'yes' if oleo_ok else 'no'}**.", ""]
-        L += [f"![Fig 15 {rep}]({_plot_loads(out, results, rep)})", ""]
-
+        L += _test3_section(out, results, rep)
     L += _occupant_section(results)
-    # checks
-    L += ["### Regularisation and output-grid independence", "",
+    L += _regularisation_section(results) + _effort_section(results)
+    return "\n".join(L) + "\n"
+
+
+def _tables_section(out, results, rep) -> list[str]:
+    """Tables 6 and 7 with the airbags as ``rep``: peaks, deviations, filtered peaks, plots."""
+    L = [f"### Tables 6 and 7, airbags as `{rep}`", ""]
+    for test in (1, 2):
+        L += _table(results, test, rep) + [""]
+    airbag_devs = []
+    for test in (1, 2):
+        for design in DESIGNS[1:]:
+            for j, role in enumerate(ROLES):
+                airbag_devs.append(_dev(peak(results, test, design, rep, role), PAPER[test][design][j]))
+    within = sum(abs(d) <= TABLE_TOL for d in airbag_devs)
+    within25 = sum(abs(d) <= TABLE_TOL_TIGHT for d in airbag_devs)
+    lowest = all(peak(results, test, "design2", rep, role) >= max(
+        peak(results, test, d, rep, role) for d in ("design1", "design3"))
+        for test in (1, 2) for role in ROLES)
+    L += [f"Predictions (no number was changed after seeing them), airbags as `{rep}`:", "",
+          f"- Airbag peaks (18 of Tables 6-7) within {TABLE_TOL:.0%} of the paper: "
+          f"**{within} of {len(airbag_devs)}**, within {TABLE_TOL_TIGHT:.0%}: "
+          f"**{within25} of {len(airbag_devs)}**; mean |deviation| "
+          f"{100 * np.mean(np.abs(airbag_devs)):.0f}%, max "
+          f"{100 * max(abs(d) for d in airbag_devs):.0f}%.",
+          f"- Design 2 gives the lowest peak at every point in tests 1 and 2 (paper): "
+          f"**{'yes' if lowest else 'no'}**.", ""]
+    L += [f"Peaks are unfiltered; beside them SAE J211 CFC 180 and CFC 60 (`{rep}`):", ""]
+    for test in (1, 2, 3):
+        L += _filtered_table(results, test, rep) + [""]
+    for test in (1, 2, 3):
+        L += [f"![Test {test} {rep}]({_plot_histories(out, results, test, rep)})", ""]
+    return L
+
+
+def _test3_section(out, results, rep) -> list[str]:
+    """Test 3's findings (paper section on gear down) with the airbags as ``rep``."""
+    L = []
+    red_up = np.mean([1 - peak(results, 2, d, rep, r) / peak(results, 2, "none", "none", r)
+                      for d in DESIGNS[1:] for r in ROLES])
+    red_down = np.mean([1 - peak(results, 3, d, rep, r) / peak(results, 3, "none", "none", r)
+                        for d in DESIGNS[1:] for r in ROLES])
+    lag21 = _lag(results, "design1", "design2", rep)
+    lag23 = _lag(results, "design3", "design2", rep)
+    lag_ok = all(abs(lag - LAG_TARGET_S) <= LAG_TOL_S for lag in (lag21, lag23))
+    oleo_none = results[_key(3, "none", "none")]["summary"]["oleo_peak_N"]
+    oleo = {d: results[_key(3, d, rep)]["summary"]["oleo_peak_N"] for d in DESIGNS[1:]}
+    settle = {d: _oleo_settle_time(results[_key(3, d, "none" if d == "none" else rep)]["hist"])
+              for d in DESIGNS}
+    oleo_ok = (all(v < oleo_none for v in oleo.values())
+               and all(settle[d] < settle["none"] for d in DESIGNS[1:]))
+    tp = {d: results[_key(3, d, "none" if d == "none" else rep)]["summary"]["t_peak_s"]["passenger"]
+          for d in DESIGNS}
+    L += [f"Predictions, airbags as `{rep}`:", "",
+          f"1. Mean peak reduction by the airbags (3 designs x 3 points): gear up (test 2) "
+          f"{100 * red_up:.0f}%, gear down (test 3) {100 * red_down:.0f}%. Paper: airbags "
+          f"reduce peaks far less with the gear down: **{'yes' if red_down < red_up else 'no'}**.",
+          f"2. Design 2's passenger history lags design 1's by {1e3 * lag21:.0f} ms and design "
+          f"3's by {1e3 * lag23:.0f} ms (cross-correlation). Paper: about 30 ms (read "
+          f"+-{1e3 * LAG_TOL_S:.0f} ms): **{'yes' if lag_ok else 'no'}**. Passenger peak "
+          f"times: " + ", ".join(f"{d} {1e3 * v:.0f} ms" for d, v in tp.items()) + ".",
+          f"3. Oleo peak load (3 legs): without airbags {oleo_none / 1e3:.0f} kN; with "
+          + ", ".join(f"{d} {v / 1e3:.0f} kN" for d, v in oleo.items())
+          + ". The load is last above 5% of its maximum at: "
+          + ", ".join(f"{d} {1e3 * v:.0f} ms" for d, v in settle.items())
+          + f". Paper: lower with airbags, and down to zero earlier (0.12 s against 0.15 s): "
+            f"**{'yes' if oleo_ok else 'no'}**.", ""]
+    L += [f"![Fig 15 {rep}]({_plot_loads(out, results, rep)})", ""]
+    return L
+
+
+def _regularisation_section(results) -> list[str]:
+    """Every regularisation variant against its base case."""
+    L = ["### Regularisation and output-grid independence", "",
           "Every regularisation scale (contact smoothing, plastic and failure relaxation times, "
           "vent cut-off) multiplied by 0.5 and 2; and a 4x finer output grid:", "",
           "| case | variant | pilot | passenger | engine | max change |", "|---|---|---:|---:|---:|---:|"]
@@ -377,7 +391,12 @@ def _report(out, results, bag_report, calibration_rows, elapsed) -> str:
         change = max(abs(pk[r] / base[r] - 1) for r in ROLES)
         L.append(f"| test {key[0]} {key[1]} {key[2]} | {key[3]} | " +
                  " | ".join(f"{pk[r]:.2f} g ({base[r]:.2f})" for r in ROLES) + f" | {100 * change:.2f}% |")
-    L += ["", "### Energy audit and solver effort per run", "",
+    return L
+
+
+def _effort_section(results) -> list[str]:
+    """Energy drift and solver effort per run."""
+    L = ["", "### Energy audit and solver effort per run", "",
           "| run | energy drift / KE0 | steps | residual evals | Jacobian evals | solver wall (s) | run total (s) |",
           "|---|---:|---:|---:|---:|---:|---:|"]
     for key, res in sorted(results.items(), key=lambda kv: str(kv[0])):
@@ -386,4 +405,4 @@ def _report(out, results, bag_report, calibration_rows, elapsed) -> str:
         L.append(f"| test {key[0]} {key[1]} {key[2]} {key[3]} | {s['energy']['max_drift_rel']:.1e} | "
                  f"{sv['steps']} | {sv['residual_evals']} | {sv['jacobian_evals']} | {sv['wall_s']:.2f} | "
                  f"{res['total_s']:.2f} |")
-    return "\n".join(L) + "\n"
+    return L

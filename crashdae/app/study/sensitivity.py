@@ -87,8 +87,9 @@ def format_local(rows) -> str:
 # -- 2: sweeps ---------------------------------------------------------------------------
 def _run(out: Path, name: str, keys, rows, workers: int, test: int = 1, design="design1",
          progress=True) -> list[dict]:
-    spec = sweep.SweepSpec(AIRCRAFT, False, str(test), design, "gas", [], "native", list(keys),
-                           [[repr(float(v)) for v in row] for row in rows])
+    spec = sweep.SweepSpec(AIRCRAFT, {"test": str(test), "airbags": design, "airbag_model": "gas"},
+                           solver="native", keys=list(keys),
+                           rows=[[repr(float(v)) for v in row] for row in rows])
     sweep.run(spec, out / "runs" / name, workers=workers, progress=progress)
     return sweep.read_runs(out / "runs" / name)
 

@@ -3,8 +3,10 @@
  * Adaptive: SUNDIALS IDAS, BDF of variable order, the iteration matrix
  * dF/dy + cj dF/dy' from the generated cd_jacobian (compressed sparse
  * columns, filled straight into SUNDIALS' sparse matrix) factored by KLU;
- * events by IDA's root finding (decreasing crossings, each event once);
- * outputs on the output grid from IDA's interpolating polynomial.  With a
+ * events by IDA's root finding (decreasing crossings, each event once, the
+ * first terminal one in index order ends the run: crashdae/solve/events.py);
+ * outputs on the output grid by cubic Hermite interpolation of (y, y') between
+ * IDA's steps (as crashdae/solve/ida.py).  With a
  * cd_sensitivity, IDAS also integrates the forward sensitivities (staggered
  * corrector on the same factored iteration matrix) and stores them on the points
  * where the full state is kept.
@@ -16,11 +18,16 @@
  * (crashdae/solve/fixed.py); event times are the root of the cubic through
  * the steps around the crossing, as crashdae/solve/events.py.
  *
+ * Set-up: every allocation and SUNDIALS constructor is checked (a failure ends
+ * the run through setup_jump with status 3 and its cause), and every SUNDIALS
+ * set-up call's flag (SETUP: a negative one ends the run naming the call).
+ *
  * Initial values: x0 from cd_x0, z0 by Newton on g(t0, x0, z, p) = 0 from
  * cd_z_guess (KLU on dg/dz), y'0 = [f(t0, x0, z0); 0] from the residual; IDA then refines
  * z0 and y'0 with IDACalcIC (IDA_YA_YDP_INIT), as the Python `ida` backend.
  */
 #include <math.h>
+#include <setjmp.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -44,6 +51,25 @@
 #define NEWTON_TOL 1e-4
 #define CHUNK 500
 
+/* ---- set-up failures ------------------------------------------------------------
+ * A NULL from an allocation or a SUNDIALS constructor ends the run at once, through
+ * the jump the entry point set: status 3 and the cause.  What was allocated before
+ * it is not freed (the process is short of memory). */
+static _Thread_local jmp_buf *setup_jump;
+static _Thread_local char setup_cause[160];
+
+static void *need(void *v, const char *what) {
+  if (v) return v;
+  snprintf(setup_cause, sizeof setup_cause, "%s failed (out of memory)", what);
+  if (setup_jump) longjmp(*setup_jump, 1);
+  fprintf(stderr, "error: %s\n", setup_cause);
+  exit(3);
+}
+
+static void *alloc(size_t n, size_t size) {
+  return need(calloc(n > 0 ? n : 1, size), "memory allocation");
+}
+
 /* ---- calling a generated Function ------------------------------------------- */
 typedef struct {
   cd_eval_fn eval;
@@ -54,10 +80,10 @@ static void fun_init(fun *f, cd_eval_fn eval, cd_work_fn work) {
   cd_int na, nr, niw, nw;
   work(&na, &nr, &niw, &nw);
   f->eval = eval;
-  f->arg = calloc(na > 0 ? na : 1, sizeof(double *));
-  f->res = calloc(nr > 0 ? nr : 1, sizeof(double *));
-  f->iw = calloc(niw > 0 ? niw : 1, sizeof(cd_int));
-  f->w = calloc(nw > 0 ? nw : 1, sizeof(double));
+  f->arg = alloc(na, sizeof(double *));
+  f->res = alloc(nr, sizeof(double *));
+  f->iw = alloc(niw, sizeof(cd_int));
+  f->w = alloc(nw, sizeof(double));
 }
 
 static void fun_free(fun *f) { free(f->arg); free(f->res); free(f->iw); free(f->w); }
@@ -76,7 +102,7 @@ static long pattern_nnz(const cd_int *sp) { return is_dense(sp) ? sp[0] * sp[1] 
 /* a SUNDIALS CSC matrix with the pattern of a generated Function's output */
 static SUNMatrix csc_matrix(const cd_int *sp, SUNContext ctx) {
   long n = sp[1], nnz = pattern_nnz(sp);
-  SUNMatrix A = SUNSparseMatrix(sp[0], n, nnz, CSC_MAT, ctx);
+  SUNMatrix A = need(SUNSparseMatrix(sp[0], n, nnz, CSC_MAT, ctx), "SUNSparseMatrix");
   sunindextype *colptr = SM_INDEXPTRS_S(A), *rowval = SM_INDEXVALS_S(A);
   if (is_dense(sp)) {
     for (long j = 0; j <= n; j++) colptr[j] = j * sp[0];
@@ -92,7 +118,7 @@ static SUNMatrix csc_matrix(const cd_int *sp, SUNContext ctx) {
 static double *derived_parameters(const double *p) {
   fun d;
   fun_init(&d, cd_derived, cd_derived_work);
-  double *q = calloc(cd_nq > 0 ? cd_nq : 1, sizeof(double));
+  double *q = alloc(cd_nq, sizeof(double));
   const double *in[1] = {p};
   fun_call(&d, in, 1, &q, 1);
   fun_free(&d);
@@ -106,7 +132,7 @@ static void dbuf_push(dbuf *b, const double *x, long m) {
   if (b->n + m > b->cap) {
     if (b->borrowed) return;             /* the caller's buffer is full: checked after the run */
     b->cap = 2 * (b->n + m) + 1024;
-    b->v = realloc(b->v, b->cap * sizeof(double));
+    b->v = need(realloc(b->v, b->cap * sizeof(double)), "memory allocation");
   }
   memcpy(b->v + b->n, x, m * sizeof(double));
   b->n += m;
@@ -180,6 +206,17 @@ static void fail(run *r, const char *cause, double t_fail, double t_state, const
   snprintf(r->res->message, sizeof r->res->message, "%s", cause);
 }
 
+/* a SUNDIALS set-up call's flag: a negative one fails the run naming the call */
+static int setup_flag(run *r, int flag, const char *call) {
+  if (flag >= 0) return 0;
+  char msg[200];
+  snprintf(msg, sizeof msg, "SUNDIALS set-up %.*s returned %d (%s)", (int)strcspn(call, "("),
+           call, flag, IDAGetReturnFlagName(flag));
+  fail(r, msg, r->opt->t0, r->opt->t0, NULL);
+  return 3;
+}
+#define SETUP(call) do { if (!status) status = setup_flag(r, (call), #call); } while (0)
+
 /* ---- consistent initial values: Newton on g(t0, x0, z, p) = 0 -------------- */
 static int initial_values(run *r, SUNContext ctx, double *y, double *yp) {
   int nx = cd_nx, nz = cd_nz;
@@ -195,11 +232,13 @@ static int initial_values(run *r, SUNContext ctx, double *y, double *yp) {
   if (nz > 0) {
     fun_init(&ic, cd_ic_system, cd_ic_system_work);
     SUNMatrix A = csc_matrix(cd_ic_system_sparsity_out(1), ctx);
-    N_Vector b = N_VNew_Serial(nz, ctx), dz = N_VNew_Serial(nz, ctx);
-    SUNLinearSolver LS = SUNLinSol_KLU(b, A, ctx);
-    SUNLinSolInitialize(LS);
+    N_Vector b = need(N_VNew_Serial(nz, ctx), "N_VNew_Serial");
+    N_Vector dz = need(N_VNew_Serial(nz, ctx), "N_VNew_Serial");
+    SUNLinearSolver LS = need(SUNLinSol_KLU(b, A, ctx), "SUNLinSol_KLU");
+    int status = 0;
+    SETUP(SUNLinSolInitialize(LS));
     double t0 = r->opt->t0, gmax = INFINITY;
-    for (int it = 0; it <= IC_MAX_ITER; it++) {
+    for (int it = 0; it <= IC_MAX_ITER && !status; it++) {
       const double *in[5] = {zo, &t0, y, r->p, r->q};
       double *out[2] = {N_VGetArrayPointer(b), SM_DATA_S(A)};
       fun_call(&ic, in, 5, out, 2);
@@ -218,6 +257,7 @@ static int initial_values(run *r, SUNContext ctx, double *y, double *yp) {
       }
     }
     SUNLinSolFree(LS); SUNMatDestroy(A); N_VDestroy(b); N_VDestroy(dz); fun_free(&ic);
+    if (status) return 0;
     if (!(gmax <= IC_RESIDUAL_OK)) {
       char msg[160];
       snprintf(msg, sizeof msg, "consistent initial values not found: max |g| = %.3g", gmax);
@@ -226,7 +266,7 @@ static int initial_values(run *r, SUNContext ctx, double *y, double *yp) {
     }
   }
   /* x'0 = f(t0, x0, z0): the residual [x' - f; g] at y' = 0 is [-f; g] */
-  double t0 = r->opt->t0, *res0 = malloc((nx + nz) * sizeof(double));
+  double t0 = r->opt->t0, *res0 = alloc(nx + nz, sizeof(double));
   for (int i = 0; i < nx + nz; i++) yp[i] = 0.0;
   const double *in[5] = {&t0, y, yp, r->p, r->q};
   fun_call(&r->residual, in, 5, &res0, 1);
@@ -390,12 +430,13 @@ static int consistent_sensitivities(run *r, SUNContext ctx, N_Vector yy, N_Vecto
     fun ic;
     fun_init(&ic, cd_ic_system, cd_ic_system_work);
     SUNMatrix A = csc_matrix(cd_ic_system_sparsity_out(1), ctx);
-    N_Vector b = N_VNew_Serial(nz, ctx), dz = N_VNew_Serial(nz, ctx);
+    N_Vector b = need(N_VNew_Serial(nz, ctx), "N_VNew_Serial");
+    N_Vector dz = need(N_VNew_Serial(nz, ctx), "N_VNew_Serial");
     double *y = N_VGetArrayPointer(yy);
     const double *in[5] = {y + nx, &t0, y, r->p, r->q};
     double *out[2] = {N_VGetArrayPointer(b), SM_DATA_S(A)};
     fun_call(&ic, in, 5, out, 2);                  /* dg/dz at (t0, x0, z0) */
-    SUNLinearSolver LS = SUNLinSol_KLU(b, A, ctx);
+    SUNLinearSolver LS = need(SUNLinSol_KLU(b, A, ctx), "SUNLinSol_KLU");
     flag = SUNLinSolInitialize(LS) || SUNLinSolSetup(LS, A);
     for (int j = 0; j < ns && !flag; j++) {
       memcpy(N_VGetArrayPointer(b), N_VGetArrayPointer(rS[j]) + nx, nz * sizeof(double));
@@ -414,14 +455,15 @@ static int consistent_sensitivities(run *r, SUNContext ctx, N_Vector yy, N_Vecto
 static int init_sensitivities(run *r, void *mem, SUNContext ctx, N_Vector yy, N_Vector yp) {
   const cd_sensitivity *S = r->sens;
   int ny = r->ny, ns = S->ns;
-  N_Vector *s0 = N_VCloneVectorArray(ns, yy), *sp0 = N_VCloneVectorArray(ns, yy);
-  N_Vector *rS = N_VCloneVectorArray(ns, yy);
+  N_Vector *s0 = need(N_VCloneVectorArray(ns, yy), "N_VCloneVectorArray");
+  N_Vector *sp0 = need(N_VCloneVectorArray(ns, yy), "N_VCloneVectorArray");
+  N_Vector *rS = need(N_VCloneVectorArray(ns, yy), "N_VCloneVectorArray");
   for (int j = 0; j < ns; j++)
     memcpy(N_VGetArrayPointer(s0[j]), S->s0 + (long)j * ny, ny * sizeof(double));
-  r->yS = N_VCloneVectorArray(ns, yy);
-  r->jac0 = malloc((r->jac_nnz > 0 ? r->jac_nnz : 1) * sizeof(double));
-  r->b = malloc((long)ny * ns * sizeof(double));
-  r->sens_y = malloc(2 * ny * sizeof(double));
+  r->yS = need(N_VCloneVectorArray(ns, yy), "N_VCloneVectorArray");
+  r->jac0 = alloc(r->jac_nnz, sizeof(double));
+  r->b = alloc((long)ny * ns, sizeof(double));
+  r->sens_y = alloc(2 * ny, sizeof(double));
   r->sens_t = NAN;
   fun_init(&r->sens_b, S->b, S->b_work);
   int flag = consistent_sensitivities(r, ctx, yy, yp, s0, sp0, rS) ? IDA_ILL_INPUT : 0;
@@ -441,49 +483,44 @@ static double grid_time(const cd_options *o, long k) { return o->t0 + o->output_
 static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
   const cd_options *o = r->opt;
   int ny = r->ny, status = 0;
-  N_Vector yy = N_VMake_Serial(ny, y0, ctx), yp = N_VMake_Serial(ny, yp0, ctx);
+  N_Vector yy = need(N_VMake_Serial(ny, y0, ctx), "N_VMake_Serial");
+  N_Vector yp = need(N_VMake_Serial(ny, yp0, ctx), "N_VMake_Serial");
   /* IDA clones its work vectors from yy: with the fused operations enabled its
    * linear combinations are one loop each, not a chain of N_VLinearSum calls
    * (those were 18% of a crash run's instructions) */
   fast_vector_ops(yy);
   fast_vector_ops(yp);
-  N_Vector atol = N_VNew_Serial(ny, ctx), id = N_VNew_Serial(ny, ctx);
+  N_Vector atol = need(N_VNew_Serial(ny, ctx), "N_VNew_Serial");
+  N_Vector id = need(N_VNew_Serial(ny, ctx), "N_VNew_Serial");
   for (int i = 0; i < ny; i++) {
     NV_Ith_S(atol, i) = o->atol * cd_unknown_scales[i];
     NV_Ith_S(id, i) = i < cd_nx ? 1.0 : 0.0;
   }
-  void *mem = IDACreate(ctx);
-  IDAInit(mem, ida_residual, o->t0, yy, yp);
-  IDASVtolerances(mem, o->rtol, atol);
-  IDASetUserData(mem, r);
-  IDASetId(mem, id);
-  IDASetMaxNumSteps(mem, MAX_STEPS);
-  IDASetStopTime(mem, o->t_end);
-  if (o->max_step > 0) IDASetMaxStep(mem, o->max_step);
+  void *mem = need(IDACreate(ctx), "IDACreate");
+  SETUP(IDAInit(mem, ida_residual, o->t0, yy, yp));
+  int ida_ready = !status;                /* IDA's counters exist */
+  SETUP(IDASVtolerances(mem, o->rtol, atol));
+  SETUP(IDASetUserData(mem, r));
+  SETUP(IDASetId(mem, id));
+  SETUP(IDASetMaxNumSteps(mem, MAX_STEPS));
+  SETUP(IDASetStopTime(mem, o->t_end));
+  if (o->max_step > 0) SETUP(IDASetMaxStep(mem, o->max_step));
   SUNMatrix A = csc_matrix(cd_jacobian_sparsity_out(0), ctx);
   r->jac_nnz = SM_NNZ_S(A);
-  r->jac_colptr = malloc((ny + 1) * sizeof(sunindextype));
-  r->jac_rowval = malloc((r->jac_nnz > 0 ? r->jac_nnz : 1) * sizeof(sunindextype));
+  r->jac_colptr = alloc(ny + 1, sizeof(sunindextype));
+  r->jac_rowval = alloc(r->jac_nnz, sizeof(sunindextype));
   memcpy(r->jac_colptr, SM_INDEXPTRS_S(A), (ny + 1) * sizeof(sunindextype));
   memcpy(r->jac_rowval, SM_INDEXVALS_S(A), r->jac_nnz * sizeof(sunindextype));
-  SUNLinearSolver LS = SUNLinSol_KLU(yy, A, ctx);
-  IDASetLinearSolver(mem, LS, A);
-  IDASetJacFn(mem, ida_jacobian);
-  if (r->sens) {
-    int flag = init_sensitivities(r, mem, ctx, yy, yp);
-    if (flag < 0) {
-      char msg[200];
-      snprintf(msg, sizeof msg, "SUNDIALS IDAS sensitivity set-up returned %s",
-               IDAGetReturnFlagName(flag));
-      fail(r, msg, o->t0, o->t0, y0);
-      status = 3;
-    }
-  }
-  int *dirs = malloc((cd_nev > 0 ? cd_nev : 1) * sizeof(int)), *found = malloc((cd_nev > 0 ? cd_nev : 1) * sizeof(int));
+  SUNLinearSolver LS = need(SUNLinSol_KLU(yy, A, ctx), "SUNLinSol_KLU");
+  SETUP(IDASetLinearSolver(mem, LS, A));
+  SETUP(IDASetJacFn(mem, ida_jacobian));
+  if (r->sens) SETUP(init_sensitivities(r, mem, ctx, yy, yp));
+  int sens_ready = r->sens && !status;
+  int *dirs = alloc(cd_nev, sizeof(int)), *found = alloc(cd_nev, sizeof(int));
   if (cd_nev) {
     for (int i = 0; i < cd_nev; i++) dirs[i] = -1;     /* fires on > 0 -> <= 0 */
-    IDARootInit(mem, cd_nev, ida_roots);
-    IDASetRootDirection(mem, dirs);
+    SETUP(IDARootInit(mem, cd_nev, ida_roots));
+    SETUP(IDASetRootDirection(mem, dirs));
   }
   double t = o->t0, t_last = o->t0;
   if (cd_nz > 0 && !status) {
@@ -505,8 +542,8 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
    * interpolant of (y, y') at the step's ends (as crashdae/solve/ida.py), events are
    * checked once per step */
   long k = 1, n_grid = (long)floor((o->t_end - o->t0) / o->output_step + 1e-9);
-  double *yk = malloc(ny * sizeof(double)), *y_prev = malloc(ny * sizeof(double));
-  double *yp_prev = malloc(ny * sizeof(double));
+  double *yk = alloc(ny, sizeof(double)), *y_prev = alloc(ny, sizeof(double));
+  double *yp_prev = alloc(ny, sizeof(double));
   memcpy(y_prev, y0, ny * sizeof(double));
   memcpy(yp_prev, yp0, ny * sizeof(double));
   if (r->sens && r->sens->s_keep) {          /* the caller's buffer: no copy */
@@ -515,7 +552,7 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
     r->s_keep.borrowed = 1;
   } else if (r->sens) {        /* the kept points are known: one allocation, no regrowth */
     r->s_keep.cap = (n_grid / o->keep_every + 3) * (long)r->sens->ns * ny;
-    r->s_keep.v = malloc(r->s_keep.cap * sizeof(double));
+    r->s_keep.v = alloc(r->s_keep.cap, sizeof(double));
   }
   if (!status) {
     evaluate_events(r, t, y0, r->ev);
@@ -583,14 +620,18 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
     }
   }
   free(yk); free(y_prev); free(yp_prev);
-  long v;
-  IDAGetNumSteps(mem, &v); r->res->steps = v;
-  IDAGetNumErrTestFails(mem, &v); r->res->error_test_fails = v;
-  IDAGetNumNonlinSolvIters(mem, &v); r->res->newton_iters = v;
-  IDAGetNumNonlinSolvConvFails(mem, &v); r->res->newton_conv_fails = v;
-  if (r->sens) {
+  long v = 0;
+  if (ida_ready) {
+    IDAGetNumSteps(mem, &v); r->res->steps = v;
+    IDAGetNumErrTestFails(mem, &v); r->res->error_test_fails = v;
+    IDAGetNumNonlinSolvIters(mem, &v); r->res->newton_iters = v;
+    IDAGetNumNonlinSolvConvFails(mem, &v); r->res->newton_conv_fails = v;
+  }
+  if (sens_ready) {
     IDAGetSensNumNonlinSolvIters(mem, &v); r->res->sens_newton_iters = v;
     IDAGetSensNumNonlinSolvConvFails(mem, &v); r->res->sens_newton_conv_fails = v;
+  }
+  if (r->sens) {
     N_VDestroyVectorArray(r->yS, r->sens->ns);
     free(r->jac0); free(r->b); free(r->sens_y); fun_free(&r->sens_b);
   }
@@ -679,7 +720,7 @@ typedef struct {
 static void fixed_chunk(run *r, fixed_work *w, const double *pair0, const double *tn, long n,
                         int K, double dt) {
   int ny = r->ny;
-  double *y_n = malloc(ny * sizeof(double)), *y_nm1 = malloc(ny * sizeof(double));
+  double *y_n = alloc(ny, sizeof(double)), *y_nm1 = alloc(ny, sizeof(double));
   memcpy(y_n, pair0, ny * sizeof(double));
   memcpy(y_nm1, pair0 + ny, ny * sizeof(double));
   for (long s = 0; s < n; s++) {
@@ -711,24 +752,24 @@ static int solve_fixed(run *r, SUNContext ctx, const double *y0, const double *y
   if (keep_every < 1) keep_every = 1;
   fixed_work w;
   w.A = csc_matrix(cd_bdf2_system_sparsity_out(1), ctx);
-  w.rhs = N_VNew_Serial(ny, ctx);
-  w.dy = N_VNew_Serial(ny, ctx);
-  w.LS = SUNLinSol_KLU(w.rhs, w.A, ctx);
-  SUNLinSolInitialize(w.LS);
-  w.y_steps = malloc(CHUNK * ny * sizeof(double));
-  w.norms = malloc(CHUNK * sizeof(double));
-  w.outs = malloc(CHUNK * (cd_nrec > 0 ? cd_nrec : 1) * sizeof(double));
-  w.evs = malloc(CHUNK * (nev > 0 ? nev : 1) * sizeof(double));
-  double *pair = malloc(2 * ny * sizeof(double)), *tn = malloc(CHUNK * sizeof(double));
-  double *ev_prev = malloc((nev > 0 ? nev : 1) * sizeof(double));
-  double *tt = malloc((CHUNK + 1) * sizeof(double)), *vv = malloc((CHUNK + 1) * sizeof(double));
+  w.rhs = need(N_VNew_Serial(ny, ctx), "N_VNew_Serial");
+  w.dy = need(N_VNew_Serial(ny, ctx), "N_VNew_Serial");
+  w.LS = need(SUNLinSol_KLU(w.rhs, w.A, ctx), "SUNLinSol_KLU");
+  int status = 0, ended = 0;
+  SETUP(SUNLinSolInitialize(w.LS));
+  w.y_steps = alloc(CHUNK * ny, sizeof(double));
+  w.norms = alloc(CHUNK, sizeof(double));
+  w.outs = alloc(CHUNK * cd_nrec, sizeof(double));
+  w.evs = alloc(CHUNK * nev, sizeof(double));
+  double *pair = alloc(2 * ny, sizeof(double)), *tn = alloc(CHUNK, sizeof(double));
+  double *ev_prev = alloc(nev, sizeof(double));
+  double *tt = alloc(CHUNK + 1, sizeof(double)), *vv = alloc(CHUNK + 1, sizeof(double));
   for (int i = 0; i < ny; i++) { pair[i] = y0[i]; pair[ny + i] = y0[i] - dt * yp0[i]; }
   long n_total = (long)ceil((o->t_end - t0) / dt - 1e-9), done = 0;
   record(r, t0, y0, 1);
   evaluate_events(r, t0, y0, ev_prev);
   for (int i = 0; i < nev; i++) r->armed[i] = ev_prev[i] > 0;
-  int status = 0, ended = 0;
-  while (done < n_total && !ended) {
+  while (!status && done < n_total && !ended) {
     long n_use = n_total - done < CHUNK ? n_total - done : CHUNK;
     for (long j = 0; j < n_use; j++) tn[j] = t0 + dt * (double)(done + 1 + j);
     int K = NEWTON_ITERS;
@@ -806,25 +847,35 @@ int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
   run r;
   memset(&r, 0, sizeof r);
   memset(res, 0, sizeof *res);
+  jmp_buf jump;
+  if (setjmp(jump)) {                   /* an allocation or constructor failed */
+    setup_jump = NULL;
+    free(res->y_state);
+    res->y_state = NULL;                /* no state to report */
+    res->status = 3;
+    res->t_fail = res->t_state = opt->t0;
+    snprintf(res->message, sizeof res->message, "%s", setup_cause);
+    return 3;
+  }
+  setup_jump = &jump;
   r.p = p; r.q = derived_parameters(p); r.opt = opt; r.res = res; r.ny = cd_nx + cd_nz;
   r.sens = opt->sens && opt->sens->ns > 0 ? opt->sens : NULL;
   res->end_event = -1;
-  res->y_state = calloc(r.ny, sizeof(double));
-  int nev1 = cd_nev > 0 ? cd_nev : 1;
-  r.armed = calloc(nev1, sizeof(int)); r.seen = calloc(nev1, sizeof(int));
-  r.ev = calloc(nev1, sizeof(double));
-  r.rec_now = calloc(cd_nrec > 0 ? cd_nrec : 1, sizeof(double));
-  r.hit_event = calloc(nev1, sizeof(int)); r.hit_t = calloc(nev1, sizeof(double));
-  r.hit_terminal = calloc(nev1, sizeof(int));
+  res->y_state = alloc(r.ny, sizeof(double));
+  r.armed = alloc(cd_nev, sizeof(int)); r.seen = alloc(cd_nev, sizeof(int));
+  r.ev = alloc(cd_nev, sizeof(double));
+  r.rec_now = alloc(cd_nrec, sizeof(double));
+  r.hit_event = alloc(cd_nev, sizeof(int)); r.hit_t = alloc(cd_nev, sizeof(double));
+  r.hit_terminal = alloc(cd_nev, sizeof(int));
   fun_init(&r.residual, cd_residual, cd_residual_work);
   fun_init(&r.jacobian, cd_jacobian, cd_jacobian_work);
   fun_init(&r.outputs, cd_outputs, cd_outputs_work);
   fun_init(&r.events, cd_events, cd_events_work);
   fun_init(&r.bdf2_system, cd_bdf2_system, cd_bdf2_system_work);
   fun_init(&r.bdf2_check, cd_bdf2_check, cd_bdf2_check_work);
-  SUNContext ctx;
-  SUNContext_Create(NULL, &ctx);
-  double *y0 = calloc(r.ny, sizeof(double)), *yp0 = calloc(r.ny, sizeof(double));
+  SUNContext ctx = NULL;
+  if (SUNContext_Create(NULL, &ctx)) need(NULL, "SUNContext_Create");
+  double *y0 = alloc(r.ny, sizeof(double)), *yp0 = alloc(r.ny, sizeof(double));
   int status = initial_values(&r, ctx, y0, yp0) ? 0 : 3;
   if (!status && r.sens && opt->fixed_dt > 0) {
     fail(&r, "sensitivities need the adaptive solver (IDAS), not the fixed step", opt->t0,
@@ -851,6 +902,7 @@ int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
   fun_free(&r.residual); fun_free(&r.jacobian); fun_free(&r.outputs);
   fun_free(&r.events); fun_free(&r.bdf2_system); fun_free(&r.bdf2_check);
   SUNContext_Free(&ctx);
+  setup_jump = NULL;
   res->wall_s = now_s() - wall0;
   return status;
 }
@@ -864,6 +916,9 @@ void cd_free(cd_result *res) {
 int cd_outputs_on(const double *p, long n, const double *t, const double *y, double *out) {
   fun f;
   int ny = cd_nx + cd_nz, flag = 0;
+  jmp_buf jump;
+  if (setjmp(jump)) { setup_jump = NULL; return -1; }     /* out of memory */
+  setup_jump = &jump;
   double *q = derived_parameters(p);
   fun_init(&f, cd_outputs, cd_outputs_work);
   for (long k = 0; k < n && !flag; k++) {
@@ -873,5 +928,6 @@ int cd_outputs_on(const double *p, long n, const double *t, const double *y, dou
   }
   fun_free(&f);
   free(q);
+  setup_jump = NULL;
   return flag;
 }

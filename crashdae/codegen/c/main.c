@@ -38,6 +38,15 @@ static void bad_input(const char *fmt, const char *a, const char *b) {
   exit(EXIT_BAD_INPUT);
 }
 
+static void *alloc(size_t n, size_t size) {
+  void *v = calloc(n > 0 ? n : 1, size);
+  if (!v) {
+    fprintf(stderr, "error: out of memory (%zu bytes)\n", n * size);
+    exit(EXIT_SOLVER_FAILED);
+  }
+  return v;
+}
+
 /* the %g of a value after a message */
 static void bad_value(const char *origin, const char *key, const char *text, double v,
                       const char *note) {
@@ -161,17 +170,26 @@ static void commit(FILE *f, const char *tmp, const char *final) {
   if (fclose(f) || rename(tmp, final)) bad_input("%s: cannot write (%s)", final, strerror(errno));
 }
 
+/* one row's numbers (%.10g: at most 17 characters each) into line; returns its length */
+static size_t history_row(char *line, const cd_result *r, long k) {
+  size_t n = (size_t)snprintf(line, 32, "%.10g", r->t[k]);
+  for (int j = 0; j < cd_nhist; j++)
+    n += (size_t)snprintf(line + n, 32, ",%.10g", r->rec[k * cd_nrec + cd_history_signals[j]]);
+  line[n++] = '\r';                                 /* as Python's csv module writes */
+  line[n++] = '\n';
+  return n;
+}
+
 static void write_history(const char *dir, const cd_result *r) {
   char tmp[4096], final[4096];
   FILE *f = open_tmp(dir, "history.csv", tmp, final);
+  setvbuf(f, NULL, _IOFBF, 1 << 20);                 /* rows go out in 1 MiB blocks */
   fprintf(f, "t_s");
   for (int j = 0; j < cd_nhist; j++) fprintf(f, ",%s", cd_history_names[j]);
-  fprintf(f, "\r\n");                               /* as Python's csv module writes */
-  for (long k = 0; k < r->n_out; k++) {
-    fprintf(f, "%.10g", r->t[k]);
-    for (int j = 0; j < cd_nhist; j++) fprintf(f, ",%.10g", r->rec[k * cd_nrec + cd_history_signals[j]]);
-    fprintf(f, "\r\n");
-  }
+  fprintf(f, "\r\n");
+  char *line = alloc((size_t)(cd_nhist + 1) * 32 + 2, 1);
+  for (long k = 0; k < r->n_out; k++) fwrite(line, 1, history_row(line, r, k), f);
+  free(line);
   commit(f, tmp, final);
 }
 
@@ -339,10 +357,10 @@ static void check_margins(const inputs *in) {
   if (cd_nmargins == 0) return;
   cd_int sz_arg, sz_res, sz_iw, sz_w;
   cd_margins_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
-  const double **arg = calloc(sz_arg + 1, sizeof *arg);
-  double **res = calloc(sz_res + 1, sizeof *res);
-  cd_int *iw = calloc(sz_iw + 1, sizeof *iw);
-  double *w = calloc(sz_w + 1, sizeof *w), *m = calloc(cd_nmargins, sizeof *m);
+  const double **arg = alloc(sz_arg + 1, sizeof *arg);
+  double **res = alloc(sz_res + 1, sizeof *res);
+  cd_int *iw = alloc(sz_iw + 1, sizeof *iw);
+  double *w = alloc(sz_w + 1, sizeof *w), *m = alloc(cd_nmargins, sizeof *m);
   arg[0] = in->params;
   res[0] = m;
   cd_margins(arg, res, iw, w, 0);
@@ -383,12 +401,12 @@ int main(int argc, char **argv) {
   const char *params_file = default_params(argv[0], pbuf, sizeof pbuf), *out_dir = ".";
   double fixed_dt = 0;
   inputs in;
-  in.params = malloc((cd_np > 0 ? cd_np : 1) * sizeof(double));
-  in.terminal = malloc((cd_nev > 0 ? cd_nev : 1) * sizeof(int));
+  in.params = alloc(cd_np, sizeof(double));
+  in.terminal = alloc(cd_nev, sizeof(int));
   memcpy(in.params, cd_param_defaults, cd_np * sizeof(double));
   memcpy(in.settings, cd_setting_defaults, sizeof in.settings);
   memcpy(in.terminal, cd_event_terminal, cd_nev * sizeof(int));
-  in.param_origin = calloc(cd_np > 0 ? cd_np : 1, sizeof(char *));
+  in.param_origin = alloc(cd_np, sizeof(char *));
   for (int i = 0; i < CD_NSETTINGS; i++) in.setting_origin[i] = NULL;
   int first_override = argc;
   for (int i = 1; i < argc; i++) {
@@ -438,7 +456,7 @@ int main(int argc, char **argv) {
   if (status) {
     fprintf(stderr, "error: solver: %s failed at t = %.9g s: %s; state at t = %.9g s:",
             fixed_dt > 0 ? "fixed" : "idas-klu", r.t_fail, r.message, r.t_state);
-    for (int i = 0; i < cd_nx + cd_nz && i < 12; i++)
+    for (int i = 0; r.y_state && i < cd_nx + cd_nz && i < 12; i++)
       fprintf(stderr, "%s %s=%.6g", i ? "," : "", cd_unknown_names[i], r.y_state[i]);
     fputc('\n', stderr);
     cd_free(&r);

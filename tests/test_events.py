@@ -1,0 +1,76 @@
+"""One event rule for every backend (crashdae/solve/events.py, mirrored by
+codegen/c/driver.c): armed once positive, fires once on the way down to zero."""
+import numpy as np
+import pytest
+
+from crashdae import cases
+from crashdae.core.dae import Event
+from crashdae.core.result import SolverError
+from crashdae.solve.events import EventTracker, terminal_events
+from crashdae.solve.native import NativeSolver
+from crashdae.workflows.run import simulate
+
+BACKENDS = ("native", "idas", "ida", "fixed")
+#: event times: the adaptive backends (rtol 1e-8 and 1e-6 on ~0.1 s) within 1e-6 s of each
+#: other; the fixed step's cubic crossing within two of its 1e-5 s steps
+ADAPTIVE_EVENT_TOL_S, FIXED_EVENT_TOL_S = 1e-6, 2e-5
+
+
+def _events(name="a", terminal=False):
+    return [Event(name, "", terminal)]
+
+
+def test_an_event_fires_once_after_it_was_positive():
+    ev = [Event("a", "", False), Event("b", "", True)]
+    tracker = EventTracker(ev, {"b"}, [-1.0, 2.0])       # a starts below zero: not armed
+    assert tracker.fire([-0.5, 1.0]) == []
+    assert tracker.fire([0.5, 0.0]) == [1]               # b reaches zero: fires
+    assert tracker.record(1, 0.2).terminal
+    assert tracker.fire([0.0, -1.0]) == [0]              # a, armed at 0.5, comes down
+    tracker.record(0, 0.3)
+    assert tracker.fire([1.0, 1.0]) == [] and tracker.fire([-1.0, -1.0]) == []   # once each
+    assert [h.name for h in tracker.hits_until(0.25)] == ["b"]
+    assert list(tracker.fired_once) == [True, True]
+
+
+def test_ida_root_tolerance_counts_a_rounding_error_above_zero_as_zero():
+    strict = EventTracker(_events(), set(), [1.0])
+    loose = EventTracker(_events(), set(), [1.0], root_tol=1e-12)
+    assert strict.fire([1e-13]) == [] and loose.fire([1e-13]) == [0]
+
+
+def test_an_unknown_terminal_event_is_refused():
+    model = cases.load("models/airbags/design1.toml").model()
+    assert terminal_events(model, None) == {e.name for e in model.events if e.terminal}
+    with pytest.raises(ValueError, match="unknown event"):
+        terminal_events(model, {"no_such_event"})
+
+
+@pytest.mark.parametrize("source, options, overrides", [
+    ("models/airbags/design1.toml", {}, []),                              # terminal event
+    ("models/eh101.toml", {"test": "2"}, ["scenario.t_end_s=0.03"]),      # recorded only
+], ids=["bag design1", "crash test 2"])
+def test_the_four_backends_report_the_same_events(source, options, overrides):
+    hits = {}
+    for backend in BACKENDS:
+        run = simulate(cases.load(source, options, overrides), solver=backend)
+        hits[backend] = [(e.name, e.terminal, e.t) for e in run.result.events]
+        terminal = [name for name, is_terminal, _ in hits[backend] if is_terminal]
+        assert run.result.end_reason == (terminal[0] if terminal else "t_end"), backend
+    assert hits["native"], "the case has an event"
+    for backend in BACKENDS[1:]:
+        assert [h[:2] for h in hits[backend]] == [h[:2] for h in hits["native"]], backend
+        tol = FIXED_EVENT_TOL_S if backend == "fixed" else ADAPTIVE_EVENT_TOL_S
+        assert np.allclose([h[2] for h in hits[backend]], [h[2] for h in hits["native"]],
+                           rtol=0, atol=tol), (backend, hits)
+
+
+def test_a_failed_sundials_set_up_call_ends_the_native_run_naming_it():
+    """codegen/c/driver.c checks every set-up flag: a negative rtol (past the Python
+    check) makes IDASVtolerances fail, and the run stops before stepping."""
+    case = cases.load("models/airbags/design1.toml")
+    model = case.model()
+    solver = NativeSolver(model)
+    solver.rtol = -1.0
+    with pytest.raises(SolverError, match=r"SUNDIALS set-up IDASVtolerances returned -?\d+"):
+        solver.solve(case.parameters(model), 0.01)
