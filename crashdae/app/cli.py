@@ -134,7 +134,8 @@ def _cmd_crash(args) -> int:
 #: study name -> its module (crashdae/app/study/), imported when run: each draws with
 #: matplotlib, which the other commands do not load
 STUDIES = {"bag": "bag_validation", "paper": "paper", "steps": "steps", "export": "export",
-           "sensitivity": "sensitivity", "calibration": "calibration", "occupant": "occupant"}
+           "sensitivity": "sensitivity", "calibration": "calibration", "occupant": "occupant",
+           "matrix": "matrix"}
 
 
 def _study_options(args) -> dict:
@@ -318,20 +319,21 @@ def _add_study_command(sub) -> None:
                                    "the baseline aircraft fitted on the paper's no-airbag "
                                    "results (bounded least squares with sensitivities). occupant: DRI, lumbar "
                                    "load and seat-pan peak of pilot and passenger, rigid and "
-                                   "stroking seats, tests 1-3 and the 13 m/s requirement crash.")
-    p.add_argument("name", choices=["bag", "paper", "steps", "export", "sensitivity",
-                                    "calibration", "occupant"],
-                   help="which study")
+                                   "stroking seats, tests 1-3 and the 13 m/s requirement crash. "
+                                   "matrix: every backend on every shipped crash case.")
+    p.add_argument("name", choices=list(STUDIES), help="which study")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.add_argument("--jobs", type=int, default=2,
-                   help="parallel processes (paper, steps, export, sensitivity and occupant studies)")
+                   help="parallel processes (paper, steps, export, sensitivity, occupant and "
+                        "matrix studies)")
     p.add_argument("--quick", action="store_true",
                    help="steps study: the bag designs and one crash case, no 1e-6 s crash run; "
                         "export study: no fixed-step comparison of the crash cases; "
                         "sensitivity study: test 1 only, small grids and samples; "
                         "calibration: 16 screening points, 3 evaluations, one round; "
-                        "occupant: test 1 and 13 m/s gear down, no airbags and design2")
+                        "occupant: test 1 and 13 m/s gear down, no airbags and design2; "
+                        "matrix: every run to 20 ms")
     p.add_argument("--write", action="store_true",
                    help="calibration study: write the calibrated multipliers into the "
                         "[calibration] section of models/eh101.toml")

@@ -89,9 +89,11 @@ def add_gear(dae, name, prm, attach_z0, attach_w, attach_dw, gear_height, gravit
     f_intact = f_gas + f_damp + f_bottom
     # failure: started by the overload, then self-propagating (the d term), so that it
     # completes within about failure_time_s x ln(1/overload) however slowly the load
-    # crossed F_fail (a failing strut does not recover)
+    # crossed F_fail (a failing strut does not recover).  The self-propagation counts
+    # damage >= 0 only: at damage = 0 a rounding error below zero would otherwise grow
+    # as exp(t / failure_time_s) (it did, to -1.7e11, in an IDA run of test 3)
     overload = ca.fmax(ca.fabs(f_intact) / prm["failure_load_N"] - 1, 0)
-    dae.derivative(damage, (1 - damage) * (overload + damage) / failure_time_s)
+    dae.derivative(damage, (1 - damage) * (overload + ca.fmax(damage, 0)) / failure_time_s)
     f_oleo = (1 - damage) * (f_intact + k_stop * ca.fmin(x, 0))
 
     dae.derivative(za, va)

@@ -116,7 +116,8 @@ class IdaSolver:
         def residual(t, y, yp, out):
             counts["residual_evals"] += 1
             out[:] = res_c(t, y, yp, p, q)[0]
-            return 0
+            # not finite: recoverable, IDA retries a shorter step (as codegen/c/driver.c)
+            return 0 if np.isfinite(out).all() else 1
 
         def jacobian(t, y, yp, r, cj, J):
             counts["jacobian_evals"] += 1
