@@ -74,3 +74,12 @@ def test_a_failed_sundials_set_up_call_ends_the_native_run_naming_it():
     solver.rtol = -1.0
     with pytest.raises(SolverError, match=r"SUNDIALS set-up IDASVtolerances returned -?\d+"):
         solver.solve(case.parameters(model), 0.01)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_no_event_is_reported_after_the_end_time(backend):
+    """Test 2 rebounds at 23 ms: a run to 20 ms reports no rebound, and ends at 20 ms
+    (IDAS's last chunk and IDA's last step may pass t_end)."""
+    run = simulate(cases.load("models/eh101.toml", {"test": "2"}, ["scenario.t_end_s=0.02"]),
+                   solver=backend)
+    assert run.result.events == [] and run.result.t_end == pytest.approx(0.02, abs=1e-12)

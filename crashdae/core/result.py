@@ -1,15 +1,13 @@
-"""Solver-independent results: named signals, events, statistics, CSV/JSON."""
+"""Solver-independent results: named signals, events, statistics, CSV."""
 from __future__ import annotations
 
 import csv
-import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
+
 from crashdae.core.files import atomic_open
-from crashdae.core.files import atomic_write_text
 
 
 class StateTrajectory(Mapping):
@@ -157,5 +155,3 @@ class Result:
             "solver": {"name": self.backend, **self.stats},
         }
 
-    def to_json(self, path, extra: dict | None = None) -> None:
-        atomic_write_text(path, json.dumps({**self.summary(), **(extra or {})}, indent=2) + "\n")

@@ -100,8 +100,11 @@ class IdaSolver:
                                   f"{MAX_STEPS} internal steps before t_end = {t_end:g} s "
                                   "(too much work: a stiff or singular region)")
         stats = {"steps": steps, **counts, "newton_iters": None, "wall_s": 0.0}
+        # IDA's last step may pass t_end (its stop time is not always kept): the output
+        # ends at t_end, on the step's interpolant
+        t_last = min(T[-1], t_end) if end_reason == "t_end" else T[-1]
         result = self._dense_output(np.array(T), np.array(Y), np.array(YP), p,
-                                    events.hits_until(np.inf), end_reason)
+                                    events.hits_until(t_last), end_reason, t_last)
         stats["wall_s"] = time.perf_counter() - wall0
         result.stats = stats
         result.step_times = np.array(T)         # IDA's own steps (step-size studies)
@@ -162,10 +165,9 @@ class IdaSolver:
         names = self.model.state_names + self.model.alg_names
         return dict(zip(names, np.asarray(y, float)))
 
-    def _dense_output(self, T, Y, YP, p, hits, end_reason) -> Result:
-        """Cubic Hermite interpolation of the steps onto the output grid."""
+    def _dense_output(self, T, Y, YP, p, hits, end_reason, t_end) -> Result:
+        """Cubic Hermite interpolation of the steps onto the output grid to t_end."""
         m = self.model
-        t_end = T[-1]
         n = int(np.floor((t_end - T[0]) / self.output_step_s + 1e-9))
         grid = T[0] + self.output_step_s * np.arange(n + 1)
         grid = np.append(grid[grid < t_end - 1e-15], t_end)

@@ -249,7 +249,8 @@ class IdasSolver:
         states = StateTrajectory(m, TS, XS, ZS, p)
         signals = RecordedSignals({n: Y[:, j] for j, n in enumerate(self.record)}, states,
                                   same_grid=self.keep_every == 1)
-        hits = events.hits_until(cut[0] if end_reason != "t_end" else np.inf)
+        # a chunk may pass t_end: its recorded hits after t_end are not the run's
+        hits = events.hits_until(cut[0] if end_reason != "t_end" else t_end)
         return Result(m.name, self.name, T, signals, hits, end_reason, dict(self._stats),
                       dict(zip(m.param_names, map(float, p))), states)
 

@@ -11,13 +11,12 @@ about a minute).  Writes report.md.
 """
 from __future__ import annotations
 
-import multiprocessing as mp
 import tempfile
 from pathlib import Path
 
 from crashdae.core.files import MODELS_DIR
 from crashdae.workflows.verify import Case, verify_case
-from tqdm import tqdm
+from crashdae.app.study.pool import run_all
 
 CASES = ([Case(f"bag {d}", str(MODELS_DIR / "airbags" / f"{d}.toml"))
           for d in ("design1", "design2", "design3")]
@@ -44,15 +43,8 @@ def run(out_dir, quick: bool = False, progress: bool = True, jobs: int = 2) -> P
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     todo = [(c, c.kind == "bag" or not quick) for c in CASES]
-    prog = tqdm(total=len(todo), desc="export", unit="run", disable=not progress)
-    results = {}
-    with mp.get_context("fork").Pool(max(1, jobs)) as pool:
-        for case, r in pool.imap_unordered(_one, todo):
-            results[case] = r
-            prog.set_postfix_str(case.label + (f": {r['error']}" if "error" in r else ""),
-                                 refresh=False)
-            prog.update()
-    prog.close()
+    results = dict(run_all(_one, todo, jobs, "export", progress,
+                           lambda cr: cr[0].label + (f": {cr[1]['error']}" if "error" in cr[1] else "")))
     rows = [results[c] for c in CASES]
     path = out / "report.md"
     path.write_text(report(rows, quick))

@@ -9,16 +9,15 @@ every run to 20 ms.  Writes report.md with one table per scenario.
 """
 from __future__ import annotations
 
-import multiprocessing as mp
 import time
 from pathlib import Path
 
-from tqdm import tqdm
 
 from crashdae import cases
 from crashdae.core.files import MODELS_DIR
 from crashdae.core.result import SolverError
 from crashdae.workflows.run import simulate
+from crashdae.app.study.pool import run_all
 
 AIRCRAFT = str(MODELS_DIR / "eh101.toml")
 SCENARIOS = {"test 1": "1", "test 2": "2", "test 3": "3",
@@ -37,6 +36,18 @@ def matrix_cases() -> list[tuple[str, str, str | None, str]]:
             for seats in SEATS]
 
 
+def structures() -> list[tuple[str, str, str | None, str]]:
+    """One case per model structure (gear up or down x airbag model x seats), the first
+    of the matrix that has it: 12 cases that build every model the matrix builds."""
+    seen, picked = set(), []
+    for key in matrix_cases():
+        structure = load(key).structure_key()
+        if structure not in seen:
+            seen.add(structure)
+            picked.append(key)
+    return picked
+
+
 def load(key, t_end_s: float | None = None):
     """The case of a matrix key, optionally cut at ``t_end_s``."""
     scenario, design, model, seats = key
@@ -51,14 +62,14 @@ def run_one(job) -> dict:
     start = time.perf_counter()
     out = {"key": key, "backend": backend}
     try:
-        summary = simulate(load(key, t_end_s), solver=backend).summary()
+        run = simulate(load(key, t_end_s), solver=backend)
     except SolverError as exc:
         out.update(status="failed", cause=f"at t = {exc.t:.4g} s: {exc.cause}")
     except ValueError as exc:                  # refused before solving
         out.update(status="refused", cause=str(exc))
     else:
-        out.update(status="ok", end=summary["end_reason"], end_s=summary["end_time_s"],
-                   pilot_g=summary["peaks_g"]["pilot"])
+        out.update(status="ok", end=run.result.end_reason, end_s=run.result.t_end,
+                   pilot_g=run.summary()["peaks_g"]["pilot"])
     out["wall_s"] = time.perf_counter() - start
     return out
 
@@ -69,14 +80,9 @@ def run(out_dir, quick: bool = False, progress: bool = True, jobs: int = 2) -> P
     # the fixed step first: its runs are the longest, for an even load on the pool
     todo = [(key, b, QUICK_END_S if quick else None)
             for b in reversed(BACKENDS) for key in matrix_cases()]
-    results = {}
-    with mp.get_context("fork").Pool(max(1, jobs)) as pool, \
-            tqdm(total=len(todo), desc="matrix", unit="run", disable=not progress) as bar:
-        for r in pool.imap_unordered(run_one, todo):
-            results[r["key"], r["backend"]] = r
-            bar.set_postfix_str(f"{' '.join(str(k) for k in r['key'])} {r['backend']}: "
-                                f"{r['status']}", refresh=False)
-            bar.update()
+    done = run_all(run_one, todo, jobs, "matrix", progress,
+                   lambda r: f"{' '.join(str(k) for k in r['key'])} {r['backend']}: {r['status']}")
+    results = {(r["key"], r["backend"]): r for r in done}
     path = out / "report.md"
     path.write_text(report(results, quick))
     return path
@@ -97,11 +103,15 @@ def report(results: dict, quick: bool) -> str:
          f"{counts['refused']} refused before solving.  A cell: how the run ended, at what "
          "time, the pilot's peak (g) and the run's wall time.", ""]
     for scenario in SCENARIOS:
+        keys = [k for k in matrix_cases() if k[0] == scenario
+                and any((k, b) in results for b in BACKENDS)]
+        if not keys:
+            continue
         L += [f"## {scenario}", "", "| airbags | seats | " + " | ".join(BACKENDS) + " |",
               "|---|---|" + "---|" * len(BACKENDS)]
-        for key in (k for k in matrix_cases() if k[0] == scenario):
+        for key in keys:
             bags = key[1] if key[2] is None else f"{key[1]} {key[2]}"
-            L.append(f"| {bags} | {key[3]} | "
-                     + " | ".join(_cell(results[key, b]) for b in BACKENDS) + " |")
+            L.append(f"| {bags} | {key[3]} | " + " | ".join(
+                _cell(results[key, b]) if (key, b) in results else "-" for b in BACKENDS) + " |")
         L.append("")
     return "\n".join(L)

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from crashdae.core.files import MODELS_DIR
 
-import multiprocessing as mp
 import time
 from pathlib import Path
 
@@ -25,7 +24,7 @@ import numpy as np  # noqa: E402
 from crashdae import crash  # noqa: E402
 from crashdae.components.spine import G_DRI  # noqa: E402
 from crashdae.workflows.occupant import DRI_LIMIT, LUMBAR_LIMIT_N, PEAK_LIMIT_G, exact_pulse_dri, pulse_dri, short_pulse_factor
-from tqdm import tqdm  # noqa: E402
+from crashdae.app.study.pool import run_all
 
 MODELS = MODELS_DIR
 AIRCRAFT = str(MODELS / "eh101.toml")
@@ -96,16 +95,11 @@ def run(out_dir, quick: bool = False, progress: bool = True, jobs: int = 2) -> P
     start = time.perf_counter()
     checks = dri_checks()
     todo = specs(quick)
-    prog = tqdm(total=len(todo), desc="occupant", unit="run", disable=not progress)
-    results = {}
-    with mp.get_context("fork").Pool(max(1, jobs)) as pool:
-        for res in pool.imap_unordered(run_one, todo):
-            results[res["key"]] = res
-            occ = res["summary"]["occupants"]
-            prog.set_postfix_str(f"{' '.join(res['key'])}: DRI pilot {occ['pilot']['dri']:.1f}, "
-                                 f"passenger {occ['passenger']['dri']:.1f}", refresh=False)
-            prog.update()
-    prog.close()
+    occ = lambda res: res["summary"]["occupants"]
+    done = run_all(run_one, todo, jobs, "occupant", progress,
+                   lambda res: f"{' '.join(res['key'])}: DRI pilot {occ(res)['pilot']['dri']:.1f}, "
+                               f"passenger {occ(res)['passenger']['dri']:.1f}")
+    results = {res["key"]: res for res in done}
     figures = [_plot_criteria(out, results, sc) for sc in _scenarios(results)]
     figures.append(_plot_histories(out, results, _scenarios(results)[0], "design2"))
     path = out / "report.md"

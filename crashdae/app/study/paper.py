@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from crashdae.core.files import MODELS_DIR
 
-import multiprocessing as mp
 import time
 from pathlib import Path
 
@@ -24,11 +23,11 @@ import numpy as np  # noqa: E402
 
 from crashdae import crash  # noqa: E402
 from crashdae.cases.eh101.paper_tables import PAPER  # noqa: E402,F401
-from tqdm import tqdm  # noqa: E402
 from crashdae.app.study import bag_validation  # noqa: E402
 from crashdae.cases.eh101 import load_aircraft
 from crashdae.workflows.calibration.fit import Problem, exclude_cut_values
 from crashdae.workflows.occupant import DRI_LIMIT, LUMBAR_LIMIT_N
+from crashdae.app.study.pool import run_all
 
 AIRCRAFT = str(MODELS_DIR / "eh101.toml")
 DESIGNS = ("none", "design1", "design2", "design3")
@@ -100,18 +99,10 @@ def run(out_dir, progress: bool = True, jobs: int = 2) -> Path:
     specs = matrix_specs() + check_specs()
     # most expensive first (gas bags), for an even load on the pool
     specs.sort(key=lambda s: (s[0][2] != "gas", s[0][3] != ""))
-    prog = tqdm(total=len(specs), desc="crash", unit="run", disable=not progress)
-    results = {}
-    ctx = mp.get_context("fork")
-    with ctx.Pool(max(1, jobs)) as pool:
-        for res in pool.imap_unordered(run_one, specs):
-            results[res["key"]] = res
-            t, d, r_, tag = res["key"]
-            pk = res["summary"]["peaks_g"]
-            prog.set_postfix_str(f"test {t} {d} {r_} {tag}: pilot {pk['pilot']:.1f} g, passenger "
-                                 f"{pk['passenger']:.1f} g, engine {pk['engine']:.1f} g", refresh=False)
-            prog.update()
-    prog.close()
+    done = run_all(run_one, specs, jobs, "crash", progress,
+                   lambda res: "test {} {} {} {}: ".format(*res["key"]) + ", ".join(
+                       f"{role} {g:.1f} g" for role, g in res["summary"]["peaks_g"].items()))
+    results = {res["key"]: res for res in done}
     report = _report(out, results, bag_report, calibration_rows(), time.perf_counter() - start)
     path = out / "report.md"
     path.write_text(report)

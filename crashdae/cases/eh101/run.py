@@ -175,14 +175,6 @@ class CrashRun(Run):
     def energy(self) -> EnergyAudit:
         return energy_audit(self.result, self.model.energy_names, "kinetic_energy_J")
 
-    def max_load(self, signal: str) -> tuple[float, float]:
-        """(max, time) of a load signal before rebound."""
-        r = self.result
-        sel = window(r.t, self.t_rebound)
-        x = r[signal][sel]
-        i = int(np.argmax(x))
-        return float(x[i]), float(r.t[sel][i])
-
     def summary(self) -> dict:
         r = self.result
         rules = read_rules(r, self.case.plan(self.model).rules)

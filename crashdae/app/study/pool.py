@@ -1,0 +1,23 @@
+"""A study's runs in a pool of forked processes, with one progress bar."""
+from __future__ import annotations
+
+import multiprocessing as mp
+from typing import Callable, Iterable
+
+from tqdm import tqdm
+
+
+def run_all(job: Callable, todo: Iterable, jobs: int, desc: str, progress: bool,
+            describe: Callable[[object], str]) -> list:
+    """``job`` on every item of ``todo`` in ``jobs`` forked processes (forked after the
+    caller built its models, so they are not built again); the results in the order
+    they finish, each shown on the bar as ``describe(result)``."""
+    todo = list(todo)
+    done = []
+    with mp.get_context("fork").Pool(max(1, jobs)) as pool, \
+            tqdm(total=len(todo), desc=desc, unit="run", disable=not progress) as bar:
+        for result in pool.imap_unordered(job, todo):
+            done.append(result)
+            bar.set_postfix_str(describe(result), refresh=False)
+            bar.update()
+    return done
