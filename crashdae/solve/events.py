@@ -60,12 +60,20 @@ class EventTracker:
         return self._fired
 
     def fire(self, g) -> list[int]:
-        """Indices of the events that fire at the point where they take values ``g``."""
+        """Indices of the events that fire at the point where they take values ``g``
+        (called at every grid point: the common case, nothing fires, is kept short)."""
         g = np.asarray(g, float)
-        fired = self._armed & ~self._fired & (g <= self.root_tol * np.maximum(1, np.abs(self._g)))
+        if self.root_tol:
+            zero = g <= self.root_tol * np.maximum(1, np.abs(self._g))
+            self._g = g.copy()
+        else:
+            zero = g <= 0
+        fired = zero & self._armed
         self._armed |= g > 0
+        if not fired.any():
+            return []
+        fired &= ~self._fired
         self._fired |= fired
-        self._g = g.copy()
         return list(np.flatnonzero(fired))
 
     def is_terminal(self, i: int) -> bool:
