@@ -46,6 +46,12 @@ def _add_source(p):
                         "stroking seats")
 
 
+def _add_run_outputs(p):
+    """--out and --json of a command that runs one case (bag, crash)."""
+    p.add_argument("--out", metavar="DIR", help="write DIR/history.csv and DIR/summary.json")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+
 def _add_solver(p, default_rtol: str):
     p.add_argument("--solver", default="idas", choices=["idas", "ida", "native", "fixed"],
                    help="adaptive IDAS via CasADi (default), adaptive IDA via scikits-odes, "
@@ -268,8 +274,7 @@ def _add_bag_command(sub) -> None:
                                    "maximum compression or a Fig 3 criterion.")
     p.add_argument("case", help="model file, e.g. models/airbags/design1.toml")
     _add_set(p)
-    p.add_argument("--out", metavar="DIR", help="write DIR/history.csv and DIR/summary.json")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    _add_run_outputs(p)
     _add_solver(p, "default: file or 1e-8")
     p.set_defaults(func=_cmd_bag)
 
@@ -301,8 +306,7 @@ def _add_crash_command(sub) -> None:
                    help="the paper's rigid seats (default) or stroking seats "
                         "([seats.pilot], [seats.passenger] of the aircraft file)")
     _add_set(p)
-    p.add_argument("--out", metavar="DIR", help="write DIR/history.csv and DIR/summary.json")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    _add_run_outputs(p)
     _add_solver(p, "default: scenario file or 1e-6")
     p.set_defaults(func=_cmd_crash)
 
