@@ -2,6 +2,8 @@
 codegen/c/driver.c): armed once positive, fires once on the way down to zero."""
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
+from hypothesis.extra.numpy import arrays
 
 from crashdae import cases
 from crashdae.core.dae import Event
@@ -37,6 +39,20 @@ def test_ida_root_tolerance_counts_a_rounding_error_above_zero_as_zero():
     strict = EventTracker(_events(), set(), [1.0])
     loose = EventTracker(_events(), set(), [1.0], root_tol=1e-12)
     assert strict.fire([1e-13]) == [] and loose.fire([1e-13]) == [0]
+
+
+@settings(max_examples=200, deadline=None)
+@given(rows=arrays(float, st.tuples(st.integers(0, 30), st.just(3)),
+                   elements=st.sampled_from([-1.0, -1e-13, 0.0, 1e-13, 0.5, 2.0])),
+       start=arrays(float, 3, elements=st.sampled_from([-1.0, 0.0, 1.0])),
+       root_tol=st.sampled_from([0.0, 1e-12]))
+def test_firings_over_a_grid_equal_firing_point_by_point(rows, start, root_tol):
+    """The vectorised pass over quiet stretches is the same rule as ``fire``."""
+    ev = [Event(name, "", False) for name in "abc"]
+    one, grid = (EventTracker(ev, set(), start, root_tol) for _ in range(2))
+    expected = [(k, fired) for k, g in enumerate(rows) if (fired := one.fire(g))]
+    assert list(grid.firings(rows)) == expected
+    assert list(grid.fired_once) == list(one.fired_once)
 
 
 def test_an_unknown_terminal_event_is_refused():

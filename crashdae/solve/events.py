@@ -76,6 +76,33 @@ class EventTracker:
         self._fired |= fired
         return list(np.flatnonzero(fired))
 
+    def firings(self, rows):
+        """(row index, events that fire there) for each row of ``rows`` (values at
+        successive grid points) at which any fires; the stretches where none fires
+        are passed in one vectorised step (same rule as ``fire``)."""
+        rows = np.asarray(rows, float)
+        k = 0
+        while k < len(rows):
+            k += self._pass_quiet(rows[k:])
+            if k < len(rows):
+                yield k, self.fire(rows[k])
+                k += 1
+
+    def _pass_quiet(self, rows) -> int:
+        """How many leading rows fire nothing; the tracker's state moves past them."""
+        if self.root_tol:
+            before = np.vstack([self._g[None], rows[:-1]])
+            zero = rows <= self.root_tol * np.maximum(1, np.abs(before))
+        else:
+            zero = rows <= 0
+        armed_after = self._armed | np.logical_or.accumulate(rows > 0, axis=0)
+        armed_before = np.vstack([self._armed[None], armed_after[:-1]])
+        fires = (zero & armed_before & ~self._fired).any(axis=1)
+        n = int(np.argmax(fires)) if fires.any() else len(rows)
+        if n:
+            self._armed, self._g = armed_after[n - 1].copy(), rows[n - 1].copy()
+        return n
+
     def is_terminal(self, i: int) -> bool:
         return self.events[i].name in self.terminal
 

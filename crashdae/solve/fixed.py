@@ -146,9 +146,9 @@ class FixedStepSolver:
     def _events_in_chunk(self, events, tn, n_use, evs, ev_prev):
         """Record the chunk's event hits (cubic crossing times); returns the steps to
         keep (up to a terminal event's step) and the end reason."""
-        for k in range(n_use):
+        for k, fired in events.firings(evs[:n_use]):
             reason = None
-            for i in events.fire(evs[k]):
+            for i in fired:
                 te = crossing_time(tn[:n_use], evs[:n_use, i], k, tn[0] - self.dt, ev_prev[i])
                 hit = events.record(i, te)
                 reason = reason or (hit.name if hit.terminal else None)   # the first terminal one

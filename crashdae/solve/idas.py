@@ -272,8 +272,8 @@ class IdasSolver:
         (t, x, z, grid index, name), or None.  A recorded-only event is timed by the
         root of the dense output's cubic (no restart); a terminal one by Brent."""
         cut = None
-        for k in range(len(ts)):
-            for i in events.fire(ev[k]):
+        for k, fired in events.firings(ev):
+            for i in fired:
                 if not events.is_terminal(i):
                     events.record(i, crossing_time(ts, ev[:, i], k, t, e_prev[i]))
                     continue
