@@ -24,8 +24,8 @@ from crashdae.workflows import verify
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
 PEAK_TOL, HISTORY_TOL, FIXED_TOL, NATIVE_TOL = 1e-3, 1e-3, 1e-6, 1e-9
-#: what the bag's program and Python both report (its summary rules and end time)
-BAG_KEYS = tuple(r.key for r in bag.SUMMARY_RULES) + ("end_time_s",)
+#: what the bag's program and Python both report (its top-level summary rules, end time)
+BAG_KEYS = tuple(r.key for r in bag.SUMMARY_RULES if not r.group) + ("end_time_s",)
 
 
 def cli(*args, **kw):
@@ -70,6 +70,8 @@ def test_bag_program_reproduces_python(bag_exports, design):
     for key in BAG_KEYS:
         assert summary[key] == pytest.approx(ref[key], rel=PEAK_TOL), key
     assert summary["end_reason"] == ref["end_reason"] == "max_compression"
+    assert summary["bottomed"] == ref["bottomed"] == {"t_s": None, "velocity_mps": None,
+                                                      "kinetic_energy_J": None}
     # histories on the output grid (the last point is the event, timed by each solver)
     cols = {c: s for c, s in bag.HISTORY_COLUMNS.items()}
     named = [header[0]] + [cols[c] for c in header[1:]]
@@ -99,6 +101,19 @@ def test_bag_native_matches_the_program(bag_exports):
     for key in BAG_KEYS:
         assert native[key] == pytest.approx(summary[key], rel=NATIVE_TOL), key
     assert native["solver"]["steps"] == summary["solver"]["steps"]
+
+
+def test_the_bag_program_reports_bottoming_as_python(tmp_path):
+    """Design 1 crushed flat through a 0.05 m^2 orifice (issue 20): the program ends on
+    the same located event with the same speed and kinetic energy (PEAK_TOL)."""
+    flat = ["bag.vent.model='orifice'", "bag.vent.rate_Pa_per_s=0", "bag.vent.area_m2=0.05"]
+    source = MODELS / "airbags" / "design1.toml"
+    folder, _ = build(tmp_path, str(source), *(a for o in flat for a in ("--set", o)))
+    summary, _, _ = simulate(folder)
+    ref = bag.simulate(bag.load_case(source, flat)).summary()
+    assert summary["end_reason"] == ref["end_reason"] == "bag.bottomed_out"
+    for key in ("t_s", "velocity_mps", "kinetic_energy_J"):
+        assert summary["bottomed"][key] == pytest.approx(ref["bottomed"][key], rel=PEAK_TOL), key
 
 
 # -- crash cases ---------------------------------------------------------------

@@ -40,6 +40,9 @@ def test_bag_all_default_parameters_match_central_differences():
         v = sens.values[prm]
         plus, minus = _fd_bag(prm, v, rtol, atol)
         for key, d in sens.results.items():
+            if d.value is None:          # the bag did not bottom: no value, no derivative
+                assert sens.derivative(key, prm) is None, key
+                continue
             fd = (plus.results[key].value - minus.results[key].value) / (2 * REL_STEP * abs(v))
             an = sens.derivative(key, prm)
             err = abs(an - fd) / abs(fd)
@@ -117,6 +120,9 @@ def test_native_and_casadi_forward_sensitivities_agree():
     for key in a.results:
         for prm in a.parameters:
             x, y = a.derivative(key, prm), b.derivative(key, prm)
+            if a.results[key].value is None:      # did not bottom: neither has a number
+                assert x is None and y is None, key
+                continue
             assert abs(x - y) <= 1e-3 * abs(y), (key, prm, x, y)
 
 

@@ -3,6 +3,12 @@
     python tools/digests.py record tools/digests-baseline.json   # before the first move
     python tools/digests.py compare tools/digests-baseline.json  # after every step
     python tools/digests.py compare tools/digests-baseline.json ida fixed  # runs named so
+    python tools/digests.py keep DIR            # the canonical files themselves, before a change
+    python tools/digests.py contains DIR        # after: every value kept is unchanged
+
+``keep``/``contains`` are for a change that adds results (new summary keys): every
+value of a kept JSON file must be equal in the new one (new keys are listed, not
+refused); every other file must be byte for byte the same.
 
 Every run goes through the command line (``crashdae ...``), so the script works
 whatever the package layout.  Each run writes its files into a temporary folder;
@@ -116,29 +122,30 @@ def _crashdae(args: list[str]) -> subprocess.CompletedProcess:
     return done
 
 
-def _run(args: list[str], files: list[str], tmp: Path) -> dict[str, str]:
+def _run(args: list[str], files: list[str], tmp: Path) -> dict[str, bytes]:
     out = tmp / "out"
     done = _crashdae(args + (["--out", str(out)] if files else []))
     # printed text holds wall times: only a printed JSON document is compared
-    got = {"stdout": _digest(_canonical("stdout.json", done.stdout, out))} if "--json" in args else {}
+    got = {"stdout": _canonical("stdout.json", done.stdout, out)} if "--json" in args else {}
     for name in files:
-        got[name] = _digest(_canonical(name, (out / name).read_bytes(), out))
+        got[name] = _canonical(name, (out / name).read_bytes(), out)
     return got
 
 
-def _export(export_args: list[str], simulate_args: list[str], tmp: Path) -> dict[str, str]:
+def _export(export_args: list[str], simulate_args: list[str], tmp: Path) -> dict[str, bytes]:
     folder = tmp / "export"
     _crashdae(["export", *export_args, "--out", str(folder), "--build"])
     run = tmp / "run"
     run.mkdir()
     subprocess.run([str(folder / "simulate"), "--out", str(run), *simulate_args], check=True,
                    capture_output=True)
-    return {name: _digest(_canonical(name, (run / name).read_bytes(), run, folder))
+    return {name: _canonical(name, (run / name).read_bytes(), run, folder)
             for name in ("history.csv", "summary.json")}
 
 
-def collect(words: list[str]) -> dict[str, dict[str, str]]:
-    """The digests of every run whose name holds one of ``words`` (all runs if none)."""
+def collect(words: list[str]) -> dict[str, dict[str, bytes]]:
+    """The canonical files of every run whose name holds one of ``words`` (all runs if
+    none)."""
     out = {}
     jobs = [(n, lambda tmp, a=a, f=f: _run(a, f, tmp)) for n, (a, f) in RUNS.items()]
     jobs += [(n, lambda tmp, e=e, s=s: _export(e, s, tmp)) for n, (e, s) in EXPORTS.items()]
@@ -151,15 +158,57 @@ def collect(words: list[str]) -> dict[str, dict[str, str]]:
     return out
 
 
+def _changed(old, new, where=""):
+    """(paths whose kept value changed or went, paths new has that old had not)."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        changed, added = [], [f"{where}.{k}" for k in new if k not in old]
+        for k, v in old.items():
+            c, a = _changed(v, new[k], f"{where}.{k}") if k in new else ([f"{where}.{k}"], [])
+            changed, added = changed + c, added + a
+        return changed, added
+    return ([] if old == new else [where or "."]), []
+
+
+def contains(folder: Path, got: dict[str, dict[str, bytes]]) -> int:
+    """Every kept file's values unchanged in ``got`` (JSON: new keys allowed)."""
+    bad, runs = 0, 0
+    for run, files in got.items():
+        for name, data in files.items():
+            kept = folder / run / name
+            if not kept.exists():
+                continue
+            runs += 1
+            if name.endswith(".json") or name == "stdout":
+                changed, added = _changed(json.loads(kept.read_bytes()), json.loads(data))
+            else:
+                changed, added = ([] if kept.read_bytes() == data else ["(bytes)"]), []
+            bad += bool(changed)
+            print(f"{'CHANGED' if changed else 'same'}: {run}: {name}"
+                  + (f": {', '.join(changed[:5])}" if changed else "")
+                  + (f" (new: {', '.join(sorted(set(a.split('.')[1] for a in added)))})" if added else ""))
+    print(f"{runs - bad} of {runs} files keep every value")
+    return 1 if bad else 0
+
+
 def main(argv: list[str]) -> int:
-    if len(argv) < 2 or argv[0] not in ("record", "compare"):
-        print("\n".join(__doc__.strip().splitlines()[2:5]), file=sys.stderr)
+    if len(argv) < 2 or argv[0] not in ("record", "compare", "keep", "contains"):
+        print("\n".join(__doc__.strip().splitlines()[2:7]), file=sys.stderr)
         return 2
     mode, path, words = argv[0], argv[1], argv[2:]
     if mode == "record" and words:
         print("a record holds every run: no run names with record", file=sys.stderr)
         return 2
-    got = collect(words)
+    files = collect(words)
+    if mode == "keep":
+        for run, named in files.items():
+            (Path(path) / run).mkdir(parents=True, exist_ok=True)
+            for name, data in named.items():
+                (Path(path) / run / name).write_bytes(data)
+        print(f"kept {sum(len(v) for v in files.values())} files of {len(files)} runs in {path}")
+        return 0
+    if mode == "contains":
+        return contains(Path(path), files)
+    got = {run: {name: _digest(data) for name, data in named.items()} for run, named in files.items()}
     if mode == "record":
         Path(path).write_text(json.dumps(got, indent=1, sort_keys=True) + "\n")
         print(f"recorded {sum(len(v) for v in got.values())} digests of {len(got)} runs in {path}")

@@ -13,7 +13,8 @@ derivative of exactly the number it reports:
   with P'(t*) = 0, so dP(t*)/dp = sum_k L_k(t*) s_sigma(t_k) (L_k the Lagrange
   basis) and dt*/dp = -sum_k L_k'(t*) s_sigma(t_k) / P'';
 * an event time t_e, e(t_e) = 0: dt_e/dp = -s_e(t_e) / e'(t_e) (implicit
-  function theorem); the last sample of a run a terminal event ended moves with
+  function theorem); a signal at an event time: s_sigma(t_e) + sigma'(t_e) dt_e/dp
+  (the value is read linearly between output points: O(output step^2)); the last sample of a run a terminal event ended moves with
   t_e: + sigma'(t_e) dt_e/dp;
 * a value on the window's end (the last sample before rebound, the signal still
   rising): not differentiable, it jumps whenever the moving cut crosses an
@@ -30,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from crashdae.core.plan import AT_MAX_OF, EVENT_TIME, MAX, MIN_REFINED, NEG_MIN, NULL, SummaryRule
+from crashdae.core.plan import AT_EVENT, AT_MAX_OF, EVENT_TIME, MAX, MIN_REFINED, NEG_MIN, NULL, SummaryRule
 from crashdae.analysis.peaks import negative_peak
 
 #: two extrema closer than this (relative) make the peak a kink: no derivative
@@ -144,6 +145,8 @@ def _rule_derivative(traj: Trajectory, rule: SummaryRule) -> ResultDerivative:
             return ResultDerivative(t_e, None, note=f"event {rule.before} touches zero without "
                                                     "crossing: its time has no derivative")
         return ResultDerivative(t_e, _named(names, d))
+    if rule.kind == AT_EVENT:
+        return _at_event_derivative(traj, rule)
     last, bound = _window_end(traj, rule)
     target = rule.of if rule.kind == AT_MAX_OF else rule.signal
     x = np.asarray(r[target])[:last + 1]
@@ -178,6 +181,21 @@ def _rule_derivative(traj: Trajectory, rule: SummaryRule) -> ResultDerivative:
     if rule.kind == NEG_MIN:
         grad = -grad
     return ResultDerivative(value, _named(names, grad), float(r.t[i]), None, note)
+
+
+def _at_event_derivative(traj: Trajectory, rule: SummaryRule) -> ResultDerivative:
+    """A signal at an event's time: it moves with the time, s_sigma + sigma' dt_e/dp."""
+    r, names = traj.result, traj.names
+    t_e = r.event_time(rule.before)
+    if t_e is None:
+        return ResultDerivative(None, None, note=f"event {rule.before} did not occur")
+    value = float(np.interp(t_e, r.t, r[rule.signal]))
+    dte = _event_time_derivative(traj, rule.before, t_e)
+    if dte is None:
+        return ResultDerivative(value, None, t_e, note=f"event {rule.before} touches zero "
+                                                      "without crossing: no derivative")
+    _, s, rate, _ = traj.sensitivity_at(rule.signal, t_e)
+    return ResultDerivative(value, _named(names, s + rate * dte), t_e, _named(names, dte))
 
 
 def _vertex(t3, x3):

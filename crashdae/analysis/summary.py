@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from crashdae.analysis.peaks import negative_peak, window
-from crashdae.core.plan import AT_MAX_OF, EVENT_TIME, MAX, MIN_REFINED, NEG_MIN, NULL, SummaryRule
+from crashdae.core.plan import AT_EVENT, AT_MAX_OF, EVENT_TIME, MAX, MIN_REFINED, NEG_MIN, NULL, SummaryRule
 
 
 def rule_value(result, rule: SummaryRule) -> tuple[float | None, float | None]:
@@ -19,6 +19,10 @@ def rule_value(result, rule: SummaryRule) -> tuple[float | None, float | None]:
     t_end = result.event_time(rule.before) if rule.before else None
     if rule.kind == EVENT_TIME:
         return t_end, None
+    if rule.kind == AT_EVENT:
+        if t_end is None:
+            return None, None
+        return float(np.interp(t_end, result.t, result[rule.signal])), t_end
     if rule.kind == MIN_REFINED:
         return negative_peak(result.t, result[rule.signal], t_end)
     sel = window(result.t, t_end)

@@ -31,6 +31,26 @@ from crashdae.components import ellipsoid, vent as venting
 from crashdae.core.dae import DAE
 
 
+#: a bag compressed by this fraction of its height 2Y has bottomed (Fig 3's s > 2Y): the
+#: last percent holds the folded fabric, and there the gas volume and the contact
+#: area's change vanish together, which no integrator can follow to the end
+BOTTOMED_AT = 0.99
+#: beyond BOTTOMED_AT the compression a bag in an aircraft sees levels off, within this
+#: fraction of its height, at (BOTTOMED_AT + FLAT_BLEND / 2) 2Y: the bag lies flat
+FLAT_BLEND = 0.005
+
+
+def flattened(s, Y):
+    """(s_bag, ds_bag/ds): the compression s as the bag sees it, equal to s up to
+    BOTTOMED_AT of the height 2Y, then levelling off (C1: s - (s - a)^2 / (2 d) over
+    [a, a + d], d = FLAT_BLEND 2Y) so that the gas volume stays positive.  The force
+    the bag exerts, F ds_bag/ds, fades to zero as it flattens: the airframe's belly,
+    which reaches the ground at s = 2Y, takes over (docs/theory.md)."""
+    a, d = 2 * Y * BOTTOMED_AT, 2 * Y * FLAT_BLEND
+    u = ca.fmin(ca.fmax(s - a, 0), d)
+    return s - ca.fmax(s - a - d, 0) - u**2 / (2 * d), 1 - u / d
+
+
 @dataclass
 class AirbagTerms:
     """What a bag hands back to the structure it is attached to."""
@@ -71,6 +91,11 @@ def declare_bag_parameters(dae: DAE, prefix: str, vent_model: str, p_atm) -> Bag
         vent["leak"] = prm("vent.porosity_m3_per_s_Pa", 0.0, "m^3/(s Pa)", "fabric leak coefficient")
         vent["dp_reg"] = prm("vent.regularisation_Pa", 1.0, "Pa",
                              "orifice law linear below this gauge pressure")
+        vent["burst"] = prm("vent.burst_gauge_Pa", 0.0, "Pa",
+                            "orifice closed until this gauge pressure, 0 = open from the start")
+        vent["t_open"] = prm("vent.open_after_contact_s", venting.NEVER_S, "s",
+                             "orifice opens this long after contact (default: never)")
+        vent["tau"] = prm("vent.opening_time_s", 1e-3, "s", "time constant of the opening")
     return BagParameters(
         vent_model=vent_model,
         X=prm("semi_axis_x_m", 0.6, "m", "horizontal semi-axis X (Fig 2)"),
@@ -83,14 +108,16 @@ def declare_bag_parameters(dae: DAE, prefix: str, vent_model: str, p_atm) -> Bag
 
 def add_airbag(dae: DAE, prm: BagParameters, compression, compression_rate, *,
                name: str = "bag", area_model: str = "exact", area_fraction=1.0,
-               vent_cutoff_Pa=None) -> AirbagTerms:
+               vent_cutoff_Pa=None, contact=None) -> AirbagTerms:
     """Add one bag compressed by ``compression`` (m) at rate ``compression_rate``.
 
     Variables, outputs and events are named ``{name}.*``.  ``area_fraction``
     multiplies X^2 (the paper's sub-bags: n springs per bag each carry area and
     volume / n at equal pressure).  ``vent_cutoff_Pa`` (crash model): venting
     stops smoothly once the bag is at ambient pressure, q' = k (1 + tanh(g /
-    cutoff)) / 2, instead of the paper's run ending there (Fig 3).
+    cutoff)) / 2, instead of the paper's run ending there (Fig 3).  ``contact``:
+    positive while the bag touches the ground (default: the compression), the clock
+    of a timed vent.
     """
     X, Y, p0, S, gamma, p_atm = (prm.X * ca.sqrt(area_fraction), prm.Y, prm.p0_gauge,
                                  prm.stretch, prm.gamma, prm.p_atm)
@@ -112,7 +139,7 @@ def add_airbag(dae: DAE, prm: BagParameters, compression, compression_rate, *,
     dae.constraint(f"{prefix}.stretch", (V - V_r * (1 + S * g)) / V0)        # eq 14
 
     vent_energy = _add_gas(dae, prefix, prm, V, P, V0, P0, area_fraction, E0,
-                           g, vent_cutoff_Pa)
+                           g, vent_cutoff_Pa, s if contact is None else contact)
 
     # stretch work: S/2 (V_r g^2 - V_r0 p0^2) + int S/2 g^2 dV_r, dV_r = -A ds
     w_path = E0 * dae.integral(f"{prefix}.stretch_path_work_ratio",
@@ -126,6 +153,7 @@ def add_airbag(dae: DAE, prm: BagParameters, compression, compression_rate, *,
     dae.output(f"{prefix}.pressure_gauge_Pa", g)
     dae.output(f"{prefix}.volume_m3", V)
     dae.output(f"{prefix}.contact_area_m2", A)
+    dae.output(f"{prefix}.compression_rate_mps", ds)
     dae.energy(f"{prefix}.gas_internal_energy_J", P * V / (gamma - 1))
     dae.energy(f"{prefix}.atmosphere_work_J", p_atm * (V - V0))
     dae.energy(f"{prefix}.stretch_work_J", S / 2 * (V_r * g**2 - V_r0 * p0**2) + w_path)
@@ -136,13 +164,13 @@ def add_airbag(dae: DAE, prm: BagParameters, compression, compression_rate, *,
     dae.event(f"{prefix}.volume_exhausted", V / V0, "bag volume <= 0 (Fig 3)")
     dae.event(f"{prefix}.pressure_below_ambient", g / 1e3,
               "bag pressure below atmospheric (Fig 3)")
-    dae.event(f"{prefix}.bottomed_out", (2 * Y - s) / Y,
-              "displacement beyond the bag height 2Y (Fig 3)")
+    dae.event(f"{prefix}.bottomed_out", (2 * Y * BOTTOMED_AT - s) / Y,
+              f"bag crushed to {1 - BOTTOMED_AT:.0%} of its height 2Y (Fig 3: s > 2Y)")
     return AirbagTerms(force=force, pressure=P, volume=V, area=A)
 
 
 def _add_gas(dae, prefix, prm: BagParameters, V, P, V0, P0, area_fraction, E0, g,
-             vent_cutoff_Pa):
+             vent_cutoff_Pa, contact):
     """Gas law with venting; returns the vented-energy expression (J)."""
     gamma, p_atm = prm.gamma, prm.p_atm
     if prm.vent_model == "constant_rate":
@@ -163,8 +191,9 @@ def _add_gas(dae, prefix, prm: BagParameters, V, P, V0, P0, area_fraction, E0, g
     m0 = P0 * V0 / (v["R"] * v["T0"])
     mu = dae.state(f"{prefix}.gas_mass_fraction", 1.0, unit="m/m0")
     rho = mu * m0 / V
-    mdot = (venting.orifice_mass_flow(P, rho, p_atm, v["area"] * area_fraction, v["cd"], gamma,
-                                      v["dp_reg"])
+    open_fraction = _add_vent_opening(dae, prefix, v, g, contact)
+    mdot = (venting.orifice_mass_flow(P, rho, p_atm, v["area"] * area_fraction * open_fraction,
+                                      v["cd"], gamma, v["dp_reg"])
             + venting.porosity_mass_flow(P, rho, p_atm, v["leak"] * area_fraction))
     dae.derivative(mu, -mdot / m0)
     dae.constraint(f"{prefix}.gas", (P - P0 * (mu * V0 / V) ** gamma) / P0)    # eq 13
@@ -172,3 +201,17 @@ def _add_gas(dae, prefix, prm: BagParameters, V, P, V0, P0, area_fraction, E0, g
     enthalpy = gamma / (gamma - 1) * P / rho
     return E0 * dae.integral(f"{prefix}.vented_enthalpy_ratio", mdot * enthalpy / E0,
                              unit="J/(P0 V0)")
+
+
+def _add_vent_opening(dae, prefix, v, g, contact):
+    """The orifice's open fraction phi (components/vent.py: a latch state) and the
+    recorded event ``{prefix}.vent_opening``; phi = 1 throughout for a vent with
+    neither a burst membrane nor a timer."""
+    clock = dae.integral(f"{prefix}.contact_time_s", ca.if_else(contact > 0, 1, 0), unit="s")
+    phi = dae.state(f"{prefix}.vent_open_fraction",
+                    ca.if_else(venting.starts_open(v["burst"], v["t_open"]), 1, 0), unit="-")
+    dae.derivative(phi, venting.opening_rate(phi, g, v["burst"], clock, v["t_open"], v["tau"]))
+    dae.output(f"{prefix}.vent_open_fraction", phi)
+    dae.event(f"{prefix}.vent_opening", venting.opening_margin(g, v["burst"], clock, v["t_open"]),
+              "the vent starts to open (burst pressure reached or timer run out)", terminal=False)
+    return phi

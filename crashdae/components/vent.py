@@ -6,13 +6,19 @@ q = integral k dt is the differential state.
 
 ``orifice``: isentropic nozzle flow of the bag gas to the atmosphere through
 a vent of area A_v with discharge coefficient C_d, choked or unchoked, plus an
-optional linear fabric-porosity leak.  The bag gas mass is the state.
+optional linear fabric-porosity leak.  The bag gas mass is the state.  The
+orifice may be closed at first and open once (a burst membrane or a timed vent):
+its open fraction phi is a latch state that only grows (docs/theory.md).
 """
 from __future__ import annotations
 
 import casadi as ca
 
 VENT_MODELS = ("constant_rate", "orifice")
+#: ``vent.open_after_contact_s`` when absent: the timed vent never opens in a run
+NEVER_S = 1e9
+#: a burst membrane opens over this fraction of its burst pressure above it
+BURST_WIDTH = 0.01
 
 
 def critical_pressure_ratio(gamma):
@@ -45,3 +51,38 @@ def orifice_mass_flow(P, rho, P_atm, area, discharge_coefficient, gamma, regular
 def porosity_mass_flow(P, rho, P_atm, leak_coefficient):
     """Linear fabric leak: volume flow = c_leak (P - P_atm), outward only."""
     return rho * leak_coefficient * ca.fmax(P - P_atm, 0)
+
+
+def smoothstep(u):
+    """C1 step: 0 for u <= 0, 1 for u >= 1, 3u^2 - 2u^3 between."""
+    x = ca.fmin(ca.fmax(u, 0), 1)
+    return x * x * (3 - 2 * x)
+
+
+def starts_open(burst_gauge_Pa, open_after_contact_s):
+    """A vent with neither a burst membrane nor a timer is open from the start."""
+    return ca.logic_and(burst_gauge_Pa <= 0, open_after_contact_s >= NEVER_S)
+
+
+def opening_rate(open_fraction, gauge_Pa, burst_gauge_Pa, contact_time_s,
+                 open_after_contact_s, opening_time_s):
+    """d phi / dt of the vent's open fraction phi in [0, 1]: a latch that only grows.
+
+    phi' = (1 - phi) max(d_burst, d_timed) / tau, the drives switching on (C1) once
+    the gauge pressure passes the burst pressure p_b (over BURST_WIDTH p_b) or once
+    the time in contact passes t_open (over tau).  Once driven, the vent opens with
+    time constant tau and stays open when the drive stops: a torn membrane does
+    not close.
+    """
+    width = BURST_WIDTH * ca.fmax(burst_gauge_Pa, 1.0)
+    burst = ca.if_else(burst_gauge_Pa > 0,
+                       smoothstep((gauge_Pa - burst_gauge_Pa) / width), 0)
+    timed = smoothstep((contact_time_s - open_after_contact_s) / opening_time_s)
+    return (1 - open_fraction) * ca.fmax(burst, timed) / opening_time_s
+
+
+def opening_margin(gauge_Pa, burst_gauge_Pa, contact_time_s, open_after_contact_s):
+    """Positive until the vent starts to open (an event function): the burst pressure
+    not reached and the timer not run out."""
+    burst = ca.if_else(burst_gauge_Pa > 0, (burst_gauge_Pa - gauge_Pa) / ca.fmax(burst_gauge_Pa, 1.0), 1)
+    return ca.fmin(burst, open_after_contact_s - contact_time_s)

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 #: summary rule kinds (the same numbers in crashdae/codegen/c/crashdae_model.h)
-MIN_REFINED, MAX, NEG_MIN, AT_MAX_OF, EVENT_TIME, NULL = range(6)
+MIN_REFINED, MAX, NEG_MIN, AT_MAX_OF, EVENT_TIME, NULL, AT_EVENT = range(7)
 
 
 @dataclass(frozen=True)
@@ -18,8 +18,9 @@ class SummaryRule:
     """One value of summary.json read from a recorded signal.
 
     ``group``/``key``: where it goes (``group`` "" = top level); ``before``:
-    event bounding the window (t <= t_event); ``time_group``: where the time
-    of the value goes ("" = not reported).
+    event bounding the window (t <= t_event), or whose time AT_EVENT reads the
+    signal at (linear between output points; null if it did not occur);
+    ``time_group``: where the time of the value goes ("" = not reported).
     """
 
     group: str

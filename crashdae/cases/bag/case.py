@@ -19,8 +19,8 @@ from crashdae.core.dae import DAE, Model
 from crashdae.components.airbag import add_airbag, declare_bag_parameters
 from crashdae.components.ellipsoid import AREA_MODELS
 from crashdae.components.impactor import add_impactor
-from crashdae.components.vent import VENT_MODELS
-from crashdae.core.plan import AT_MAX_OF, MAX, NEG_MIN, RunPlan, SummaryRule
+from crashdae.components.vent import NEVER_S, VENT_MODELS
+from crashdae.core.plan import AT_EVENT, AT_MAX_OF, EVENT_TIME, MAX, NEG_MIN, RunPlan, SummaryRule
 from crashdae.analysis.summary import read_rules
 from crashdae.cases.base import Run
 
@@ -54,6 +54,12 @@ SCHEMA: dict[str, Field] = {
     "bag.vent.area_m2": Field("number", 0.0, cfg.within(0, 10, "m^2"), "orifice area"),
     "bag.vent.discharge_coefficient": Field("number", 0.6, cfg.in_range(0, 1), "orifice C_d"),
     "bag.vent.porosity_m3_per_s_Pa": Field("number", 0.0, cfg.within(0, 1e-2, "m^3/(s Pa)"), "fabric leak"),
+    "bag.vent.burst_gauge_Pa": Field("number", 0.0, cfg.within(0, 1e6, "Pa"),
+                                     "orifice closed until this gauge pressure (burst membrane), 0 = open from the start"),
+    "bag.vent.open_after_contact_s": Field("number", NEVER_S, cfg.both(cfg.positive, cfg.within(0, NEVER_S, "s")),
+                                           "timed vent: opens this long after contact (absent: never)"),
+    "bag.vent.opening_time_s": Field("number", 1e-3, cfg.both(cfg.positive, cfg.within(0, 1, "s")),
+                                     "time constant of a burst or timed vent's opening"),
     "bag.vent.regularisation_Pa": Field("number", 1.0, cfg.both(cfg.positive, cfg.within(0, 1e4, "Pa")), "orifice regularisation"),
     "environment.gravity_mps2": Field("number", 9.81, cfg.within(0, 100, "m/s^2"), "gravity along the impact"),
     "environment.p_atm_Pa": Field("number", 101325.0, cfg.within(1e3, 1e7, "Pa"), "ambient pressure"),
@@ -123,11 +129,16 @@ def relations(values: dict, prefix: str = "") -> list:
     return out
 
 
+#: keys that only the orifice vent reads
+ORIFICE_ONLY = ("bag.vent.area_m2", "bag.vent.porosity_m3_per_s_Pa", "bag.vent.burst_gauge_Pa",
+                "bag.vent.open_after_contact_s", "bag.vent.opening_time_s")
+
+
 def _check_vent(values, origin):
     model = values["bag.vent.model"]
     if model == "constant_rate":
-        for key in ("bag.vent.area_m2", "bag.vent.porosity_m3_per_s_Pa"):
-            if values[key] > 0:
+        for key in ORIFICE_ONLY:
+            if values[key] != SCHEMA[key].default:
                 raise cfg.ConfigError(origin(key), key,
                                       "only used by vent model 'orifice' (model is 'constant_rate')")
     elif values["bag.vent.rate_Pa_per_s"] > 0:
@@ -156,6 +167,12 @@ SUMMARY_RULES = (
     SummaryRule("", "max_displacement_m", MAX, "displacement_m"),
     SummaryRule("", "peak_deceleration_g", NEG_MIN, "accel_g"),
     SummaryRule("", "peak_pressure_gauge_Pa", MAX, "bag.pressure_gauge_Pa"),
+    # the bag crushed flat (components/airbag.py: BOTTOMED_AT): when, at what speed, and
+    # the kinetic energy it did not absorb; null if it did not bottom
+    SummaryRule("bottomed", "t_s", EVENT_TIME, before="bag.bottomed_out"),
+    SummaryRule("bottomed", "velocity_mps", AT_EVENT, "velocity_mps", before="bag.bottomed_out"),
+    SummaryRule("bottomed", "kinetic_energy_J", AT_EVENT, "impactor.kinetic_energy_J",
+                before="bag.bottomed_out"),
 )
 SETTING_KEYS = ("simulation.t_end_s", "simulation.output_step_s", "simulation.rtol",
                 "simulation.atol", "simulation.max_step_s")
@@ -268,6 +285,10 @@ class BagRun(Run):
         return (f"{self.case.source}: peak force {s['peak_force_N'] / 1e3:.3f} kN at "
                 f"{s['displacement_at_peak_force_m']:.4f} m, max displacement "
                 f"{s['max_displacement_m']:.4f} m, peak deceleration "
-                f"{s['peak_deceleration_g']:.2f} g; end: {s['end_reason']} at "
+                f"{s['peak_deceleration_g']:.2f} g; "
+                + ("" if s["bottomed"]["t_s"] is None else
+                   f"BOTTOMED at {s['bottomed']['velocity_mps']:.2f} m/s "
+                   f"({s['bottomed']['kinetic_energy_J'] / 1e3:.2f} kJ not absorbed); ")
+                + f"end: {s['end_reason']} at "
                 f"t = {s['end_time_s']:.6f} s ({s['solver']['name']}, "
                 f"{s['solver']['steps']} steps)")

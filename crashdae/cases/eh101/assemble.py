@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import casadi as ca
 
 from crashdae.cases.eh101.schema import GEAR_LISTS, GEAR_SCALES, OCCUPANTS
-from crashdae.components.airbag import add_airbag, declare_bag_parameters
+from crashdae.components.airbag import add_airbag, declare_bag_parameters, flattened
 from crashdae.components.crush import crush_force, smooth_ramp, smooth_ramp_slope
 from crashdae.components.frame import Frame
 from crashdae.components.gear import GEAR_KEYS, add_gear
@@ -203,12 +203,13 @@ class _Aircraft:
 
     def _gas_bag(self, n, n_springs, node, compression):
         """One AIRBAGSIM bag part (docs/theory.md): its force and gauge pressure."""
-        s_c = smooth_ramp(compression, self.eps)
-        slope = smooth_ramp_slope(compression, self.eps)
+        s_c, flat_slope = flattened(smooth_ramp(compression, self.eps), self.bag_prm.Y)
+        slope = smooth_ramp_slope(compression, self.eps) * flat_slope
         terms = add_airbag(self.dae, self.bag_prm, s_c, -node.dw * slope, name=f"bag[{n}]",
                            area_model=self.case.airbag.area_model,
                            area_fraction=1.0 / n_springs,
-                           vent_cutoff_Pa=self.P("regularisation.vent_cutoff_Pa", "Pa"))
+                           vent_cutoff_Pa=self.P("regularisation.vent_cutoff_Pa", "Pa"),
+                           contact=compression)
         return terms.force * slope, terms.pressure - self.p_atm
 
     def _spring_bag(self, n, n_springs, node, compression):

@@ -14,7 +14,7 @@ from crashdae.analysis.energy import EnergyAudit, energy_audit
 from crashdae.analysis.filters import cfc_filter
 from crashdae.analysis.peaks import negative_peak, window
 from crashdae.core.dae import Model
-from crashdae.core.plan import AT_MAX_OF, EVENT_TIME, MAX, MIN_REFINED, NULL, RunPlan, SummaryRule
+from crashdae.core.plan import AT_EVENT, AT_MAX_OF, EVENT_TIME, MAX, MIN_REFINED, NULL, RunPlan, SummaryRule
 from crashdae.analysis.criteria import DRI_LIMIT, DURATION_LEVELS_G, LUMBAR_LIMIT_N, PEAK_LIMIT_G
 from crashdae.analysis.summary import read_rules
 from crashdae.analysis.tolerance import durations_above
@@ -49,12 +49,14 @@ def plan(case: "CrashCase", model: Model, rtol: float | None = None,
          atol: float | None = None) -> RunPlan:
     """Settings and recorded signals of a crash run; no event ends it (rebound is recorded)."""
     sc = case.scenario
-    record = recorded_outputs(model)
+    history = recorded_outputs(model)
+    bottoming = bottoming_rules(model)
     return RunPlan(t_end_s=sc["scenario.t_end_s"], rtol=rtol or sc["scenario.rtol"],
                    atol=atol or sc["scenario.atol"], output_step_s=sc["scenario.output_step_s"],
-                   record=record, keep_every=KEEP_EVERY, chunk_points=CHUNK_POINTS,
-                   setting_keys=SETTING_KEYS, history={n: n for n in record},
-                   rules=summary_rules(case))
+                   record=history + tuple(r.signal for r in bottoming if r.signal),
+                   keep_every=KEEP_EVERY, chunk_points=CHUNK_POINTS,
+                   setting_keys=SETTING_KEYS, history={n: n for n in history},
+                   rules=summary_rules(case) + bottoming)
 
 
 def summary_rules(case: "CrashCase") -> tuple[SummaryRule, ...]:
@@ -73,6 +75,18 @@ def summary_rules(case: "CrashCase") -> tuple[SummaryRule, ...]:
                  else SummaryRule("", "cabin_airbag_peak_pressure_Pa", NULL))
     rules += [r for occ in OCCUPANTS for r in occupant_rules(case, occ)]
     return tuple(rules)
+
+
+def bottoming_rules(model: Model) -> tuple[SummaryRule, ...]:
+    """``airbags.<bag>`` of the summary for each gas bag: when it bottomed (crushed to
+    components/airbag.py's BOTTOMED_AT of its height) and its closing speed then; null
+    for a bag that did not."""
+    bags = [e.name[:-len(".bottomed_out")] for e in model.events
+            if e.name.endswith(".bottomed_out")]
+    return tuple(r for b in bags for r in (
+        SummaryRule(f"airbags.{b}", "bottomed_t_s", EVENT_TIME, before=f"{b}.bottomed_out"),
+        SummaryRule(f"airbags.{b}", "closing_speed_mps", AT_EVENT, f"{b}.compression_rate_mps",
+                    before=f"{b}.bottomed_out")))
 
 
 #: an occupant criterion's key -> its key up to rebound
@@ -236,6 +250,14 @@ class CrashRun(Run):
                          f"(CFC60 {s['filtered_peaks_g']['CFC60'][role]:7.1f} g, "
                          f"CFC180 {s['filtered_peaks_g']['CFC180'][role]:7.1f} g)")
         lines.append(format_occupants(s["occupants"]))
+        bottomed = {b: v for b, v in s.get("airbags", {}).items() if v["bottomed_t_s"] is not None}
+        if bottomed:
+            first = min(bottomed, key=lambda b: bottomed[b]["bottomed_t_s"])
+            fastest = max(bottomed, key=lambda b: bottomed[b]["closing_speed_mps"])
+            lines.append(f"  airbags BOTTOMED: {len(bottomed)} of {len(s['airbags'])} bag parts "
+                         f"(summary.json airbags); first {first} at "
+                         f"{bottomed[first]['bottomed_t_s']:.4f} s, fastest {fastest} at "
+                         f"{bottomed[fastest]['closing_speed_mps']:.2f} m/s")
         sv = s["solver"]
         lines.append(f"  energy balance drift {s['energy']['max_drift_rel']:.1e} of the initial "
                      f"KE; {sv['steps']} steps, {sv['residual_evals']} residual evals, "

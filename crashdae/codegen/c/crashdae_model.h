@@ -41,7 +41,9 @@ enum cd_rule_kind {
   CD_NEG_MIN = 2,       /* minus the minimum sample */
   CD_AT_MAX_OF = 3,     /* this signal at the sample where signal `of` is largest */
   CD_EVENT_TIME = 4,    /* time of event `before` (null if it did not occur) */
-  CD_NULL = 5           /* not defined for this model: null */
+  CD_NULL = 5,          /* not defined for this model: null */
+  CD_AT_EVENT = 6       /* this signal at the time of event `before`, linear between
+                           output points (null if the event did not occur) */
 };
 
 typedef struct {

@@ -197,6 +197,21 @@ static void json_number(FILE *f, double v) {
   if (isfinite(v)) fprintf(f, "%.17g", v); else fprintf(f, "null");
 }
 
+/* recorded signal sig at time t, linear between output points (numpy's interp) */
+static int at_time(const cd_result *r, int sig, double t, double *value, double *time) {
+  if (r->n_out == 0) return 0;
+  long k = 0;
+  while (k < r->n_out - 1 && r->t[k + 1] < t) k++;
+  double x0 = r->rec[k * cd_nrec + sig];
+  if (k == r->n_out - 1 || t <= r->t[k]) *value = x0;
+  else {
+    double x1 = r->rec[(k + 1) * cd_nrec + sig];
+    *value = t >= r->t[k + 1] ? x1 : (x1 - x0) / (r->t[k + 1] - r->t[k]) * (t - r->t[k]) + x0;
+  }
+  *time = t;
+  return 1;
+}
+
 /* value (and time) of one summary rule; returns 0 where the value is null */
 static int rule_value(const cd_rule *q, const cd_result *r, double *value, double *time) {
   double t_cut = INFINITY;
@@ -205,8 +220,9 @@ static int rule_value(const cd_rule *q, const cd_result *r, double *value, doubl
     for (int h = 0; h < r->n_hits; h++)
       if (r->hit_event[h] == q->before) { t_cut = r->hit_t[h]; found = 1; break; }
     if (q->kind == CD_EVENT_TIME) { *value = t_cut; *time = NAN; return found; }
+    if (q->kind == CD_AT_EVENT) return found && at_time(r, q->signal, t_cut, value, time);
   }
-  if (q->kind == CD_NULL || q->kind == CD_EVENT_TIME) return 0;
+  if (q->kind == CD_NULL || q->kind == CD_EVENT_TIME || q->kind == CD_AT_EVENT) return 0;
   long n = 0;
   while (n < r->n_out && r->t[n] <= t_cut + 1e-15) n++;
   if (n == 0) return 0;
