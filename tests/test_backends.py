@@ -5,6 +5,7 @@ import pytest
 from crashdae import bag
 from crashdae import crash
 from crashdae.core.result import SolverError
+from crashdae.solve import ida as ida_backend
 
 #: issue bounds: all backends within 2% (fixed step 1e-5 s), IDAS vs IDA within 0.5%
 FIXED_TOL, ADAPTIVE_TOL = 0.02, 0.005
@@ -60,13 +61,16 @@ def test_adaptive_needs_10x_fewer_residual_evals_over_a_crash_run():
     assert evals["fixed"] >= 10 * evals["ida"], evals
 
 
-def test_failures_name_backend_time_and_cause():
-    case = bag.load_case("models/airbags/design1.toml", ["impactor.velocity_mps=30"])
+def test_failures_name_backend_time_and_cause(monkeypatch):
+    case = bag.load_case("models/airbags/design1.toml")
+    monkeypatch.setattr(ida_backend, "MAX_STEPS", 100)      # the step budget runs out
     with pytest.raises(SolverError) as err:
         bag.simulate(case, solver="ida")
-    assert err.value.backend == "ida" and 0.03 < err.value.t < 0.04
+    assert err.value.backend == "ida" and "100 internal steps" in err.value.cause
+    assert 0 < err.value.t < 0.1 and "displacement_m" in err.value.state
+    stretchy = bag.load_case("models/airbags/design1.toml", ["bag.stretch_m2_per_N=1e-3"])
     with pytest.raises(SolverError) as err:     # the step's system turns NaN: no traceback
-        bag.simulate(case, solver="fixed")
+        bag.simulate(stretchy, solver="fixed")
     assert err.value.backend == "fixed" and "not-a-number" in err.value.cause
     with pytest.raises(SolverError) as err:     # 5 ms steps cannot follow belly contact
         crash.simulate(crash.load("models/eh101.toml", 1, overrides=["scenario.t_end_s=0.03"]),

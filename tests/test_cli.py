@@ -103,13 +103,15 @@ def test_bad_file_names_file_and_key(tmp_path, content, message):
 
 
 def test_solver_failure_reports_time_state_and_reason():
-    # 30 m/s bottoms the bag out: pressure diverges as the volume goes to zero
-    out = crashdae("bag", DESIGN1, "--set", "impactor.velocity_mps=30")
+    # a fabric 500x as stretchy as Nieboer's: the fixed step's equations turn NaN near the
+    # bottom (the adaptive backends locate the bottoming there instead)
+    out = crashdae("bag", DESIGN1, "--solver", "fixed", "--set", "bag.stretch_m2_per_N=1e-3")
     assert out.returncode == 3
-    line = out.stderr.strip()
-    assert len(line.splitlines()) == 1 and "Traceback" not in line
-    assert "idas failed at t = 0.034" in line and "IDA_TOO_MUCH_WORK" in line
-    assert "displacement_m=0.99" in line
+    lines = out.stderr.strip().splitlines()
+    errors = [ln for ln in lines if not ln.startswith("warning: ")]
+    assert len(errors) == 1 and "Traceback" not in out.stderr
+    assert "fixed failed at t = 0.095 s" in errors[0] and "not-a-number" in errors[0]
+    assert "displacement_m=0.97" in errors[0]
 
 
 EH101 = str(ROOT / "models" / "eh101.toml")

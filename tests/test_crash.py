@@ -2,9 +2,11 @@
 energy audit, and independence of regularisation scales and the output grid."""
 from functools import lru_cache
 
+import numpy as np
 import pytest
 
 from crashdae import crash
+from crashdae.analysis.peaks import SETTLED_REL, still_rising
 from crashdae.app.study.paper import PAPER, REGULARISATION_KEYS, ROLES
 
 #: issue bounds
@@ -101,3 +103,21 @@ def test_peaks_say_whether_they_lie_on_the_rebound_cut(test):
         else:
             assert c["own_peak_g"] is None
             assert s["t_peak_s"][role] < s["t_rebound_s"]
+
+
+def test_a_criterion_is_still_rising_if_its_maximum_grew_in_the_last_window():
+    """analysis/peaks.py: still_rising: growth above SETTLED_REL in the last SETTLED_WINDOW_S."""
+    t = np.linspace(0, 0.1, 1001)
+    assert still_rising(t, t)                                        # rising to the end
+    assert not still_rising(t, np.sin(np.pi * t / 0.05))            # peaked at 25 ms
+    # levelling off at 0.09 s (the window's start) plus half / twice the bound
+    assert not still_rising(t, np.minimum(t, 0.09 * (1 + 0.5 * SETTLED_REL)))
+    assert still_rising(t, np.minimum(t, 0.09 * (1 + 2 * SETTLED_REL)))
+
+
+def test_a_crash_cut_short_flags_the_criteria_still_changing():
+    run = crash.simulate(crash.load("models/eh101.toml", 1, "design2", seats="stroking",
+                                    overrides=["scenario.t_end_s=0.06"]), solver="native")
+    changing = run.summary()["still_changing_at_end"]
+    assert "occupants.pilot.dri" in changing and "occupants.pilot.stroke_used_m" in changing
+    assert "still changing in the last 10 ms" in run.describe()

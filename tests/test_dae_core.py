@@ -16,6 +16,8 @@ def test_parameters_are_symbols_and_solving_again_rebuilds_nothing(models):
                 and isinstance(case.values_by_key[k], float)}
     orifice_only = {"bag.vent.area_m2", "bag.vent.discharge_coefficient",
                     "bag.vent.porosity_m3_per_s_Pa", "bag.vent.regularisation_Pa",
+                    "bag.vent.burst_gauge_Pa", "bag.vent.open_after_contact_s",
+                    "bag.vent.opening_time_s",
                     "bag.gas_temperature_K", "bag.gas_constant_J_per_kgK"}
     assert physical - orifice_only <= set(m1.param_names)
     run_a = bag.simulate(case)

@@ -99,3 +99,17 @@ def test_no_event_is_reported_after_the_end_time(backend):
     run = simulate(cases.load("models/eh101.toml", {"test": "2"}, ["scenario.t_end_s=0.02"]),
                    solver=backend)
     assert run.result.events == [] and run.result.t_end == pytest.approx(0.02, abs=1e-12)
+
+
+def test_with_the_root_tolerance_an_event_arms_only_above_it():
+    """A function starting at zero that creeps up by rounding errors over IDA's first
+    tiny steps (bag_left with atol 1e-19 fired at t = 0) does not arm."""
+    tracker = EventTracker(_events(), set(), [0.0], root_tol=1e-12)
+    assert tracker.fire([1e-16]) == [] and tracker.fire([1e-15]) == []
+    assert tracker.fire([0.5]) == [] and tracker.fire([1e-13]) == [0]
+
+
+def test_ida_does_not_end_a_bag_run_at_its_first_steps_with_a_tiny_atol():
+    s = simulate(cases.load("models/airbags/design1.toml", {}, ["simulation.atol=1e-19"]),
+                 solver="ida").summary()
+    assert s["end_reason"] == "max_compression" and s["end_time_s"] > 0.1

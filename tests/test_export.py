@@ -116,6 +116,25 @@ def test_the_bag_program_reports_bottoming_as_python(tmp_path):
         assert summary["bottomed"][key] == pytest.approx(ref["bottomed"][key], rel=PEAK_TOL), key
 
 
+def test_the_bag_program_with_a_relief_valve_and_a_membrane_reproduces_python(tmp_path):
+    """The landing-bag vent (issue 20): a membrane bursting at 8 kPa in front of a valve
+    whose area follows the pressure; the program's peaks as Python's (PEAK_TOL), and it
+    refuses a valve table out of order as Python does."""
+    vent = ["bag.vent.model='orifice'", "bag.vent.rate_Pa_per_s=0", "bag.vent.burst_gauge_Pa=8000",
+            "bag.vent.area_vs_gauge.gauge_Pa=[10e3, 40e3, 100e3]",
+            "bag.vent.area_vs_gauge.area_m2=[0.0, 0.02, 0.03]"]
+    source = MODELS / "airbags" / "design1.toml"
+    folder, _ = build(tmp_path, str(source), *(a for o in vent for a in ("--set", o)))
+    summary, _, _ = simulate(folder)
+    ref = bag.simulate(bag.load_case(source, vent)).summary()
+    for key in BAG_KEYS:
+        assert summary[key] == pytest.approx(ref[key], rel=PEAK_TOL), key
+    refused = subprocess.run([str(folder / "simulate"), "--out", str(tmp_path / "no"),
+                              "bag.vent.area_vs_gauge.gauge_Pa[1]=5000"], capture_output=True,
+                             text=True)
+    assert refused.returncode == 2 and "must be above entry 0" in refused.stderr
+
+
 # -- crash cases ---------------------------------------------------------------
 #: which -> (airbags, airbag model, seats)
 CRASH = {"none": ("none", "gas", "rigid"), "gas": ("design1", "gas", "stroking")}

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from crashdae import bag
+from crashdae.app.cli import main
 from crashdae.analysis.energy import energy_audit
 from crashdae.workflows.sensitivity import sensitivities
 
@@ -133,3 +134,41 @@ def test_burst_vent_sensitivities_match_central_differences(models, prm):
         assert abs(an - fd) <= FD_BOUND * abs(fd) + 1e-9 * abs(d.value) / v, (key, an, fd)
         compared += 1
     assert compared >= 4
+
+
+VALVE = ["bag.vent.area_vs_gauge.gauge_Pa=[10e3, 40e3, 100e3]",
+         "bag.vent.area_vs_gauge.area_m2=[0.0, 0.02, 0.03]"]
+
+
+def test_a_relief_valve_follows_its_table_and_the_energy_audit_closes(models):
+    """The area follows the gauge pressure through the table (components/vent.py:
+    monotone_table); rtol 1e-10 as the audit above."""
+    case = bag.load_case(models / "airbags" / "design1.toml",
+                         ORIFICE + VALVE + ["simulation.rtol=1e-10", "simulation.atol=1e-12"])
+    run = bag.simulate(case)
+    r = run.result
+    gauge, area = r["bag.pressure_gauge_Pa"], r["bag.vent_area_m2"]
+    assert area[gauge <= 10e3].max() == 0.0 and area.max() == pytest.approx(0.03, rel=1e-12)
+    order = np.argsort(gauge)
+    assert np.all(np.diff(area[order]) >= -1e-15), "the area rises with the pressure"
+    audit = energy_audit(r, run.model.energy_names, "impactor.kinetic_energy_J")
+    assert r["bag.gas_mass_fraction"][-1] < 0.9 and audit.max_drift <= ENERGY_TOL
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (VALVE[:1] + ["bag.vent.area_vs_gauge.area_m2=[0.0, 0.02]"],
+     "bag.vent.area_vs_gauge: gauge_Pa and area_m2 need one entry each per point"),
+    (VALVE + ["bag.vent.area_m2=0.01"], "bag.vent.area_m2: give the fixed area or the area_vs_gauge table"),
+    (["bag.vent.area_vs_gauge.gauge_Pa=[40e3, 10e3]", "bag.vent.area_vs_gauge.area_m2=[0.0, 0.02]"],
+     "bag.vent.area_vs_gauge.gauge_Pa: must be positive and increasing"),
+    (["bag.vent.model='constant_rate'"] + VALVE, "only used by vent model 'orifice'"),
+    (["bag.vent.burst_gauge_Pa=-5"], "bag.vent.burst_gauge_Pa: must be within [0, 1e+06] Pa"),
+], ids=["lengths", "both", "order", "other vent model", "burst range"])
+def test_bad_vent_settings_are_refused_in_one_line(models, capfd, overrides, message):
+    keys = {o.split("=")[0] for o in overrides}
+    argv = ["bag", str(models / "airbags" / "design1.toml")]
+    for o in [o for o in ORIFICE if o.split("=")[0] not in keys] + overrides:
+        argv += ["--set", o]
+    assert main(argv) == 2
+    err = capfd.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and message in err[0], err

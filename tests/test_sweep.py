@@ -23,10 +23,11 @@ def _rows(out):
 
 def test_bad_rows_are_recorded_and_the_sweep_exits_non_zero(tmp_path, capsys):
     samples = tmp_path / "rows.csv"
-    samples.write_text("bag.semi_axis_y_m,impactor.velocity_mps\n"
-                       "0.5,10\n-0.4,10\nabc,10\n0.5,30\n0.55,12\n")   # 30 m/s bottoms the bag
+    # row 3: a fabric 500x as stretchy as Nieboer's, on which the fixed step fails
+    samples.write_text("bag.semi_axis_y_m,bag.stretch_m2_per_N\n"
+                       "0.5,2e-6\n-0.4,2e-6\nabc,2e-6\n0.5,1e-3\n0.55,2e-6\n")
     code = main(["sweep", BAG, "--samples", str(samples), "--out", str(tmp_path / "s"),
-                 "--workers", "2", "--quiet"])
+                 "--workers", "2", "--quiet", "--solver", "fixed"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 3
     assert err[-1] == (f"error: sweep: 3 of 5 runs failed (status and reason in "

@@ -79,3 +79,23 @@ def test_the_vent_opening_is_a_latch_that_starts_at_the_burst_pressure():
     timed = ca.Function("timed", [phi, t], [vent.opening_rate(phi, 0, 0, t, 0.01, 1e-3)])
     assert float(timed(0, 0.01)) == 0.0 and float(timed(0, 0.011)) == pytest.approx(1e3)
     assert bool(vent.starts_open(0, vent.NEVER_S)) and not bool(vent.starts_open(1.0, vent.NEVER_S))
+
+
+def test_the_valve_table_is_monotone_c1_and_passes_through_its_points():
+    """Fritsch-Carlson cubic Hermite (components/vent.py: monotone_table): through the
+    knots, monotone between monotone knots (no overshoot), C1 at the knots, constant
+    outside."""
+    gx, gy = [10e3, 20e3, 40e3, 80e3], [0.0, 0.002, 0.02, 0.021]
+    x = ca.SX.sym("x")
+    y = vent.monotone_table(x, gx, gy)
+    f = ca.Function("f", [x], [y, ca.jacobian(y, x)])
+    value = lambda v: float(f(v)[0])
+    slope = lambda v: float(f(v)[1])
+    for a, b in zip(gx, gy):
+        assert value(a) == pytest.approx(b, abs=1e-15)
+    grid = np.linspace(0, 1e5, 2001)
+    ys = np.array([value(v) for v in grid])
+    assert np.all(np.diff(ys) >= -1e-15) and ys.max() <= max(gy) + 1e-15
+    assert value(0) == gy[0] and value(1e5) == gy[-1]
+    for a in gx:
+        assert slope(a - 1e-3) == pytest.approx(slope(a + 1e-3), rel=1e-3, abs=1e-12)

@@ -30,3 +30,20 @@ def negative_peak(t, x, t_end=None) -> tuple[float, float]:
             if abs(tv) <= max(t3[1] - t3[0], t3[2] - t3[1]):
                 return float(np.polyval(c, tv)), float(t3[1] + tv)
     return float(x[i]), float(t[i])
+
+
+#: a criterion whose running maximum grew by more than SETTLED_REL of itself in the last
+#: SETTLED_WINDOW_S of a run was still changing when the run stopped: a longer run could
+#: raise it (a stroking seat still stroking, a DRI still rising)
+SETTLED_WINDOW_S, SETTLED_REL = 0.01, 1e-3
+
+
+def still_rising(t, x) -> bool:
+    """Whether the maximum of x over the run exceeds its maximum up to the last
+    SETTLED_WINDOW_S by more than SETTLED_REL (of the maximum's magnitude)."""
+    t, x = np.asarray(t, float), np.asarray(x, float)
+    before = t <= t[-1] - SETTLED_WINDOW_S
+    if not before.any():
+        return True
+    top, earlier = float(np.max(x)), float(np.max(x[before]))
+    return top - earlier > SETTLED_REL * max(abs(top), 1e-300)

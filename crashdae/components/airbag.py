@@ -75,8 +75,11 @@ class BagParameters:
     vent: dict
 
 
-def declare_bag_parameters(dae: DAE, prefix: str, vent_model: str, p_atm) -> BagParameters:
-    """Declare ``{prefix}.<key>`` parameters with the model-file key names."""
+def declare_bag_parameters(dae: DAE, prefix: str, vent_model: str, p_atm,
+                           valve_points: int = 0) -> BagParameters:
+    """Declare ``{prefix}.<key>`` parameters with the model-file key names;
+    ``valve_points``: the length of the orifice's area-versus-gauge table (0: none,
+    the orifice has its fixed area)."""
     if vent_model not in venting.VENT_MODELS:
         raise ValueError(f"unknown vent model {vent_model!r}")
     prm = lambda key, default, unit, doc: dae.parameter(f"{prefix}.{key}", default, unit, doc)
@@ -96,6 +99,11 @@ def declare_bag_parameters(dae: DAE, prefix: str, vent_model: str, p_atm) -> Bag
         vent["t_open"] = prm("vent.open_after_contact_s", venting.NEVER_S, "s",
                              "orifice opens this long after contact (default: never)")
         vent["tau"] = prm("vent.opening_time_s", 1e-3, "s", "time constant of the opening")
+        table = "vent.area_vs_gauge"
+        vent["valve"] = ([prm(f"{table}.gauge_Pa[{i}]", 1e4 * (i + 1), "Pa", "valve table: gauge pressure")
+                          for i in range(valve_points)],
+                         [prm(f"{table}.area_m2[{i}]", 0.0, "m^2", "valve table: vent area")
+                          for i in range(valve_points)]) if valve_points else None
     return BagParameters(
         vent_model=vent_model,
         X=prm("semi_axis_x_m", 0.6, "m", "horizontal semi-axis X (Fig 2)"),
@@ -160,13 +168,17 @@ def add_airbag(dae: DAE, prm: BagParameters, compression, compression_rate, *,
     dae.energy(f"{prefix}.vented_energy_J", vent_energy)
     dae.energy(f"{prefix}.slack_work_J", w_slack)
 
-    # Fig 3 termination criteria, each positive while the bag model is valid
-    dae.event(f"{prefix}.volume_exhausted", V / V0, "bag volume <= 0 (Fig 3)")
-    dae.event(f"{prefix}.pressure_below_ambient", g / 1e3,
-              "bag pressure below atmospheric (Fig 3)")
-    dae.event(f"{prefix}.bottomed_out", (2 * Y * BOTTOMED_AT - s) / Y,
-              f"bag crushed to {1 - BOTTOMED_AT:.0%} of its height 2Y (Fig 3: s > 2Y)")
+    _add_fig3_events(dae, prefix, V / V0, g, (2 * Y * BOTTOMED_AT - s) / Y)
     return AirbagTerms(force=force, pressure=P, volume=V, area=A)
+
+
+def _add_fig3_events(dae, prefix, volume_ratio, gauge, clearance):
+    """Fig 3's termination criteria, each positive while the bag model is valid."""
+    dae.event(f"{prefix}.volume_exhausted", volume_ratio, "bag volume <= 0 (Fig 3)")
+    dae.event(f"{prefix}.pressure_below_ambient", gauge / 1e3,
+              "bag pressure below atmospheric (Fig 3)")
+    dae.event(f"{prefix}.bottomed_out", clearance,
+              f"bag crushed to {1 - BOTTOMED_AT:.0%} of its height 2Y (Fig 3: s > 2Y)")
 
 
 def _add_gas(dae, prefix, prm: BagParameters, V, P, V0, P0, area_fraction, E0, g,
@@ -192,7 +204,9 @@ def _add_gas(dae, prefix, prm: BagParameters, V, P, V0, P0, area_fraction, E0, g
     mu = dae.state(f"{prefix}.gas_mass_fraction", 1.0, unit="m/m0")
     rho = mu * m0 / V
     open_fraction = _add_vent_opening(dae, prefix, v, g, contact)
-    mdot = (venting.orifice_mass_flow(P, rho, p_atm, v["area"] * area_fraction * open_fraction,
+    area = v["area"] if v["valve"] is None else venting.monotone_table(g, *v["valve"])
+    dae.output(f"{prefix}.vent_area_m2", area * open_fraction)
+    mdot = (venting.orifice_mass_flow(P, rho, p_atm, area * area_fraction * open_fraction,
                                       v["cd"], gamma, v["dp_reg"])
             + venting.porosity_mass_flow(P, rho, p_atm, v["leak"] * area_fraction))
     dae.derivative(mu, -mdot / m0)

@@ -86,3 +86,29 @@ def opening_margin(gauge_Pa, burst_gauge_Pa, contact_time_s, open_after_contact_
     not reached and the timer not run out."""
     burst = ca.if_else(burst_gauge_Pa > 0, (burst_gauge_Pa - gauge_Pa) / ca.fmax(burst_gauge_Pa, 1.0), 1)
     return ca.fmin(burst, open_after_contact_s - contact_time_s)
+
+
+def monotone_table(x, knots_x, knots_y):
+    """y(x) through the knots (knots_x increasing), C1 and monotone wherever the knots
+    are (piecewise cubic Hermite with Fritsch-Carlson slopes: the weighted harmonic
+    mean of the neighbouring secants where they agree in sign, else 0; slope 0 at the
+    end knots), constant outside.  Knots may be symbols (parameters): the slopes are
+    expressions of them, so derivatives by the table entries exist.
+
+    A relief valve's area against gauge pressure, LS-DYNA's area-versus-pressure
+    curve (docs/theory.md)."""
+    n = len(knots_x)
+    h = [knots_x[k + 1] - knots_x[k] for k in range(n - 1)]
+    secant = [(knots_y[k + 1] - knots_y[k]) / h[k] for k in range(n - 1)]
+    slope = [ca.SX(0)] * n
+    for k in range(1, n - 1):
+        a, b = secant[k - 1], secant[k]
+        w1, w2 = 2 * h[k] + h[k - 1], h[k] + 2 * h[k - 1]
+        slope[k] = ca.if_else(a * b > 0, (w1 + w2) * a * b / (w1 * b + w2 * a), 0)
+    y = knots_y[0]
+    for k in range(n - 1):
+        t = (x - knots_x[k]) / h[k]
+        hermite = ((2 * t**3 - 3 * t**2 + 1) * knots_y[k] + (t**3 - 2 * t**2 + t) * h[k] * slope[k]
+                   + (-2 * t**3 + 3 * t**2) * knots_y[k + 1] + (t**3 - t**2) * h[k] * slope[k + 1])
+        y = ca.if_else(x >= knots_x[k], hermite, y)
+    return ca.if_else(x >= knots_x[n - 1], knots_y[n - 1], y)

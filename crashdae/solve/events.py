@@ -39,7 +39,9 @@ class EventTracker:
     same point, the first in the model's order ends the run.  ``root_tol``: how
     far above zero still counts as zero, relative to max(1, |g before|); SUNDIALS
     IDA stops on the root it located, where g can be left a rounding error above
-    zero.
+    zero.  With it, an event arms only once clearly above that band (a function
+    that starts at zero and creeps up by rounding errors over IDA's first tiny
+    steps must not fire).
     """
 
     def __init__(self, events, terminal: set[str], g_start=None, root_tol: float = 0.0):
@@ -63,13 +65,12 @@ class EventTracker:
         """Indices of the events that fire at the point where they take values ``g``
         (called at every grid point: the common case, nothing fires, is kept short)."""
         g = np.asarray(g, float)
+        band = self.root_tol * np.maximum(1, np.abs(self._g)) if self.root_tol else 0.0
         if self.root_tol:
-            zero = g <= self.root_tol * np.maximum(1, np.abs(self._g))
             self._g = g.copy()
-        else:
-            zero = g <= 0
+        zero = g <= band
         fired = zero & self._armed
-        self._armed |= g > 0
+        self._armed |= g > band
         if not fired.any():
             return []
         fired &= ~self._fired
@@ -91,11 +92,11 @@ class EventTracker:
     def _pass_quiet(self, rows) -> int:
         """How many leading rows fire nothing; the tracker's state moves past them."""
         if self.root_tol:
-            before = np.vstack([self._g[None], rows[:-1]])
-            zero = rows <= self.root_tol * np.maximum(1, np.abs(before))
+            band = self.root_tol * np.maximum(1, np.abs(np.vstack([self._g[None], rows[:-1]])))
         else:
-            zero = rows <= 0
-        armed_after = self._armed | np.logical_or.accumulate(rows > 0, axis=0)
+            band = 0.0
+        zero = rows <= band
+        armed_after = self._armed | np.logical_or.accumulate(rows > band, axis=0)
         armed_before = np.vstack([self._armed[None], armed_after[:-1]])
         fires = (zero & armed_before & ~self._fired).any(axis=1)
         n = int(np.argmax(fires)) if fires.any() else len(rows)

@@ -60,6 +60,10 @@ SCHEMA: dict[str, Field] = {
                                            "timed vent: opens this long after contact (absent: never)"),
     "bag.vent.opening_time_s": Field("number", 1e-3, cfg.both(cfg.positive, cfg.within(0, 1, "s")),
                                      "time constant of a burst or timed vent's opening"),
+    "bag.vent.area_vs_gauge.gauge_Pa": Field("list", [], cfg.both(cfg.increasing_positive, cfg.each(cfg.within(0, 1e6, "Pa"))),
+                                             "relief valve: gauge pressures of its area table"),
+    "bag.vent.area_vs_gauge.area_m2": Field("list", [], cfg.each(cfg.within(0, 10, "m^2")),
+                                            "relief valve: vent area at each gauge pressure"),
     "bag.vent.regularisation_Pa": Field("number", 1.0, cfg.both(cfg.positive, cfg.within(0, 1e4, "Pa")), "orifice regularisation"),
     "environment.gravity_mps2": Field("number", 9.81, cfg.within(0, 100, "m/s^2"), "gravity along the impact"),
     "environment.p_atm_Pa": Field("number", 101325.0, cfg.within(1e3, 1e7, "Pa"), "ambient pressure"),
@@ -109,6 +113,17 @@ def load(source, options: dict, overrides: list[str]) -> "BagCase":
     return load_case(source, overrides)
 
 
+def expanded(values: dict) -> dict:
+    """Values with each list entry as ``key[i]`` (the parameter names of list keys)."""
+    out = {}
+    for k, v in values.items():
+        if isinstance(v, list):
+            out.update({f"{k}[{i}]": x for i, x in enumerate(v)})
+        else:
+            out[k] = v
+    return out
+
+
 def _check_krash_spring(values, path):
     lists = [values[f"krash_spring.{k}"] for k in ("F1_N", "F2_N", "Kx_N_per_m")]
     if not any(lists):
@@ -131,7 +146,9 @@ def relations(values: dict, prefix: str = "") -> list:
 
 #: keys that only the orifice vent reads
 ORIFICE_ONLY = ("bag.vent.area_m2", "bag.vent.porosity_m3_per_s_Pa", "bag.vent.burst_gauge_Pa",
-                "bag.vent.open_after_contact_s", "bag.vent.opening_time_s")
+                "bag.vent.open_after_contact_s", "bag.vent.opening_time_s",
+                "bag.vent.area_vs_gauge.gauge_Pa", "bag.vent.area_vs_gauge.area_m2")
+VALVE = ("bag.vent.area_vs_gauge.gauge_Pa", "bag.vent.area_vs_gauge.area_m2")
 
 
 def _check_vent(values, origin):
@@ -144,15 +161,33 @@ def _check_vent(values, origin):
     elif values["bag.vent.rate_Pa_per_s"] > 0:
         raise cfg.ConfigError(origin("bag.vent.rate_Pa_per_s"), "bag.vent.rate_Pa_per_s",
                               "only used by vent model 'constant_rate' (model is 'orifice')")
+    else:
+        _check_valve(values, origin)
+
+
+def _check_valve(values, origin):
+    """The relief valve's table: two lists of one length, at least two points, and not
+    beside a fixed area."""
+    gauge, area = (values[k] for k in VALVE)
+    if not gauge and not area:
+        return
+    if len(gauge) != len(area) or len(gauge) < 2:
+        raise cfg.ConfigError(origin(VALVE[1]), "bag.vent.area_vs_gauge",
+                              f"gauge_Pa and area_m2 need one entry each per point, at least 2 "
+                              f"(got {len(gauge)} and {len(area)})")
+    if values["bag.vent.area_m2"] > 0:
+        raise cfg.ConfigError(origin("bag.vent.area_m2"), "bag.vent.area_m2",
+                              "give the fixed area or the area_vs_gauge table, not both")
 
 
 @lru_cache(maxsize=None)
-def bag_model(vent_model: str = "constant_rate", area_model: str = "exact") -> Model:
+def bag_model(vent_model: str = "constant_rate", area_model: str = "exact",
+              valve_points: int = 0) -> Model:
     """Impactor on one bag; built once per structure (parameters stay symbolic)."""
-    dae = DAE(f"airbagsim[{vent_model},{area_model}]")
+    dae = DAE(f"airbagsim[{vent_model},{area_model}" + (f",valve{valve_points}]" if valve_points else "]"))
     p_atm = dae.parameter("environment.p_atm_Pa", 101325.0, "Pa", "ambient pressure")
     imp = add_impactor(dae)
-    prm = declare_bag_parameters(dae, "bag", vent_model, p_atm)
+    prm = declare_bag_parameters(dae, "bag", vent_model, p_atm, valve_points)
     bag = add_airbag(dae, prm, imp.displacement, imp.velocity, name="bag", area_model=area_model)
     imp.apply_force(dae, bag.force)
     # along the impact direction: negative while the bag decelerates the impactor
@@ -218,11 +253,16 @@ class BagCase:
     def area_model(self) -> str:
         return self.values_by_key["bag.area_model"]
 
+    @property
+    def valve_points(self) -> int:
+        """Points of the relief valve's area table (0: none)."""
+        return len(self.values_by_key[VALVE[0]])
+
     def options(self) -> dict:
         return {}
 
     def model(self) -> Model:
-        return bag_model(self.vent_model, self.area_model)
+        return bag_model(self.vent_model, self.area_model, self.valve_points)
 
     def plan(self, model: Model | None = None, rtol: float | None = None,
              atol: float | None = None) -> RunPlan:
@@ -230,17 +270,20 @@ class BagCase:
 
     def parameters(self, model: Model) -> np.ndarray:
         return model.parameter_vector(
-            {k: v for k, v in self.values_by_key.items() if k in model.param_names})
+            {k: v for k, v in expanded(self.values_by_key).items() if k in model.param_names})
 
     def values(self) -> dict[str, float]:
-        return {k: float(v) for k, v in self.values_by_key.items()
+        """All numeric keys (lists expanded to key[i]) -> value."""
+        return {k: float(v) for k, v in expanded(self.values_by_key).items()
                 if isinstance(v, (int, float)) and not isinstance(v, bool)}
 
     def schema(self) -> dict[str, Field]:
         return SCHEMA
 
     def relations(self) -> list:
-        return relations(self.values_by_key)
+        """The relations between keys, and the valve table's order (its Field checks
+        that in Python; the exported program by these relations)."""
+        return relations(self.values_by_key) + validity.order_relations(VALVE[0], self.valve_points)
 
     def sensitivity_parameters(self, model: Model) -> list[str]:
         return sensitivity_keys("bag.", self.vent_model)

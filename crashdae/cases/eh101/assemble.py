@@ -103,7 +103,7 @@ class _Aircraft:
             reach = ca.fmax(reach, self.panel + self.clearance)
         if self.bags:
             self.bag_prm = declare_bag_parameters(self.dae, "airbag.bag", case.airbag.vent_model,
-                                                  self.p_atm)
+                                                  self.p_atm, case.airbag.valve_points)
             self.bag_height = 2 * self.bag_prm.Y
             reach = ca.fmax(reach, self.panel + self.bag_height)
         self.H0 = reach

@@ -94,6 +94,7 @@ class CrashCase:
                                                   "engine_node"))
         bag = (self.airbag_model, self.airbag.vent_model if self.airbag else "",
                self.airbag.area_model if self.airbag else "",
+               self.airbag.valve_points if self.airbag else 0,
                len(self.airbag.values_by_key["krash_spring.F1_N"]) if self.airbag else 0)
         seats = (self.seats, tuple(len(a[f"seats.{r}.stroke_m"]) for r in OCCUPANTS)
                  if self.seats == "stroking" else ())

@@ -12,7 +12,7 @@ import numpy as np
 
 from crashdae.analysis.energy import EnergyAudit, energy_audit
 from crashdae.analysis.filters import cfc_filter
-from crashdae.analysis.peaks import negative_peak, window
+from crashdae.analysis.peaks import SETTLED_WINDOW_S, negative_peak, still_rising, window
 from crashdae.core.dae import Model
 from crashdae.core.plan import AT_EVENT, AT_MAX_OF, EVENT_TIME, MAX, MIN_REFINED, NULL, RunPlan, SummaryRule
 from crashdae.analysis.criteria import DRI_LIMIT, DURATION_LEVELS_G, LUMBAR_LIMIT_N, PEAK_LIMIT_G
@@ -204,6 +204,7 @@ class CrashRun(Run):
             "peak_cut": {"shift_s": CUT_SHIFT_S, **self.cut_dependence()},
             "filtered_peaks_g": {f"CFC{c}": self.filtered_peaks(c) for c in FILTER_CLASSES},
             "occupants": {occ: self.occupant(occ, rules["occupants"][occ]) for occ in OCCUPANTS},
+            "still_changing_at_end": self.still_changing(),
             "energy": {"initial_kinetic_J": audit.reference_J, "max_drift_rel": audit.max_drift,
                        "final_J": {k: float(v[-1]) for k, v in audit.terms.items()}},
             "solver": {"name": r.backend, **r.stats},
@@ -233,6 +234,18 @@ class CrashRun(Run):
             out["stroke_to_rebound_m"] = float(np.max(used[window(r.t, self.t_rebound)]))
         return out
 
+    def still_changing(self) -> list[str]:
+        """The occupant criteria (summary keys) still rising in the run's last
+        SETTLED_WINDOW_S (analysis/peaks.py): the run ended before they settled."""
+        r, out = self.result, []
+        signals = {"dri": "{}_dri", "lumbar_load_N": "{}_lumbar_load_N"}
+        if self.case.seats == "stroking":
+            signals["stroke_used_m"] = "{}_seat.stroke_used_m"
+        for occ in OCCUPANTS:
+            out += [f"occupants.{occ}.{key}" for key, signal in signals.items()
+                    if still_rising(r.t, r[signal.format(occ)])]
+        return out
+
     def history_columns(self) -> dict[str, str]:
         return {name: name for name in recorded_outputs(self.model)}
 
@@ -250,6 +263,10 @@ class CrashRun(Run):
                          f"(CFC60 {s['filtered_peaks_g']['CFC60'][role]:7.1f} g, "
                          f"CFC180 {s['filtered_peaks_g']['CFC180'][role]:7.1f} g)")
         lines.append(format_occupants(s["occupants"]))
+        if s["still_changing_at_end"]:
+            lines.append(f"  still changing in the last {SETTLED_WINDOW_S * 1e3:g} ms of the run "
+                         f"(to {s['end_time_s']:.3f} s; a longer run may raise them): "
+                         + ", ".join(s["still_changing_at_end"]))
         bottomed = {b: v for b, v in s.get("airbags", {}).items() if v["bottomed_t_s"] is not None}
         if bottomed:
             first = min(bottomed, key=lambda b: bottomed[b]["bottomed_t_s"])
