@@ -15,7 +15,6 @@ each pass starts from the first sample held constant (no start transient).
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import lfilter, lfilter_zi
 
 
 def cfc_coefficients(cfc: float, dt: float):
@@ -30,6 +29,7 @@ def cfc_coefficients(cfc: float, dt: float):
 
 def cfc_filter(t, x, cfc: float):
     """Filter x(t) with CFC ``cfc``; returns (uniform t, filtered x)."""
+    from scipy.signal import lfilter, lfilter_zi     # 2.4 s to import: only where used
     t, x = np.asarray(t, float), np.asarray(x, float)
     dt = float(np.median(np.diff(t)))
     if not 10 * cfc * 2.0775 * dt < 1:

@@ -21,7 +21,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy.optimize import minimize
 
 
 @dataclass
@@ -57,6 +56,7 @@ def loading_branch(displacement, force, samples: int = 2001):
 
 
 def fit_krash_spring(displacement, force) -> KrashSpring:
+    from scipy.optimize import minimize     # 0.8 s to import: only for a fit
     s, f = loading_branch(displacement, force)
     s_max = s[-1]
 

@@ -19,7 +19,6 @@ from functools import lru_cache
 
 import casadi as ca
 import numpy as np
-from scipy.optimize import brentq
 
 from crashdae.core.dae import Model
 from crashdae.core.quiet import captured_c_output
@@ -288,6 +287,7 @@ class IdasSolver:
 
     def _locate(self, i, t0, dt, x0, z0, p):
         """First root of event i in (t0, t0 + dt], by Brent on the step length."""
+        from scipy.optimize import brentq     # scipy.optimize: 0.8 s to import, only here
         m = self.model
 
         def value(h):

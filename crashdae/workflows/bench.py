@@ -22,8 +22,6 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import scikits.odes as so
-import scipy
-from scipy.integrate import solve_ivp
 
 from crashdae import cases
 from crashdae.core.files import MODELS_DIR
@@ -37,6 +35,7 @@ MODELS = MODELS_DIR
 
 
 def _versions() -> str:
+    import scipy                # scipy.integrate and friends: a second to import, bench only
     try:
         sundials = subprocess.run(["dpkg-query", "-W", "-f=${Version}", "libsundials-dev"],
                                   capture_output=True, text=True).stdout or "unknown"
@@ -60,6 +59,7 @@ def _median(fn, repeats):
 
 def solve_ivp_bag(case, method: str):
     """solve_ivp on x' = f(x, z(x)), z(x) by Newton on g(x, z) = 0 per evaluation."""
+    from scipy.integrate import solve_ivp
     m = case.model()
     p = case.parameters(m)
     g_z = ca.Function("g_z", [m.t_sym, m.x_sym, m.z_sym, m.p_sym],
