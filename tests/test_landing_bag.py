@@ -107,8 +107,8 @@ BURST = {"bag.vent.model": "'orifice'", "bag.vent.rate_Pa_per_s": 0, "bag.vent.a
          "bag.vent.burst_gauge_Pa": BURST_PA, "bag.vent.opening_time_s": 1e-3}
 
 
-def _burst_case(source, **changed):
-    values = {**BURST, **{k.replace("__", "."): v for k, v in changed.items()}}
+def _burst_case(source, changed=None):
+    values = {**BURST, **(changed or {})}
     return bag.load_case(source, [f"{k}={v!r}" if not isinstance(v, str) else f"{k}={v}"
                                   for k, v in values.items()] + TIGHT)
 
@@ -121,7 +121,7 @@ def test_burst_vent_sensitivities_match_central_differences(models, prm):
     source = models / "airbags" / "design1.toml"
     sens = sensitivities(_burst_case(source), [prm], rtol=1e-11, atol=1e-13)
     v = sens.values[prm]
-    plus, minus = (sensitivities(_burst_case(source, **{prm.replace(".", "__"): x}), [prm],
+    plus, minus = (sensitivities(_burst_case(source, {prm: x}), [prm],
                                  rtol=1e-11, atol=1e-13)
                    for x in (v * (1 + REL_STEP), v * (1 - REL_STEP)))
     compared = 0

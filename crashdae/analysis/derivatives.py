@@ -14,8 +14,8 @@ derivative of exactly the number it reports:
   basis) and dt*/dp = -sum_k L_k'(t*) s_sigma(t_k) / P'';
 * an event time t_e, e(t_e) = 0: dt_e/dp = -s_e(t_e) / e'(t_e) (implicit
   function theorem); a signal at an event time: s_sigma(t_e) + sigma'(t_e) dt_e/dp
-  (the value is read linearly between output points: O(output step^2)); the last sample of a run a terminal event ended moves with
-  t_e: + sigma'(t_e) dt_e/dp;
+  (the value is read linearly between output points: O(output step^2)); the last
+  sample of a run a terminal event ended moves with t_e: + sigma'(t_e) dt_e/dp;
 * a value on the window's end (the last sample before rebound, the signal still
   rising): not differentiable, it jumps whenever the moving cut crosses an
   output point; said so, with the signal's rate there (docs/theory.md);
@@ -33,6 +33,7 @@ import numpy as np
 
 from crashdae.core.plan import AT_EVENT, AT_MAX_OF, EVENT_TIME, MAX, MIN_REFINED, NEG_MIN, NULL, SummaryRule
 from crashdae.analysis.peaks import negative_peak
+from crashdae.analysis.summary import rule_value
 
 #: two extrema closer than this (relative) make the peak a kink: no derivative
 TIE_REL = 1e-6
@@ -186,10 +187,9 @@ def _rule_derivative(traj: Trajectory, rule: SummaryRule) -> ResultDerivative:
 def _at_event_derivative(traj: Trajectory, rule: SummaryRule) -> ResultDerivative:
     """A signal at an event's time: it moves with the time, s_sigma + sigma' dt_e/dp."""
     r, names = traj.result, traj.names
-    t_e = r.event_time(rule.before)
+    value, t_e = rule_value(r, rule)
     if t_e is None:
         return ResultDerivative(None, None, note=f"event {rule.before} did not occur")
-    value = float(np.interp(t_e, r.t, r[rule.signal]))
     dte = _event_time_derivative(traj, rule.before, t_e)
     if dte is None:
         return ResultDerivative(value, None, t_e, note=f"event {rule.before} touches zero "

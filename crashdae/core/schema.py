@@ -162,6 +162,21 @@ class Increasing:
 increasing_positive = Increasing()
 
 
+def numeric_values(items) -> dict[str, float]:
+    """The numbers of (key, value) pairs, each list entry as ``key[i]`` (the parameter
+    names of list keys); strings and booleans left out."""
+    out = {}
+    for key, value in items:
+        if isinstance(value, (bool, str)):
+            continue
+        if isinstance(value, list):
+            if all(isinstance(v, (int, float)) for v in value):
+                out.update({f"{key}[{i}]": float(v) for i, v in enumerate(value)})
+            continue
+        out[key] = float(value)
+    return out
+
+
 def bounds_of(field: "Field") -> tuple[tuple[Bounds, ...], tuple[Bounds, ...]]:
     """(refusing, warning) bounds of a number or list field, as data; a check that is
     not made of Bounds raises TypeError (the exported program could not apply it)."""

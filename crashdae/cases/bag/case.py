@@ -113,17 +113,6 @@ def load(source, options: dict, overrides: list[str]) -> "BagCase":
     return load_case(source, overrides)
 
 
-def expanded(values: dict) -> dict:
-    """Values with each list entry as ``key[i]`` (the parameter names of list keys)."""
-    out = {}
-    for k, v in values.items():
-        if isinstance(v, list):
-            out.update({f"{k}[{i}]": x for i, x in enumerate(v)})
-        else:
-            out[k] = v
-    return out
-
-
 def _check_krash_spring(values, path):
     lists = [values[f"krash_spring.{k}"] for k in ("F1_N", "F2_N", "Kx_N_per_m")]
     if not any(lists):
@@ -270,12 +259,11 @@ class BagCase:
 
     def parameters(self, model: Model) -> np.ndarray:
         return model.parameter_vector(
-            {k: v for k, v in expanded(self.values_by_key).items() if k in model.param_names})
+            {k: v for k, v in self.values().items() if k in model.param_names})
 
     def values(self) -> dict[str, float]:
         """All numeric keys (lists expanded to key[i]) -> value."""
-        return {k: float(v) for k, v in expanded(self.values_by_key).items()
-                if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        return cfg.numeric_values(self.values_by_key.items())
 
     def schema(self) -> dict[str, Field]:
         return SCHEMA

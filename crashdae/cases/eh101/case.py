@@ -104,19 +104,10 @@ class CrashCase:
     # -- values -------------------------------------------------------------------
     def values(self) -> dict[str, float]:
         """All numeric keys (lists expanded to key[i]) -> value."""
-        out = {}
         items = list(self.aircraft.items()) + list(self.scenario.items())
         if self.airbag:
             items += [(f"airbag.{k}", v) for k, v in self.airbag.values_by_key.items()]
-        for key, value in items:
-            if isinstance(value, bool) or isinstance(value, str):
-                continue
-            if isinstance(value, list):
-                if all(isinstance(v, (int, float)) for v in value):
-                    out.update({f"{key}[{i}]": float(v) for i, v in enumerate(value)})
-                continue
-            out[key] = float(value)
-        return out
+        return cfg.numeric_values(items)
 
     def parameters(self, model: Model) -> np.ndarray:
         vals = self.values()
