@@ -9,3 +9,27 @@ MODELS = ROOT / "models"
 @pytest.fixture
 def models():
     return MODELS
+
+
+def assert_forward_matches_central_differences(make_case, prm, bound=0.01, rel_step=1e-4,
+                                               tolerances=(1e-11, 1e-13), at_least=4):
+    """Every result's forward sensitivity d/d``prm`` (workflows/sensitivity.py) against
+    central differences of two solves at ``prm`` (1 +- rel_step): within ``bound``
+    relative, plus 1e-9 of the result's size for results that barely move.
+    ``make_case(changed)``: the case with ``changed`` = {} or {prm: value}."""
+    from crashdae.workflows.sensitivity import sensitivities
+    rtol, atol = tolerances
+    sens = sensitivities(make_case({}), [prm], rtol=rtol, atol=atol)
+    v = sens.values[prm]
+    plus, minus = (sensitivities(make_case({prm: x}), [prm], rtol=rtol, atol=atol)
+                   for x in (v * (1 + rel_step), v * (1 - rel_step)))
+    compared = 0
+    for key, d in sens.results.items():
+        if d.value is None:
+            continue
+        fd = (plus.results[key].value - minus.results[key].value) / (2 * rel_step * v)
+        an = sens.derivative(key, prm)
+        assert an is not None, (key, d.note)
+        assert abs(an - fd) <= bound * abs(fd) + 1e-9 * abs(d.value) / v, (key, an, fd)
+        compared += 1
+    assert compared >= at_least

@@ -8,8 +8,8 @@ from crashdae.solve.idas import idas_solver
 
 
 def test_parameters_are_symbols_and_solving_again_rebuilds_nothing(models):
-    m1 = bag.bag_model("constant_rate", "exact")
-    assert bag.bag_model("constant_rate", "exact") is m1      # cached structure
+    m1 = bag.bag_model()
+    assert bag.bag_model() is m1      # cached structure
     # every physical number of the case file is a parameter of the model
     case = bag.load_case(models / "airbags" / "design1.toml")
     physical = {k for k in case.values_by_key if k.split(".")[0] in ("impactor", "bag", "environment")
@@ -19,7 +19,12 @@ def test_parameters_are_symbols_and_solving_again_rebuilds_nothing(models):
                     "bag.vent.burst_gauge_Pa", "bag.vent.open_after_contact_s",
                     "bag.vent.opening_time_s",
                     "bag.gas_temperature_K", "bag.gas_constant_J_per_kgK"}
-    assert physical - orifice_only <= set(m1.param_names)
+    # the anti-bottoming bag's keys are parameters of the model that has one
+    inner = {k for k in physical if k.startswith("bag.anti_bottoming.")}
+    assert physical - orifice_only - inner <= set(m1.param_names)
+    with_inner = bag.load_case(models / "airbags" / "design1_anti_bottoming.toml").model()
+    assert inner - {"bag.anti_bottoming.passage_area_m2",
+                    "bag.anti_bottoming.passage_discharge_coefficient"} <= set(with_inner.param_names)
     run_a = bag.simulate(case)
     solver = idas_solver(m1, 1e-8, 1e-10, None, 5e-3, 50)
     run_b = bag.simulate(bag.load_case(models / "airbags" / "design1.toml",

@@ -135,6 +135,22 @@ def test_the_bag_program_with_a_relief_valve_and_a_membrane_reproduces_python(tm
     assert refused.returncode == 2 and "must be above entry 0" in refused.stderr
 
 
+def test_the_bag_program_with_an_anti_bottoming_bag_and_a_passage_reproduces_python(tmp_path):
+    """The two chambers (issue 20), joined by a 0.002 m^2 passage: the program's peaks as
+    Python's (PEAK_TOL), and it refuses an inner bag less pressurised than the main one
+    as the loader does."""
+    passage = ["bag.anti_bottoming.passage_area_m2=0.002"]
+    source = MODELS / "airbags" / "design1_anti_bottoming.toml"
+    folder, _ = build(tmp_path, str(source), "--set", passage[0])
+    summary, _, _ = simulate(folder)
+    ref = bag.simulate(bag.load_case(source, passage)).summary()
+    for key in BAG_KEYS:
+        assert summary[key] == pytest.approx(ref[key], rel=PEAK_TOL), key
+    refused = subprocess.run([str(folder / "simulate"), "--out", str(tmp_path / "no"),
+                              "bag.anti_bottoming.p0_gauge_Pa=1000"], capture_output=True, text=True)
+    assert refused.returncode == 2 and "must be above bag.p0_gauge_Pa" in refused.stderr
+
+
 # -- crash cases ---------------------------------------------------------------
 #: which -> (airbags, airbag model, seats)
 CRASH = {"none": ("none", "gas", "rigid"), "gas": ("design1", "gas", "stroking")}
@@ -268,7 +284,7 @@ def test_simulate_refuses_bad_input_with_one_line(bag_exports, tmp_path):
 def test_parameter_file_lists_every_parameter_with_its_unit(bag_exports):
     folder, _ = bag_exports["design1"]
     text = (folder / "parameters.txt").read_text()
-    model = bag.bag_model("constant_rate", "exact")
+    model = bag.bag_model()
     for prm in model.parameters:
         line = next(ln for ln in text.splitlines() if ln.startswith(prm.name + " = "))
         assert (prm.unit or "") in line
@@ -318,7 +334,7 @@ def _same_verdict(py, prog, key):
 
 from hypothesis import HealthCheck, given, settings, strategies as st   # noqa: E402
 
-BAG_MODEL = bag.bag_model("constant_rate", "exact")
+BAG_MODEL = bag.bag_model()
 VERDICTS: list = []
 
 

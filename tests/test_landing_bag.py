@@ -6,7 +6,7 @@ import pytest
 from crashdae import bag
 from crashdae.app.cli import main
 from crashdae.analysis.energy import energy_audit
-from crashdae.workflows.sensitivity import sensitivities
+from conftest import assert_forward_matches_central_differences
 
 #: the orifice vent of design 1, vent closed by a membrane that bursts at BURST_PA
 ORIFICE = ["bag.vent.model='orifice'", "bag.vent.rate_Pa_per_s=0",
@@ -119,21 +119,8 @@ def test_burst_vent_sensitivities_match_central_differences(models, prm):
     """The latch is smooth (C1) in the parameters, so the forward sensitivities hold
     through the opening, d/dp_b included."""
     source = models / "airbags" / "design1.toml"
-    sens = sensitivities(_burst_case(source), [prm], rtol=1e-11, atol=1e-13)
-    v = sens.values[prm]
-    plus, minus = (sensitivities(_burst_case(source, {prm: x}), [prm],
-                                 rtol=1e-11, atol=1e-13)
-                   for x in (v * (1 + REL_STEP), v * (1 - REL_STEP)))
-    compared = 0
-    for key, d in sens.results.items():
-        if d.value is None:
-            continue
-        fd = (plus.results[key].value - minus.results[key].value) / (2 * REL_STEP * v)
-        an = sens.derivative(key, prm)
-        assert an is not None, (key, d.note)
-        assert abs(an - fd) <= FD_BOUND * abs(fd) + 1e-9 * abs(d.value) / v, (key, an, fd)
-        compared += 1
-    assert compared >= 4
+    assert_forward_matches_central_differences(lambda changed: _burst_case(source, changed), prm,
+                                               FD_BOUND, REL_STEP)
 
 
 VALVE = ["bag.vent.area_vs_gauge.gauge_Pa=[10e3, 40e3, 100e3]",

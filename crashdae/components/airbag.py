@@ -9,7 +9,9 @@ or the gas mass fraction mu = m / m0 for the orifice vent.  Constraints:
     0 = P - P0 (mu V0 / V)^gamma              isentropic gas of mass mu m0 (orifice)
 
 V0 = V_r(0) (1 + S p0): the bag is pre-stretched by its initial gauge pressure.
-The bag never pulls: F = max(P - P_a, 0) A(s).
+The bag never pulls: F = max(P - P_a, 0) A(s).  An anti-bottoming bag inside
+(``[bag.anti_bottoming]``, _InnerGeometry) takes the part A_i of the footprint and
+V_i of the envelope: F = max(g, 0) (A - A_i) + max(g_i, 0) A_i, 0 = V + V_i - V_r (1 + S g).
 
 Energy bookkeeping (all in J, exact identities of the equations above):
   gas internal energy   U = P V / (gamma - 1)
@@ -27,7 +29,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from crashdae.components import ellipsoid, vent as venting
+from crashdae.components import chamber, ellipsoid, vent as venting
 from crashdae.core.dae import DAE
 
 
@@ -61,11 +63,32 @@ class AirbagTerms:
     area: ca.SX           # m^2 contact area
 
 
+@dataclass(frozen=True)
+class BagStructure:
+    """What a bag design's model is made of (the symbols it declares); its numbers are
+    parameters.  ``valve_points``: length of the orifice's area-versus-gauge table (0:
+    fixed area); ``anti_bottoming``: a sealed inner bag; ``passage``: an orifice between
+    it and the main chamber (needs the orifice vent)."""
+
+    vent_model: str = "constant_rate"
+    area_model: str = "exact"
+    valve_points: int = 0
+    anti_bottoming: bool = False
+    passage: bool = False
+
+    def label(self) -> str:
+        """The model's name suffix: empty parts are left out (stable for old structures)."""
+        return ",".join([self.vent_model, self.area_model]
+                        + ([f"valve{self.valve_points}"] if self.valve_points else [])
+                        + (["anti_bottoming"] if self.anti_bottoming else [])
+                        + (["passage"] if self.passage else []))
+
+
 @dataclass
 class BagParameters:
     """The parameter symbols of one bag design, shared by all bags built from it."""
 
-    vent_model: str
+    structure: BagStructure
     X: ca.SX
     Y: ca.SX
     p0_gauge: ca.SX
@@ -73,15 +96,20 @@ class BagParameters:
     gamma: ca.SX
     p_atm: ca.SX
     vent: dict
+    inner: dict | None = None
+
+    @property
+    def vent_model(self) -> str:
+        return self.structure.vent_model
 
 
-def declare_bag_parameters(dae: DAE, prefix: str, vent_model: str, p_atm,
-                           valve_points: int = 0) -> BagParameters:
-    """Declare ``{prefix}.<key>`` parameters with the model-file key names;
-    ``valve_points``: the length of the orifice's area-versus-gauge table (0: none,
-    the orifice has its fixed area)."""
+def declare_bag_parameters(dae: DAE, prefix: str, structure: BagStructure, p_atm) -> BagParameters:
+    """Declare ``{prefix}.<key>`` parameters with the model-file key names."""
+    vent_model, valve_points = structure.vent_model, structure.valve_points
     if vent_model not in venting.VENT_MODELS:
         raise ValueError(f"unknown vent model {vent_model!r}")
+    if structure.passage and (vent_model != "orifice" or not structure.anti_bottoming):
+        raise ValueError("a passage joins an anti-bottoming bag to an orifice-vented main chamber")
     prm = lambda key, default, unit, doc: dae.parameter(f"{prefix}.{key}", default, unit, doc)
     vent = {}
     if vent_model == "constant_rate":
@@ -104,19 +132,36 @@ def declare_bag_parameters(dae: DAE, prefix: str, vent_model: str, p_atm,
                           for i in range(valve_points)],
                          [prm(f"{table}.area_m2[{i}]", 0.0, "m^2", "valve table: vent area")
                           for i in range(valve_points)]) if valve_points else None
-    return BagParameters(
-        vent_model=vent_model,
+    out = BagParameters(
+        structure=structure,
         X=prm("semi_axis_x_m", 0.6, "m", "horizontal semi-axis X (Fig 2)"),
         Y=prm("semi_axis_y_m", 0.5, "m", "vertical semi-axis Y, bag height 2Y (Fig 2)"),
         p0_gauge=prm("p0_gauge_Pa", 4000.0, "Pa", "initial gauge pressure"),
         stretch=prm("stretch_m2_per_N", 2e-6, "m^2/N", "fabric stretch factor S, eq 14"),
         gamma=prm("gamma", 1.4, "-", "isentropic exponent, eq 13"),
         p_atm=p_atm, vent=vent)
+    if structure.anti_bottoming:
+        out.inner = _declare_inner(prm, structure.passage)
+    return out
+
+
+def _declare_inner(prm, passage: bool) -> dict:
+    """The anti-bottoming bag's parameters (``{prefix}.anti_bottoming.<key>``)."""
+    key = lambda k: f"anti_bottoming.{k}"
+    inner = {"X": prm(key("semi_axis_x_m"), 0.4, "m", "anti-bottoming bag: horizontal semi-axis"),
+             "Y": prm(key("semi_axis_y_m"), 0.2, "m", "anti-bottoming bag: vertical semi-axis"),
+             "p0_gauge": prm(key("p0_gauge_Pa"), 2e4, "Pa", "anti-bottoming bag: initial gauge pressure"),
+             "stretch": prm(key("stretch_m2_per_N"), 2e-6, "m^2/N",
+                            "anti-bottoming bag: stretch factor under its pressure difference")}
+    if passage:
+        inner["area"] = prm(key("passage_area_m2"), 0.0, "m^2", "orifice between the two chambers")
+        inner["cd"] = prm(key("passage_discharge_coefficient"), 0.6, "-", "its discharge coefficient")
+    return inner
 
 
 def add_airbag(dae: DAE, prm: BagParameters, compression, compression_rate, *,
-               name: str = "bag", area_model: str = "exact", area_fraction=1.0,
-               vent_cutoff_Pa=None, contact=None) -> AirbagTerms:
+               name: str = "bag", area_fraction=1.0, vent_cutoff_Pa=None,
+               contact=None) -> AirbagTerms:
     """Add one bag compressed by ``compression`` (m) at rate ``compression_rate``.
 
     Variables, outputs and events are named ``{name}.*``.  ``area_fraction``
@@ -129,14 +174,15 @@ def add_airbag(dae: DAE, prm: BagParameters, compression, compression_rate, *,
     """
     X, Y, p0, S, gamma, p_atm = (prm.X * ca.sqrt(area_fraction), prm.Y, prm.p0_gauge,
                                  prm.stretch, prm.gamma, prm.p_atm)
-    prefix = name
+    prefix, area_model = name, prm.structure.area_model
     s, ds = compression, compression_rate
     V_r = ellipsoid.rigid_volume(X, Y, s)
     V_r0 = ellipsoid.rigid_volume(X, Y, 0)
     A = ellipsoid.contact_area(X, Y, s, area_model)
     A_exact = ellipsoid.contact_area(X, Y, s, "exact")   # = -dV_r/ds
     P0 = p_atm + p0
-    V0 = V_r0 * (1 + S * p0)
+    inner = None if prm.inner is None else _InnerGeometry(prm, area_fraction, s)
+    V0 = V_r0 * (1 + S * p0) if inner is None else V_r0 * (1 + S * p0) - inner.V0
 
     # unknowns made dimensionless by the initial state so that one absolute
     # tolerance means the same for a 60 l passenger bag and a 750 l helicopter bag
@@ -144,19 +190,22 @@ def add_airbag(dae: DAE, prm: BagParameters, compression, compression_rate, *,
     V = V0 * dae.algebraic(f"{prefix}.volume_ratio", 1.0, unit="V/V0")
     P = P0 * dae.algebraic(f"{prefix}.pressure_ratio", 1.0, unit="P/P0")
     g = P - p_atm
-    dae.constraint(f"{prefix}.stretch", (V - V_r * (1 + S * g)) / V0)        # eq 14
+    if inner is None:
+        dae.constraint(f"{prefix}.stretch", (V - V_r * (1 + S * g)) / V0)        # eq 14
+    else:   # the envelope holds both chambers: V + V_i
+        inner.add(dae, f"{prefix}.anti_bottoming", P, E0)
+        dae.constraint(f"{prefix}.stretch", (V + inner.V - V_r * (1 + S * g)) / V0)
 
     vent_energy = _add_gas(dae, prefix, prm, V, P, V0, P0, area_fraction, E0,
-                           g, vent_cutoff_Pa, s if contact is None else contact)
+                           g, vent_cutoff_Pa, s if contact is None else contact, inner)
 
     # stretch work: S/2 (V_r g^2 - V_r0 p0^2) + int S/2 g^2 dV_r, dV_r = -A ds
     w_path = E0 * dae.integral(f"{prefix}.stretch_path_work_ratio",
                                -S / 2 * g**2 * A_exact * ds / E0, unit="J/(P0 V0)")
-    force = ca.fmax(g, 0) * A
-    # the bag never pulls: below ambient pressure the clamp discards the work
-    # g A ds the gas still exchanges (zero whenever the bag is pressurised)
-    w_slack = E0 * dae.integral(f"{prefix}.slack_work_ratio",
-                                -ca.fmin(g, 0) * A_exact * ds / E0, unit="J/(P0 V0)")
+    force, slack_power = _force(g, A, A_exact, ds, inner)
+    if inner is not None:
+        inner.add_energy(dae, f"{prefix}.anti_bottoming", ds, E0)
+    w_slack = E0 * dae.integral(f"{prefix}.slack_work_ratio", slack_power / E0, unit="J/(P0 V0)")
     dae.output(f"{prefix}.force_N", force)
     dae.output(f"{prefix}.pressure_gauge_Pa", g)
     dae.output(f"{prefix}.volume_m3", V)
@@ -172,6 +221,69 @@ def add_airbag(dae: DAE, prm: BagParameters, compression, compression_rate, *,
     return AirbagTerms(force=force, pressure=P, volume=V, area=A)
 
 
+def _force(g, A, A_exact, ds, inner):
+    """(force on the plate, the no-pull clamp's power).  The bag never pulls: below
+    ambient pressure the clamp discards the work g A ds the gas still exchanges (zero
+    whenever the bag is pressurised).  An inner bag's footprint A_i carries its own
+    pressure (docs/theory.md)."""
+    if inner is None:
+        return ca.fmax(g, 0) * A, -ca.fmin(g, 0) * A_exact * ds
+    return (ca.fmax(g, 0) * (A - inner.A) + ca.fmax(inner.g, 0) * inner.A,
+            -(ca.fmin(g, 0) * (A_exact - inner.A_exact) + ca.fmin(inner.g, 0) * inner.A_exact) * ds)
+
+
+class _InnerGeometry:
+    """The anti-bottoming bag: an ellipsoid (X_i <= X, Y_i < Y) centred in the main bag.
+    The plate reaches it once the main bag's half-height y = Y - s/2 is down to Y_i, and
+    then flattens it to the same half-height: s_i = max(s - 2 (Y - Y_i), 0).  Its fabric
+    stretches under P_i - P (the main chamber's gas surrounds it), eq 14:
+        0 = V_i - V_ri(s_i) (1 + S_i (P_i - P))
+    and its gas is sealed (isentropic, eq 13) or exchanges gas with the main chamber
+    through a passage orifice (components/chamber.py)."""
+
+    def __init__(self, prm: BagParameters, area_fraction, s):
+        p = prm.inner
+        self.X, self.Y, self.S = p["X"] * ca.sqrt(area_fraction), p["Y"], p["stretch"]
+        self.gamma, self.p_atm, self.prm = prm.gamma, prm.p_atm, prm
+        self.s = ca.fmax(s - 2 * (prm.Y - self.Y), 0)
+        self.P0 = prm.p_atm + p["p0_gauge"]
+        self.d0 = p["p0_gauge"] - prm.p0_gauge            # initial pressure difference
+        self.V_r0 = ellipsoid.rigid_volume(self.X, self.Y, 0)
+        self.V_r = ellipsoid.rigid_volume(self.X, self.Y, self.s)
+        self.V0 = self.V_r0 * (1 + self.S * self.d0)
+        self.A = ellipsoid.contact_area(self.X, self.Y, self.s, prm.structure.area_model)
+        self.A_exact = ellipsoid.contact_area(self.X, self.Y, self.s, "exact")
+        self.chamber = None
+
+    def add(self, dae: DAE, prefix: str, P_main, E0):
+        """Its unknowns, stretch law and (sealed) gas law."""
+        self.V = self.V0 * dae.algebraic(f"{prefix}.volume_ratio", 1.0, unit="V_i/V_i0")
+        self.P = self.P0 * dae.algebraic(f"{prefix}.pressure_ratio", 1.0, unit="P_i/P_i0")
+        self.g, self.d = self.P - self.p_atm, self.P - P_main
+        dae.constraint(f"{prefix}.stretch", (self.V - self.V_r * (1 + self.S * self.d)) / self.V0)
+        if self.prm.structure.passage:
+            v = self.prm.vent
+            m0 = self.P0 * self.V0 / (v["R"] * v["T0"])
+            self.chamber = chamber.add_chamber(dae, prefix, self.P, self.V, self.P0, self.V0, m0,
+                                               self.gamma, inflow=True)
+        else:
+            dae.constraint(f"{prefix}.gas", (self.P - self.P0 * (self.V0 / self.V) ** self.gamma) / self.P0)
+        dae.output(f"{prefix}.pressure_gauge_Pa", self.g)
+        dae.output(f"{prefix}.volume_m3", self.V)
+        dae.output(f"{prefix}.contact_area_m2", self.A)
+        dae.output(f"{prefix}.force_N", ca.fmax(self.g, 0) * self.A)
+
+    def add_energy(self, dae: DAE, prefix: str, ds, E0):
+        """Its gas energy, the atmosphere's share of its volume and its fabric's stretch
+        work int (P_i - P) d(V_i - V_ri) (as the main bag's, with d for g)."""
+        S, d = self.S, self.d
+        w_path = E0 * dae.integral(f"{prefix}.stretch_path_work_ratio",
+                                   -S / 2 * d**2 * self.A_exact * ds / E0, unit="J/(P0 V0)")
+        dae.energy(f"{prefix}.gas_internal_energy_J", self.P * self.V / (self.gamma - 1))
+        dae.energy(f"{prefix}.atmosphere_work_J", self.p_atm * (self.V - self.V0))
+        dae.energy(f"{prefix}.stretch_work_J", S / 2 * (self.V_r * d**2 - self.V_r0 * self.d0**2) + w_path)
+
+
 def _add_fig3_events(dae, prefix, volume_ratio, gauge, clearance):
     """Fig 3's termination criteria, each positive while the bag model is valid."""
     dae.event(f"{prefix}.volume_exhausted", volume_ratio, "bag volume <= 0 (Fig 3)")
@@ -182,7 +294,7 @@ def _add_fig3_events(dae, prefix, volume_ratio, gauge, clearance):
 
 
 def _add_gas(dae, prefix, prm: BagParameters, V, P, V0, P0, area_fraction, E0, g,
-             vent_cutoff_Pa, contact):
+             vent_cutoff_Pa, contact, inner=None):
     """Gas law with venting; returns the vented-energy expression (J)."""
     gamma, p_atm = prm.gamma, prm.p_atm
     if prm.vent_model == "constant_rate":
@@ -201,20 +313,33 @@ def _add_gas(dae, prefix, prm: BagParameters, V, P, V0, P0, area_fraction, E0, g
     # orifice + porosity: mass fraction mu = m / m0
     v = prm.vent
     m0 = P0 * V0 / (v["R"] * v["T0"])
-    mu = dae.state(f"{prefix}.gas_mass_fraction", 1.0, unit="m/m0")
-    rho = mu * m0 / V
+    passage = inner is not None and inner.chamber is not None
+    gas = chamber.add_chamber(dae, prefix, P, V, P0, V0, m0, gamma, inflow=passage)
+    rho = gas.density
     open_fraction = _add_vent_opening(dae, prefix, v, g, contact)
     area = v["area"] if v["valve"] is None else venting.monotone_table(g, *v["valve"])
     dae.output(f"{prefix}.vent_area_m2", area * open_fraction)
     mdot = (venting.orifice_mass_flow(P, rho, p_atm, area * area_fraction * open_fraction,
                                       v["cd"], gamma, v["dp_reg"])
             + venting.porosity_mass_flow(P, rho, p_atm, v["leak"] * area_fraction))
-    dae.derivative(mu, -mdot / m0)
-    dae.constraint(f"{prefix}.gas", (P - P0 * (mu * V0 / V) ** gamma) / P0)    # eq 13
+    if passage:
+        _add_passage(dae, f"{prefix}.anti_bottoming", prm, gas, inner.chamber, mdot, area_fraction)
+    else:
+        chamber.set_flows(dae, gas, mdot)
     dae.output(f"{prefix}.vent_mass_flow_kg_per_s", mdot)
-    enthalpy = gamma / (gamma - 1) * P / rho
-    return E0 * dae.integral(f"{prefix}.vented_enthalpy_ratio", mdot * enthalpy / E0,
+    return E0 * dae.integral(f"{prefix}.vented_enthalpy_ratio", mdot * gas.enthalpy / E0,
                              unit="J/(P0 V0)")
+
+
+def _add_passage(dae, prefix, prm: BagParameters, main, inner, vented, area_fraction):
+    """Gas both ways through the orifice between the main chamber and the inner bag
+    (OpenRadioss' communicating volumes); each chamber receives the other's enthalpy."""
+    out_of_inner, into_inner = venting.passage_mass_flows(
+        inner.pressure, inner.density, main.pressure, main.density,
+        prm.inner["area"] * area_fraction, prm.inner["cd"], prm.gamma, prm.vent["dp_reg"])
+    chamber.set_flows(dae, main, vented + into_inner, [(out_of_inner, inner.enthalpy)])
+    chamber.set_flows(dae, inner, out_of_inner, [(into_inner, main.enthalpy)])
+    dae.output(f"{prefix}.passage_mass_flow_kg_per_s", out_of_inner - into_inner)
 
 
 def _add_vent_opening(dae, prefix, v, g, contact):

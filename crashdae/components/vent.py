@@ -48,6 +48,15 @@ def orifice_mass_flow(P, rho, P_atm, area, discharge_coefficient, gamma, regular
     return discharge_coefficient * area * ca.sqrt(P * rho) * psi
 
 
+def passage_mass_flows(P_a, rho_a, P_b, rho_b, area, discharge_coefficient, gamma,
+                       regularisation_Pa):
+    """(a -> b, b -> a): the mass flows (kg/s, >= 0) through an orifice between two
+    chambers (OpenRadioss' communicating volumes), each the orifice law above with the
+    other chamber as the downstream pressure; one of them is zero."""
+    return (orifice_mass_flow(P_a, rho_a, P_b, area, discharge_coefficient, gamma, regularisation_Pa),
+            orifice_mass_flow(P_b, rho_b, P_a, area, discharge_coefficient, gamma, regularisation_Pa))
+
+
 def porosity_mass_flow(P, rho, P_atm, leak_coefficient):
     """Linear fabric leak: volume flow = c_leak (P - P_atm), outward only."""
     return rho * leak_coefficient * ca.fmax(P - P_atm, 0)

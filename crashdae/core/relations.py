@@ -38,6 +38,18 @@ def bag_relations(prefix: str = "", p_atm_key: str = "environment.p_atm_Pa") -> 
                      "absolute pressure below vacuum (p0 gauge + p_atm <= 0)")]
 
 
+def anti_bottoming_relations(prefix: str = "") -> list[Relation]:
+    """The anti-bottoming bag fits inside the main bag and starts taut in its gas
+    (components/airbag.py: its stretch law holds for P_i >= P)."""
+    b, i = f"{prefix}bag.", f"{prefix}bag.anti_bottoming."
+    return [Relation(i + "semi_axis_x_m", lambda get: get(b + "semi_axis_x_m") - get(i + "semi_axis_x_m"),
+                     "must be below bag.semi_axis_x_m (the inner bag lies inside the main bag)"),
+            Relation(i + "semi_axis_y_m", lambda get: get(b + "semi_axis_y_m") - get(i + "semi_axis_y_m"),
+                     "must be below bag.semi_axis_y_m (the inner bag lies inside the main bag)"),
+            Relation(i + "p0_gauge_Pa", lambda get: get(i + "p0_gauge_Pa") - get(b + "p0_gauge_Pa"),
+                     "must be above bag.p0_gauge_Pa (the inner bag starts taut in the main chamber)")]
+
+
 def krash_spring_relations(prefix: str = "") -> list[Relation]:
     """The three-region spring needs S1 < S3 (paper Fig 9)."""
     s1, s3 = f"{prefix}krash_spring.S1_m", f"{prefix}krash_spring.S3_m"

@@ -16,7 +16,7 @@ from crashdae.core import schema as cfg
 from crashdae.core import relations as validity
 from crashdae.core.schema import Field, REQUIRED
 from crashdae.core.dae import DAE, Model
-from crashdae.components.airbag import add_airbag, declare_bag_parameters
+from crashdae.components.airbag import BagStructure, add_airbag, declare_bag_parameters
 from crashdae.components.ellipsoid import AREA_MODELS
 from crashdae.components.impactor import add_impactor
 from crashdae.components.vent import NEVER_S, VENT_MODELS
@@ -64,6 +64,18 @@ SCHEMA: dict[str, Field] = {
                                              "relief valve: gauge pressures of its area table"),
     "bag.vent.area_vs_gauge.area_m2": Field("list", [], cfg.each(cfg.within(0, 10, "m^2")),
                                             "relief valve: vent area at each gauge pressure"),
+    "bag.anti_bottoming.semi_axis_x_m": Field("number", 0.0, cfg.within(0, 10, "m"),
+                                              "anti-bottoming bag: semi-axis X_i (0 = none)"),
+    "bag.anti_bottoming.semi_axis_y_m": Field("number", 0.0, cfg.within(0, 10, "m"),
+                                              "anti-bottoming bag: semi-axis Y_i"),
+    "bag.anti_bottoming.p0_gauge_Pa": Field("number", 0.0, cfg.within(0, 1e6, "Pa"),
+                                            "anti-bottoming bag: initial gauge pressure"),
+    "bag.anti_bottoming.stretch_m2_per_N": Field("number", 2e-6, cfg.within(0, 1e-3, "m^2/N"),
+                                                 "anti-bottoming bag: stretch factor S_i"),
+    "bag.anti_bottoming.passage_area_m2": Field("number", 0.0, cfg.within(0, 10, "m^2"),
+                                                "orifice to the main chamber (0 = sealed)"),
+    "bag.anti_bottoming.passage_discharge_coefficient": Field("number", 0.6, cfg.in_range(0, 1),
+                                                              "the passage's C_d"),
     "bag.vent.regularisation_Pa": Field("number", 1.0, cfg.both(cfg.positive, cfg.within(0, 1e4, "Pa")), "orifice regularisation"),
     "environment.gravity_mps2": Field("number", 9.81, cfg.within(0, 100, "m/s^2"), "gravity along the impact"),
     "environment.p_atm_Pa": Field("number", 101325.0, cfg.within(1e3, 1e7, "Pa"), "ambient pressure"),
@@ -101,8 +113,9 @@ FIG3_EVENTS = {"bag.volume_exhausted", "bag.pressure_below_ambient", "bag.bottom
 def load_case(path: str | Path, overrides: list[str] | None = None) -> "BagCase":
     values = cfg.load(path, SCHEMA, overrides)
     where = cfg.origin_of(overrides, path)
-    validity.check(relations(values), values, where)
     _check_vent(values, where)
+    _check_anti_bottoming(values, where)
+    validity.check(relations(values), values, where)
     _check_krash_spring(values, path)
     cfg.check_output_grid(values, "simulation.t_end_s", "simulation.output_step_s", where)
     return BagCase(str(path), values)
@@ -128,6 +141,8 @@ def relations(values: dict, prefix: str = "") -> list:
     """The conditions between a bag file's keys (crashdae/core/relations.py); ``prefix``
     names them inside a crash case (``airbag.``)."""
     out = validity.bag_relations(prefix, f"{prefix}environment.p_atm_Pa")
+    if values.get(INNER_X, 0) > 0:
+        out += validity.anti_bottoming_relations(prefix)
     if values.get("krash_spring.F1_N"):
         out += validity.krash_spring_relations(prefix)
     return out
@@ -138,6 +153,26 @@ ORIFICE_ONLY = ("bag.vent.area_m2", "bag.vent.porosity_m3_per_s_Pa", "bag.vent.b
                 "bag.vent.open_after_contact_s", "bag.vent.opening_time_s",
                 "bag.vent.area_vs_gauge.gauge_Pa", "bag.vent.area_vs_gauge.area_m2")
 VALVE = ("bag.vent.area_vs_gauge.gauge_Pa", "bag.vent.area_vs_gauge.area_m2")
+
+
+INNER_X, PASSAGE = "bag.anti_bottoming.semi_axis_x_m", "bag.anti_bottoming.passage_area_m2"
+INNER = tuple(k for k in SCHEMA if k.startswith("bag.anti_bottoming."))
+
+
+def _check_anti_bottoming(values, origin):
+    """An inner bag needs both semi-axes; its other keys need it; a passage needs the
+    orifice vent (the main chamber's gas mass is then a state)."""
+    if values[INNER_X] == 0:
+        for key in INNER:
+            if values[key] != SCHEMA[key].default:
+                raise cfg.ConfigError(origin(key), key, f"needs {INNER_X} > 0 (no anti-bottoming bag)")
+        return
+    key = "bag.anti_bottoming.semi_axis_y_m"
+    if not values[key] > 0:
+        raise cfg.ConfigError(origin(key), key, "must be > 0 (the anti-bottoming bag's height)")
+    if values[PASSAGE] > 0 and values["bag.vent.model"] != "orifice":
+        raise cfg.ConfigError(origin(PASSAGE), PASSAGE,
+                              "needs vent model 'orifice' (model is 'constant_rate')")
 
 
 def _check_vent(values, origin):
@@ -170,14 +205,13 @@ def _check_valve(values, origin):
 
 
 @lru_cache(maxsize=None)
-def bag_model(vent_model: str = "constant_rate", area_model: str = "exact",
-              valve_points: int = 0) -> Model:
+def bag_model(structure: BagStructure = BagStructure()) -> Model:
     """Impactor on one bag; built once per structure (parameters stay symbolic)."""
-    dae = DAE(f"airbagsim[{vent_model},{area_model}" + (f",valve{valve_points}]" if valve_points else "]"))
+    dae = DAE(f"airbagsim[{structure.label()}]")
     p_atm = dae.parameter("environment.p_atm_Pa", 101325.0, "Pa", "ambient pressure")
     imp = add_impactor(dae)
-    prm = declare_bag_parameters(dae, "bag", vent_model, p_atm, valve_points)
-    bag = add_airbag(dae, prm, imp.displacement, imp.velocity, name="bag", area_model=area_model)
+    prm = declare_bag_parameters(dae, "bag", structure, p_atm)
+    bag = add_airbag(dae, prm, imp.displacement, imp.velocity, name="bag")
     imp.apply_force(dae, bag.force)
     # along the impact direction: negative while the bag decelerates the impactor
     dae.output("accel_g", (imp.gravity - bag.force / imp.mass) / G0)
@@ -247,11 +281,18 @@ class BagCase:
         """Points of the relief valve's area table (0: none)."""
         return len(self.values_by_key[VALVE[0]])
 
+    @property
+    def structure(self) -> BagStructure:
+        """What the bag's model is made of (components/airbag.py)."""
+        v = self.values_by_key
+        return BagStructure(self.vent_model, self.area_model, self.valve_points,
+                            anti_bottoming=v[INNER_X] > 0, passage=v[PASSAGE] > 0)
+
     def options(self) -> dict:
         return {}
 
     def model(self) -> Model:
-        return bag_model(self.vent_model, self.area_model, self.valve_points)
+        return bag_model(self.structure)
 
     def plan(self, model: Model | None = None, rtol: float | None = None,
              atol: float | None = None) -> RunPlan:

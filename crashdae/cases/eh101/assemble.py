@@ -102,8 +102,8 @@ class _Aircraft:
         if case.gear_down:
             reach = ca.fmax(reach, self.panel + self.clearance)
         if self.bags:
-            self.bag_prm = declare_bag_parameters(self.dae, "airbag.bag", case.airbag.vent_model,
-                                                  self.p_atm, case.airbag.valve_points)
+            self.bag_prm = declare_bag_parameters(self.dae, "airbag.bag", case.airbag.structure,
+                                                  self.p_atm)
             self.bag_height = 2 * self.bag_prm.Y
             reach = ca.fmax(reach, self.panel + self.bag_height)
         self.H0 = reach
@@ -206,7 +206,6 @@ class _Aircraft:
         s_c, flat_slope = flattened(smooth_ramp(compression, self.eps), self.bag_prm.Y)
         slope = smooth_ramp_slope(compression, self.eps) * flat_slope
         terms = add_airbag(self.dae, self.bag_prm, s_c, -node.dw * slope, name=f"bag[{n}]",
-                           area_model=self.case.airbag.area_model,
                            area_fraction=1.0 / n_springs,
                            vent_cutoff_Pa=self.P("regularisation.vent_cutoff_Pa", "Pa"),
                            contact=compression)

@@ -92,9 +92,7 @@ class CrashCase:
                       for g in self.gear_names())
         roles = tuple(a[f"aircraft.{r}"] for r in ("lift_node", "pilot_node", "passenger_node",
                                                   "engine_node"))
-        bag = (self.airbag_model, self.airbag.vent_model if self.airbag else "",
-               self.airbag.area_model if self.airbag else "",
-               self.airbag.valve_points if self.airbag else 0,
+        bag = (self.airbag_model, self.airbag.structure if self.airbag else None,
                len(self.airbag.values_by_key["krash_spring.F1_N"]) if self.airbag else 0)
         seats = (self.seats, tuple(len(a[f"seats.{r}.stroke_m"]) for r in OCCUPANTS)
                  if self.seats == "stroking" else ())
