@@ -15,7 +15,10 @@ def assert_forward_matches_central_differences(make_case, prm, bound=0.01, rel_s
                                                tolerances=(1e-11, 1e-13), at_least=4):
     """Every result's forward sensitivity d/d``prm`` (workflows/sensitivity.py) against
     central differences of two solves at ``prm`` (1 +- rel_step): within ``bound``
-    relative, plus 1e-9 of the result's size for results that barely move.
+    relative, plus the differences' own noise for results that barely move: a result is
+    solved to about 100 rtol of itself (the global error of BDF against its local
+    tolerance), which the difference quotient turns into
+    100 rtol |value| / (2 rel_step prm) (an elasticity of 5e-6 at rtol 1e-11).
     ``make_case(changed)``: the case with ``changed`` = {} or {prm: value}."""
     from crashdae.workflows.sensitivity import sensitivities
     rtol, atol = tolerances
@@ -30,6 +33,7 @@ def assert_forward_matches_central_differences(make_case, prm, bound=0.01, rel_s
         fd = (plus.results[key].value - minus.results[key].value) / (2 * rel_step * v)
         an = sens.derivative(key, prm)
         assert an is not None, (key, d.note)
-        assert abs(an - fd) <= bound * abs(fd) + 1e-9 * abs(d.value) / v, (key, an, fd)
+        noise = 100 * rtol * abs(d.value) / (2 * rel_step * abs(v))
+        assert abs(an - fd) <= bound * abs(fd) + noise, (key, an, fd)
         compared += 1
     assert compared >= at_least

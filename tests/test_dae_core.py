@@ -19,12 +19,17 @@ def test_parameters_are_symbols_and_solving_again_rebuilds_nothing(models):
                     "bag.vent.burst_gauge_Pa", "bag.vent.open_after_contact_s",
                     "bag.vent.opening_time_s",
                     "bag.gas_temperature_K", "bag.gas_constant_J_per_kgK"}
-    # the anti-bottoming bag's keys are parameters of the model that has one
-    inner = {k for k in physical if k.startswith("bag.anti_bottoming.")}
+    # the anti-bottoming bag's and the inflator's keys are parameters of the models that
+    # have one
+    inner = {k for k in physical if k.startswith(("bag.anti_bottoming.", "bag.inflator."))}
     assert physical - orifice_only - inner <= set(m1.param_names)
     with_inner = bag.load_case(models / "airbags" / "design1_anti_bottoming.toml").model()
-    assert inner - {"bag.anti_bottoming.passage_area_m2",
-                    "bag.anti_bottoming.passage_discharge_coefficient"} <= set(with_inner.param_names)
+    assert {k for k in inner if "anti_bottoming" in k} - {
+        "bag.anti_bottoming.passage_area_m2",
+        "bag.anti_bottoming.passage_discharge_coefficient"} <= set(with_inner.param_names)
+    inflating = bag.load_case(models / "airbags" / "design1_generator.toml").model()
+    assert {"bag.inflator.fire_before_contact_s", "bag.inflator.gas_temperature_K",
+            "bag.inflator.packed_volume_fraction"} <= set(inflating.param_names)
     run_a = bag.simulate(case)
     solver = idas_solver(m1, 1e-8, 1e-10, None, 5e-3, 50)
     run_b = bag.simulate(bag.load_case(models / "airbags" / "design1.toml",

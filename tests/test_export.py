@@ -151,6 +151,19 @@ def test_the_bag_program_with_an_anti_bottoming_bag_and_a_passage_reproduces_pyt
     assert refused.returncode == 2 and "must be above bag.p0_gauge_Pa" in refused.stderr
 
 
+def test_the_bag_program_with_an_inflator_reproduces_python(tmp_path):
+    """Inflation before impact (issue 20): the program's peaks and its state at contact as
+    Python's (PEAK_TOL)."""
+    source = MODELS / "airbags" / "design1_generator.toml"
+    folder, _ = build(tmp_path, str(source))
+    summary, _, _ = simulate(folder)
+    ref = bag.simulate(bag.load_case(source)).summary()
+    for key in BAG_KEYS:
+        assert summary[key] == pytest.approx(ref[key], rel=PEAK_TOL), key
+    for key, value in ref["inflation"].items():
+        assert summary["inflation"][key] == pytest.approx(value, rel=PEAK_TOL), key
+
+
 # -- crash cases ---------------------------------------------------------------
 #: which -> (airbags, airbag model, seats)
 CRASH = {"none": ("none", "gas", "rigid"), "gas": ("design1", "gas", "stroking")}

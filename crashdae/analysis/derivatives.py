@@ -64,13 +64,19 @@ class Trajectory:
     def names(self):
         return self.system.names
 
-    def sensitivity_at(self, signal: str, t: float) -> tuple[float, np.ndarray, float, np.ndarray]:
-        """(sigma, s_sigma, sigma', s_sigma') at t, cubic through the stored points."""
+    def sensitivity_at(self, signal: str, t: float, reaching: bool = False
+                       ) -> tuple[float, np.ndarray, float, np.ndarray]:
+        """(sigma, s_sigma, sigma', s_sigma') at t, cubic through the stored points;
+        ``reaching``: through the four at or before t only (as summary.value_reaching:
+        the signal may have a kink at an event's time)."""
         st, S = self.result.states, self.result.sensitivities
         ts = st.t
         n = len(ts)
         i = int(np.searchsorted(ts, t))
-        lo = max(0, min(i - 2, n - 4))
+        if reaching:
+            lo = max(0, int(np.searchsorted(ts, t, side="right")) - 4)
+        else:
+            lo = max(0, min(i - 2, n - 4))
         idx = np.arange(lo, min(n, lo + 4))
         key = (signal, lo)
         if key not in self._cache:
@@ -194,7 +200,7 @@ def _at_event_derivative(traj: Trajectory, rule: SummaryRule) -> ResultDerivativ
     if dte is None:
         return ResultDerivative(value, None, t_e, note=f"event {rule.before} touches zero "
                                                       "without crossing: no derivative")
-    _, s, rate, _ = traj.sensitivity_at(rule.signal, t_e)
+    _, s, rate, _ = traj.sensitivity_at(rule.signal, t_e, reaching=True)
     return ResultDerivative(value, _named(names, s + rate * dte), t_e, _named(names, dte))
 
 

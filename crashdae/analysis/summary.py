@@ -12,6 +12,20 @@ from crashdae.analysis.peaks import negative_peak, window
 from crashdae.core.plan import AT_EVENT, AT_MAX_OF, EVENT_TIME, MAX, MIN_REFINED, NEG_MIN, NULL, SummaryRule
 
 
+def value_reaching(t: np.ndarray, x: np.ndarray, t_event: float) -> float:
+    """The signal as the event is reached.  Inside the run: linear through the last two
+    output points at or before it (a signal may have a kink at the event, e.g. at
+    contact, so the points after it are not used).  In the run's last interval (a
+    terminal event: the last point is the step that ended on it): linear between the
+    two.  The C program's at_time is the same."""
+    n = len(t)
+    k = int(np.searchsorted(t, t_event, side="right")) - 1
+    if k < 0 or k == n - 1 or t[k] == t_event:
+        return float(x[max(k, 0)])
+    j = k + 1 if k == n - 2 or k == 0 else k - 1     # the other point of the pair
+    return float(x[k] + (x[j] - x[k]) / (t[j] - t[k]) * (t_event - t[k]))
+
+
 def rule_value(result, rule: SummaryRule) -> tuple[float | None, float | None]:
     """(value, time) of one rule on a solved result; time None where it has none."""
     if rule.kind == NULL:
@@ -22,7 +36,7 @@ def rule_value(result, rule: SummaryRule) -> tuple[float | None, float | None]:
     if rule.kind == AT_EVENT:
         if t_end is None:
             return None, None
-        return float(np.interp(t_end, result.t, result[rule.signal])), t_end
+        return value_reaching(result.t, result[rule.signal], t_end), t_end
     if rule.kind == MIN_REFINED:
         return negative_peak(result.t, result[rule.signal], t_end)
     sel = window(result.t, t_end)

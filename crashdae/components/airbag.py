@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from crashdae.components import chamber, ellipsoid, vent as venting
+from crashdae.components import chamber, ellipsoid, inflator as inflation, vent as venting
 from crashdae.core.dae import DAE
 
 
@@ -75,13 +75,20 @@ class BagStructure:
     valve_points: int = 0
     anti_bottoming: bool = False
     passage: bool = False
+    inflator: str = "none"
+    inflator_points: int = 0
+
+    @property
+    def inflating(self) -> bool:
+        return self.inflator != "none"
 
     def label(self) -> str:
         """The model's name suffix: empty parts are left out (stable for old structures)."""
         return ",".join([self.vent_model, self.area_model]
                         + ([f"valve{self.valve_points}"] if self.valve_points else [])
                         + (["anti_bottoming"] if self.anti_bottoming else [])
-                        + (["passage"] if self.passage else []))
+                        + (["passage"] if self.passage else [])
+                        + ([f"{self.inflator}{self.inflator_points or ''}"] if self.inflating else []))
 
 
 @dataclass
@@ -97,6 +104,7 @@ class BagParameters:
     p_atm: ca.SX
     vent: dict
     inner: dict | None = None
+    inflator: dict | None = None
 
     @property
     def vent_model(self) -> str:
@@ -110,6 +118,8 @@ def declare_bag_parameters(dae: DAE, prefix: str, structure: BagStructure, p_atm
         raise ValueError(f"unknown vent model {vent_model!r}")
     if structure.passage and (vent_model != "orifice" or not structure.anti_bottoming):
         raise ValueError("a passage joins an anti-bottoming bag to an orifice-vented main chamber")
+    if structure.inflating and (vent_model != "orifice" or structure.anti_bottoming):
+        raise ValueError("an inflator fills an orifice-vented bag without an inner bag")
     prm = lambda key, default, unit, doc: dae.parameter(f"{prefix}.{key}", default, unit, doc)
     vent = {}
     if vent_model == "constant_rate":
@@ -142,6 +152,9 @@ def declare_bag_parameters(dae: DAE, prefix: str, structure: BagStructure, p_atm
         p_atm=p_atm, vent=vent)
     if structure.anti_bottoming:
         out.inner = _declare_inner(prm, structure.passage)
+    if structure.inflating:
+        out.inflator = inflation.declare_inflator_parameters(prm, structure.inflator,
+                                                             structure.inflator_points)
     return out
 
 
@@ -187,14 +200,8 @@ def add_airbag(dae: DAE, prm: BagParameters, compression, compression_rate, *,
     # unknowns made dimensionless by the initial state so that one absolute
     # tolerance means the same for a 60 l passenger bag and a 750 l helicopter bag
     E0 = P0 * V0                                       # J, energy scale of the bag
-    V = V0 * dae.algebraic(f"{prefix}.volume_ratio", 1.0, unit="V/V0")
-    P = P0 * dae.algebraic(f"{prefix}.pressure_ratio", 1.0, unit="P/P0")
+    V, P = _add_envelope(dae, prefix, prm, inner, V_r, V_r0, S, V0, P0, E0)
     g = P - p_atm
-    if inner is None:
-        dae.constraint(f"{prefix}.stretch", (V - V_r * (1 + S * g)) / V0)        # eq 14
-    else:   # the envelope holds both chambers: V + V_i
-        inner.add(dae, f"{prefix}.anti_bottoming", P, E0)
-        dae.constraint(f"{prefix}.stretch", (V + inner.V - V_r * (1 + S * g)) / V0)
 
     vent_energy = _add_gas(dae, prefix, prm, V, P, V0, P0, area_fraction, E0,
                            g, vent_cutoff_Pa, s if contact is None else contact, inner)
@@ -219,6 +226,26 @@ def add_airbag(dae: DAE, prm: BagParameters, compression, compression_rate, *,
 
     _add_fig3_events(dae, prefix, V / V0, g, (2 * Y * BOTTOMED_AT - s) / Y)
     return AirbagTerms(force=force, pressure=P, volume=V, area=A)
+
+
+def _add_envelope(dae, prefix, prm: BagParameters, inner, V_r, V_r0, S, V0, P0, E0):
+    """The gas volume V and pressure P (unknowns over V0, P0) and the fabric's law: taut
+    (eq 14), holding an inner bag too, or for an inflating bag taut or slack at ambient
+    pressure (components/inflator.py)."""
+    p_atm, inflating = prm.p_atm, prm.inflator is not None     # inflating: folded at first
+    V = V0 * dae.algebraic(f"{prefix}.volume_ratio",
+                           prm.inflator["packed"] * V_r0 / V0 if inflating else 1.0, unit="V/V0")
+    P = P0 * dae.algebraic(f"{prefix}.pressure_ratio", p_atm / P0 if inflating else 1.0, unit="P/P0")
+    g = P - p_atm
+    if inflating:
+        dae.constraint(f"{prefix}.stretch", inflation.unfolding_residual(V_r * (1 + S * g), V, g, V0, P0))
+        dae.output(f"{prefix}.fill_fraction", V / (V_r * (1 + S * g)))
+    elif inner is None:
+        dae.constraint(f"{prefix}.stretch", (V - V_r * (1 + S * g)) / V0)        # eq 14
+    else:   # the envelope holds both chambers: V + V_i
+        inner.add(dae, f"{prefix}.anti_bottoming", P, E0)
+        dae.constraint(f"{prefix}.stretch", (V + inner.V - V_r * (1 + S * g)) / V0)
+    return V, P
 
 
 def _force(g, A, A_exact, ds, inner):
@@ -314,7 +341,11 @@ def _add_gas(dae, prefix, prm: BagParameters, V, P, V0, P0, area_fraction, E0, g
     v = prm.vent
     m0 = P0 * V0 / (v["R"] * v["T0"])
     passage = inner is not None and inner.chamber is not None
-    gas = chamber.add_chamber(dae, prefix, P, V, P0, V0, m0, gamma, inflow=passage)
+    inflating = prm.inflator is not None
+    start = (inflation.packed_state(p_atm, prm.inflator["packed"] * ellipsoid.rigid_volume(
+        prm.X * ca.sqrt(area_fraction), prm.Y, 0), P0, V0, gamma) if inflating else (1.0, 1.0))
+    gas = chamber.add_chamber(dae, prefix, P, V, P0, V0, m0, gamma, inflow=passage or inflating,
+                              start=start)
     rho = gas.density
     open_fraction = _add_vent_opening(dae, prefix, v, g, contact)
     area = v["area"] if v["valve"] is None else venting.monotone_table(g, *v["valve"])
@@ -324,6 +355,12 @@ def _add_gas(dae, prefix, prm: BagParameters, V, P, V0, P0, area_fraction, E0, g
             + venting.porosity_mass_flow(P, rho, p_atm, v["leak"] * area_fraction))
     if passage:
         _add_passage(dae, f"{prefix}.anti_bottoming", prm, gas, inner.chamber, mdot, area_fraction)
+    elif inflating:
+        inflows, back = inflation.add_inflator(dae, f"{prefix}.inflator", prm.structure.inflator,
+                                               prm.inflator, gas, v["R"], v["dp_reg"], E0)
+        chamber.set_flows(dae, gas, mdot + back, inflows)
+        dae.output(f"{prefix}.gas_mass_kg", gas.mass_fraction * m0)
+        dae.output(f"{prefix}.gas_temperature_K", P / (gas.density * v["R"]))
     else:
         chamber.set_flows(dae, gas, mdot)
     dae.output(f"{prefix}.vent_mass_flow_kg_per_s", mdot)

@@ -45,11 +45,13 @@ class Chamber:
         return self.gamma / (self.gamma - 1) * self.pressure / self.density
 
 
-def add_chamber(dae: DAE, prefix: str, P, V, P0, V0, m0, gamma, *, inflow: bool) -> Chamber:
+def add_chamber(dae: DAE, prefix: str, P, V, P0, V0, m0, gamma, *, inflow: bool,
+                start=(1.0, 1.0)) -> Chamber:
     """The chamber's states and gas law (residual scaled by P0); its derivatives are set
-    by :func:`set_flows` once every flow is known."""
-    mu = dae.state(f"{prefix}.gas_mass_fraction", 1.0, unit="m/m0")
-    theta = dae.state(f"{prefix}.entropy_ratio", 1.0, unit="sigma/sigma0") if inflow else 1
+    by :func:`set_flows` once every flow is known.  ``start``: (mu, theta) at t = 0 (the
+    reference state P0, V0, m0 itself by default)."""
+    mu = dae.state(f"{prefix}.gas_mass_fraction", start[0], unit="m/m0")
+    theta = dae.state(f"{prefix}.entropy_ratio", start[1], unit="sigma/sigma0") if inflow else 1
     if inflow:
         dae.constraint(f"{prefix}.gas", (P - P0 * theta * (mu * V0 / V) ** gamma) / P0)
     else:

@@ -41,3 +41,13 @@ def add_impactor(dae: DAE) -> Impactor:
               terminal=False)
     dae.event("bag_left", s / 0.1, "impactor back above the bag's initial top (s < 0, Fig 3)")
     return Impactor(s, v, m, g)
+
+
+def start_before_contact(dae: DAE, imp: Impactor, lead_time) -> None:
+    """Start the run ``lead_time`` before contact (an inflator fires then): the impactor
+    falls freely onto the bag and reaches it at s = 0 with the file's u_0, so
+    s(0) = -(u_0 t_c - g t_c^2 / 2), v(0) = u_0 - g t_c; the event ``contact`` marks s = 0."""
+    u0 = dae.symbol("impactor.velocity_mps")
+    dae.start_at(imp.displacement, -(u0 * lead_time - imp.gravity * lead_time**2 / 2))
+    dae.start_at(imp.velocity, u0 - imp.gravity * lead_time)
+    dae.event("contact", -imp.displacement / 0.1, "the impactor reaches the bag", terminal=False)

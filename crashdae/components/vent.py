@@ -113,7 +113,9 @@ def monotone_table(x, knots_x, knots_y):
     for k in range(1, n - 1):
         a, b = secant[k - 1], secant[k]
         w1, w2 = 2 * h[k] + h[k - 1], h[k] + 2 * h[k - 1]
-        slope[k] = ca.if_else(a * b > 0, (w1 + w2) * a * b / (w1 * b + w2 * a), 0)
+        # the quotient guarded where unused: a 0/0 there would reach derivatives as NaN
+        agree = a * b > 0
+        slope[k] = ca.if_else(agree, (w1 + w2) * a * b / ca.if_else(agree, w1 * b + w2 * a, 1), 0)
     y = knots_y[0]
     for k in range(n - 1):
         t = (x - knots_x[k]) / h[k]

@@ -96,6 +96,11 @@ class DAE:
         self._algebraics.append(_Var(name, sym, ca.SX(guess), float(scale), unit))
         return sym
 
+    def start_at(self, state: ca.SX, initial) -> None:
+        """Replace the initial value of a declared state (expression in p)."""
+        var = next(v for v in self._states if v.name == state.name())
+        var.start = ca.SX(initial)
+
     def derivative(self, state: ca.SX, rhs) -> None:
         name = state.name()
         if name in self._rhs:

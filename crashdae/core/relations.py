@@ -50,6 +50,12 @@ def anti_bottoming_relations(prefix: str = "") -> list[Relation]:
                      "must be above bag.p0_gauge_Pa (the inner bag starts taut in the main chamber)")]
 
 
+def bottle_relations(prefix: str = "", p_atm_key: str = "environment.p_atm_Pa") -> list[Relation]:
+    """A stored-gas bottle holds gas above ambient pressure (it blows down into the bag)."""
+    b = f"{prefix}bag.inflator.bottle_pressure_Pa"
+    return [Relation(b, lambda get: get(b) - get(p_atm_key), "must be above the ambient pressure")]
+
+
 def krash_spring_relations(prefix: str = "") -> list[Relation]:
     """The three-region spring needs S1 < S3 (paper Fig 9)."""
     s1, s3 = f"{prefix}krash_spring.S1_m", f"{prefix}krash_spring.S3_m"

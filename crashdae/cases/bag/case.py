@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 from crashdae.core import schema as cfg
@@ -18,7 +19,8 @@ from crashdae.core.schema import Field, REQUIRED
 from crashdae.core.dae import DAE, Model
 from crashdae.components.airbag import BagStructure, add_airbag, declare_bag_parameters
 from crashdae.components.ellipsoid import AREA_MODELS
-from crashdae.components.impactor import add_impactor
+from crashdae.components.impactor import add_impactor, start_before_contact
+from crashdae.components.inflator import INFLATORS
 from crashdae.components.vent import NEVER_S, VENT_MODELS
 from crashdae.core.plan import AT_EVENT, AT_MAX_OF, EVENT_TIME, MAX, NEG_MIN, RunPlan, SummaryRule
 from crashdae.analysis.summary import read_rules
@@ -76,6 +78,25 @@ SCHEMA: dict[str, Field] = {
                                                 "orifice to the main chamber (0 = sealed)"),
     "bag.anti_bottoming.passage_discharge_coefficient": Field("number", 0.6, cfg.in_range(0, 1),
                                                               "the passage's C_d"),
+    "bag.inflator.kind": Field("string", "none", cfg.one_of(*INFLATORS),
+                               "inflation before contact: none, generator or bottle"),
+    "bag.inflator.fire_before_contact_s": Field("number", 0.0, cfg.within(0, 10, "s"),
+                                                "firing time before contact"),
+    "bag.inflator.packed_volume_fraction": Field("number", 0.01, cfg.both(cfg.positive, cfg.within(0, 0.5)),
+                                                 "gas volume of the folded bag / its full volume"),
+    "bag.inflator.time_s": Field("list", [], cfg.both(cfg.increasing_positive, cfg.each(cfg.within(0, 10, "s"))),
+                                 "generator: times after firing of its mass-flow table"),
+    "bag.inflator.mass_flow_kg_per_s": Field("list", [], cfg.each(cfg.within(0, 1e4, "kg/s")),
+                                             "generator: mass flow at each time"),
+    "bag.inflator.gas_temperature_K": Field("number", 600.0, cfg.within(150, 3000, "K"),
+                                            "generator: gas temperature"),
+    "bag.inflator.bottle_volume_m3": Field("number", 0.0, cfg.within(0, 10, "m^3"), "bottle: volume"),
+    "bag.inflator.bottle_pressure_Pa": Field("number", 0.0, cfg.within(0, 1e9, "Pa"),
+                                             "bottle: absolute pressure at firing"),
+    "bag.inflator.bottle_temperature_K": Field("number", 293.15, cfg.within(150, 1500, "K"),
+                                               "bottle: gas temperature at firing"),
+    "bag.inflator.orifice_area_m2": Field("number", 0.0, cfg.within(0, 1, "m^2"), "bottle: outlet orifice"),
+    "bag.inflator.discharge_coefficient": Field("number", 0.6, cfg.in_range(0, 1), "bottle: outlet C_d"),
     "bag.vent.regularisation_Pa": Field("number", 1.0, cfg.both(cfg.positive, cfg.within(0, 1e4, "Pa")), "orifice regularisation"),
     "environment.gravity_mps2": Field("number", 9.81, cfg.within(0, 100, "m/s^2"), "gravity along the impact"),
     "environment.p_atm_Pa": Field("number", 101325.0, cfg.within(1e3, 1e7, "Pa"), "ambient pressure"),
@@ -115,6 +136,7 @@ def load_case(path: str | Path, overrides: list[str] | None = None) -> "BagCase"
     where = cfg.origin_of(overrides, path)
     _check_vent(values, where)
     _check_anti_bottoming(values, where)
+    _check_inflator(values, where)
     validity.check(relations(values), values, where)
     _check_krash_spring(values, path)
     cfg.check_output_grid(values, "simulation.t_end_s", "simulation.output_step_s", where)
@@ -143,6 +165,8 @@ def relations(values: dict, prefix: str = "") -> list:
     out = validity.bag_relations(prefix, f"{prefix}environment.p_atm_Pa")
     if values.get(INNER_X, 0) > 0:
         out += validity.anti_bottoming_relations(prefix)
+    if values.get("bag.inflator.kind") == "bottle":
+        out += validity.bottle_relations(prefix, f"{prefix}environment.p_atm_Pa")
     if values.get("krash_spring.F1_N"):
         out += validity.krash_spring_relations(prefix)
     return out
@@ -173,6 +197,39 @@ def _check_anti_bottoming(values, origin):
     if values[PASSAGE] > 0 and values["bag.vent.model"] != "orifice":
         raise cfg.ConfigError(origin(PASSAGE), PASSAGE,
                               "needs vent model 'orifice' (model is 'constant_rate')")
+
+
+INFLATOR = tuple(k for k in SCHEMA if k.startswith("bag.inflator.") and k != "bag.inflator.kind")
+GENERATOR = ("bag.inflator.time_s", "bag.inflator.mass_flow_kg_per_s", "bag.inflator.gas_temperature_K")
+BOTTLE = tuple(k for k in INFLATOR if "bottle" in k or k.endswith(("orifice_area_m2", "discharge_coefficient")))
+
+
+def _check_inflator(values, origin):
+    """An inflator's keys need it, and those of the other kind are refused; it fills an
+    orifice-vented bag without an inner bag, at a firing time before contact."""
+    kind = values["bag.inflator.kind"]
+    other = {"none": INFLATOR, "generator": BOTTLE, "bottle": GENERATOR}[kind]
+    for key in other:
+        if values[key] != SCHEMA[key].default:
+            raise cfg.ConfigError(origin(key), key, f"not used by inflator kind {kind!r}")
+    if kind == "none":
+        return
+    needs = [("bag.vent.model", values["bag.vent.model"] == "orifice",
+              "must be 'orifice' with an inflator (the bag's gas mass is a state)"),
+             (INNER_X, values[INNER_X] == 0, "an inflator fills a bag without an anti-bottoming bag"),
+             ("bag.inflator.fire_before_contact_s", values["bag.inflator.fire_before_contact_s"] > 0,
+              "must be > 0 (the inflator fires before contact)")]
+    if kind == "generator":
+        times, flows = values["bag.inflator.time_s"], values["bag.inflator.mass_flow_kg_per_s"]
+        needs.append(("bag.inflator.mass_flow_kg_per_s", len(times) == len(flows) >= 2,
+                      f"time_s and mass_flow_kg_per_s need one entry each per point, at least 2 "
+                      f"(got {len(times)} and {len(flows)})"))
+    else:
+        needs += [(k, values[k] > 0, "must be > 0 for a bottle")
+                  for k in ("bag.inflator.bottle_volume_m3", "bag.inflator.orifice_area_m2")]
+    for key, ok, reason in needs:
+        if not ok:
+            raise cfg.ConfigError(origin(key), key, reason)
 
 
 def _check_vent(values, origin):
@@ -211,7 +268,11 @@ def bag_model(structure: BagStructure = BagStructure()) -> Model:
     p_atm = dae.parameter("environment.p_atm_Pa", 101325.0, "Pa", "ambient pressure")
     imp = add_impactor(dae)
     prm = declare_bag_parameters(dae, "bag", structure, p_atm)
-    bag = add_airbag(dae, prm, imp.displacement, imp.velocity, name="bag")
+    s, ds = imp.displacement, imp.velocity
+    if structure.inflating:     # the run starts at the firing, above the bag
+        start_before_contact(dae, imp, prm.inflator["fire"])
+        s, ds = ca.fmax(s, 0), ca.if_else(s > 0, ds, 0)
+    bag = add_airbag(dae, prm, s, ds, name="bag")
     imp.apply_force(dae, bag.force)
     # along the impact direction: negative while the bag decelerates the impactor
     dae.output("accel_g", (imp.gravity - bag.force / imp.mass) / G0)
@@ -232,6 +293,19 @@ SUMMARY_RULES = (
     SummaryRule("bottomed", "kinetic_energy_J", AT_EVENT, "impactor.kinetic_energy_J",
                 before="bag.bottomed_out"),
 )
+#: with an inflator (the run starts at its firing): the state the inflation produced at
+#: contact, and the inflator's peak mass flow
+INFLATION_RULES = (
+    SummaryRule("inflation", "contact_t_s", EVENT_TIME, before="contact"),
+    SummaryRule("inflation", "gauge_at_contact_Pa", AT_EVENT, "bag.pressure_gauge_Pa", before="contact"),
+    SummaryRule("inflation", "fill_fraction_at_contact", AT_EVENT, "bag.fill_fraction", before="contact"),
+    SummaryRule("inflation", "gas_mass_at_contact_kg", AT_EVENT, "bag.gas_mass_kg", before="contact"),
+    SummaryRule("inflation", "gas_temperature_at_contact_K", AT_EVENT, "bag.gas_temperature_K",
+                before="contact"),
+    SummaryRule("inflation", "supplied_mass_at_contact_kg", AT_EVENT, "bag.inflator.supplied_mass_kg",
+                before="contact"),
+    SummaryRule("inflation", "peak_mass_flow_kg_per_s", MAX, "bag.inflator.mass_flow_kg_per_s"),
+)
 SETTING_KEYS = ("simulation.t_end_s", "simulation.output_step_s", "simulation.rtol",
                 "simulation.atol", "simulation.max_step_s")
 
@@ -247,7 +321,12 @@ def plan(case: "BagCase", rtol: float | None = None, atol: float | None = None) 
                    max_step_s=v["simulation.max_step_s"], terminal=frozenset(terminal),
                    setting_keys=SETTING_KEYS,
                    terminal_keys={"max_compression": "simulation.stop_at_max_compression"},
-                   history=dict(HISTORY_COLUMNS), rules=SUMMARY_RULES)
+                   history=dict(HISTORY_COLUMNS),
+                   rules=summary_rules(case))
+
+
+def summary_rules(case: "BagCase") -> tuple:
+    return SUMMARY_RULES + (INFLATION_RULES if case.structure.inflating else ())
 
 
 
@@ -285,8 +364,10 @@ class BagCase:
     def structure(self) -> BagStructure:
         """What the bag's model is made of (components/airbag.py)."""
         v = self.values_by_key
+        kind = v["bag.inflator.kind"]
         return BagStructure(self.vent_model, self.area_model, self.valve_points,
-                            anti_bottoming=v[INNER_X] > 0, passage=v[PASSAGE] > 0)
+                            anti_bottoming=v[INNER_X] > 0, passage=v[PASSAGE] > 0, inflator=kind,
+                            inflator_points=len(v["bag.inflator.time_s"]) if kind == "generator" else 0)
 
     def options(self) -> dict:
         return {}
@@ -312,7 +393,8 @@ class BagCase:
     def relations(self) -> list:
         """The relations between keys, and the valve table's order (its Field checks
         that in Python; the exported program by these relations)."""
-        return relations(self.values_by_key) + validity.order_relations(VALVE[0], self.valve_points)
+        return (relations(self.values_by_key) + validity.order_relations(VALVE[0], self.valve_points)
+                + validity.order_relations("bag.inflator.time_s", self.structure.inflator_points))
 
     def sensitivity_parameters(self, model: Model) -> list[str]:
         return sensitivity_keys("bag.", self.vent_model)
@@ -333,6 +415,16 @@ class BagCase:
         return ref if ref.get("F1_N") else {}
 
 
+def _inflation_line(inflation) -> str:
+    """What the inflation produced at contact, for the terminal line ("" without one)."""
+    if not inflation or inflation["contact_t_s"] is None:
+        return ""
+    return (f"inflated to {inflation['gauge_at_contact_Pa'] / 1e3:.2f} kPa gauge at contact "
+            f"(t = {inflation['contact_t_s']:.4f} s after firing, "
+            f"{inflation['fill_fraction_at_contact']:.1%} full, {inflation['gas_mass_at_contact_kg']:.3f} kg "
+            f"at {inflation['gas_temperature_at_contact_K']:.0f} K); ")
+
+
 #: a sweep's result columns (summary keys)
 SWEEP_RESULTS = ("peak_force_N", "max_displacement_m", "peak_deceleration_g",
                  "peak_pressure_gauge_Pa")
@@ -344,7 +436,7 @@ class BagRun(Run):
 
     def summary(self) -> dict:
         r = self.result
-        return {"case": self.case.source, **read_rules(r, SUMMARY_RULES),
+        return {"case": self.case.source, **read_rules(r, summary_rules(self.case)),
                 "end_reason": r.end_reason, "end_time_s": r.t_end,
                 "events": [{"name": e.name, "t_s": e.t} for e in r.events],
                 "solver": {"name": r.backend, **r.stats}}
@@ -358,6 +450,7 @@ class BagRun(Run):
                 f"{s['displacement_at_peak_force_m']:.4f} m, max displacement "
                 f"{s['max_displacement_m']:.4f} m, peak deceleration "
                 f"{s['peak_deceleration_g']:.2f} g; "
+                + _inflation_line(s.get("inflation"))
                 + ("" if s["bottomed"]["t_s"] is None else
                    f"BOTTOMED at {s['bottomed']['velocity_mps']:.2f} m/s "
                    f"({s['bottomed']['kinetic_energy_J'] / 1e3:.2f} kJ not absorbed); ")

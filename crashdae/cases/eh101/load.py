@@ -118,6 +118,10 @@ def load_case(aircraft_path, test, airbags: str = "none", airbag_model: str = "g
         if exc.origin == "--set":
             raise ConfigError("--set", f"airbag.{exc.key}", exc.reason) from None
         raise
+    if design.structure.inflating:
+        raise ConfigError("--set" if any(o.startswith("bag.inflator.") for o in bag_o) else str(bag_path),
+                          "airbag.bag.inflator.kind", "the crash starts at first contact: an inflator "
+                          "is modelled for the single bag (crashdae bag) only")
     if airbag_model == "spring" and not design.reference():
         raise ConfigError(str(bag_path), "krash_spring", "no KRASH spring stored for --airbag-model spring")
     return CrashCase(str(aircraft_path), aircraft, scenario, design, airbag_model,

@@ -198,15 +198,20 @@ static void json_number(FILE *f, double v) {
 }
 
 /* recorded signal sig at time t, linear between output points (numpy's interp) */
+/* the signal as the event at t is reached: inside the run linear through the last two
+   output points at or before t, in the run's last interval linear between its two points
+   (crashdae/analysis/summary.py: value_reaching) */
 static int at_time(const cd_result *r, int sig, double t, double *value, double *time) {
-  if (r->n_out == 0) return 0;
+  long n = r->n_out;
+  if (n == 0) return 0;
   long k = 0;
-  while (k < r->n_out - 1 && r->t[k + 1] < t) k++;
-  double x0 = r->rec[k * cd_nrec + sig];
-  if (k == r->n_out - 1 || t <= r->t[k]) *value = x0;
+  while (k < n - 1 && r->t[k + 1] <= t) k++;
+  double xk = r->rec[k * cd_nrec + sig];
+  if (k == n - 1 || r->t[k] == t || t < r->t[0]) *value = xk;
   else {
-    double x1 = r->rec[(k + 1) * cd_nrec + sig];
-    *value = t >= r->t[k + 1] ? x1 : (x1 - x0) / (r->t[k + 1] - r->t[k]) * (t - r->t[k]) + x0;
+    long j = (k == n - 2 || k == 0) ? k + 1 : k - 1;
+    double xj = r->rec[j * cd_nrec + sig];
+    *value = xk + (xj - xk) / (r->t[j] - r->t[k]) * (t - r->t[k]);
   }
   *time = t;
   return 1;
