@@ -1,11 +1,14 @@
 """Three backends on one model: IDAS (CasADi), IDA (scikits-odes), fixed-step BDF2."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from crashdae import bag
 from crashdae import crash
+from crashdae.core import plan
 from crashdae.core.result import SolverError
-from crashdae.solve import ida as ida_backend
+from crashdae.solve import ida as ida_backend, idas as idas_backend, native as native_backend
 
 #: issue bounds: all backends within 2% (fixed step 1e-5 s), IDAS vs IDA within 0.5%
 FIXED_TOL, ADAPTIVE_TOL = 0.02, 0.005
@@ -61,9 +64,33 @@ def test_adaptive_needs_10x_fewer_residual_evals_over_a_crash_run():
     assert evals["fixed"] >= 10 * evals["ida"], evals
 
 
+@pytest.mark.parametrize("backend", ["ida", "idas", "native"])
+def test_a_run_out_of_its_step_budget_fails_with_the_run_so_far(monkeypatch, backend):
+    """The step budget (core/plan.py: step_budget) ends the run with a SolverError that
+    names it and carries the run up to the failure (end_reason "solver_failed")."""
+    module = {"ida": ida_backend, "idas": idas_backend, "native": native_backend}[backend]
+    monkeypatch.setattr(module, "step_budget", lambda t_span, step: 100)
+    with pytest.raises(SolverError) as err:
+        bag.simulate(bag.load_case("models/airbags/design1.toml"), solver=backend)
+    assert "100 internal steps" in err.value.cause or backend == "idas"
+    assert "step budget" in err.value.cause
+    partial = err.value.partial
+    assert partial.end_reason == "solver_failed" and 0 < partial.t_end <= err.value.t + 1e-12
+    assert partial.t_end < 0.1 and len(partial.t) > 2
+    assert err.value.run.summary()["max_displacement_m"] == pytest.approx(
+        partial["displacement_m"].max())
+
+
+def test_the_step_budget_is_the_same_in_the_c_driver():
+    header = (Path(plan.__file__).parents[1] / "codegen" / "c" / "driver.h").read_text()
+    assert f"#define CD_STEPS_PER_OUTPUT_INTERVAL {plan.STEPS_PER_OUTPUT_INTERVAL}L" in header
+    assert f"#define CD_MIN_STEP_BUDGET {plan.MIN_STEP_BUDGET}L" in header
+    assert plan.step_budget(0.25, 1e-5) == 50_000 and plan.step_budget(1.0, 1e-3) == 20_000
+
+
 def test_failures_name_backend_time_and_cause(monkeypatch):
     case = bag.load_case("models/airbags/design1.toml")
-    monkeypatch.setattr(ida_backend, "MAX_STEPS", 100)      # the step budget runs out
+    monkeypatch.setattr(ida_backend, "step_budget", lambda t_span, step: 100)
     with pytest.raises(SolverError) as err:
         bag.simulate(case, solver="ida")
     assert err.value.backend == "ida" and "100 internal steps" in err.value.cause

@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -112,6 +114,20 @@ def test_solver_failure_reports_time_state_and_reason():
     assert len(errors) == 1 and "Traceback" not in out.stderr
     assert "fixed failed at t = 0.095 s" in errors[0] and "not-a-number" in errors[0]
     assert "displacement_m=0.97" in errors[0]
+
+
+def test_a_failed_run_writes_its_history_and_a_summary_that_names_the_failure(tmp_path):
+    """The files up to the failure (the fixed step's last good chunk of 500 steps), a
+    summary with end_reason solver_failed and the failure's time and cause, exit 3."""
+    out = crashdae("bag", DESIGN1, "--solver", "fixed", "--set", "bag.stretch_m2_per_N=1e-3",
+                   "--out", str(tmp_path))
+    assert out.returncode == 3 and "up to the failure at t = 0.095" in out.stdout
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["end_reason"] == "solver_failed"
+    assert summary["failure"]["backend"] == "fixed" and "not-a-number" in summary["failure"]["cause"]
+    history = np.loadtxt(tmp_path / "history.csv", delimiter=",", skiprows=1)
+    assert 0.09 < history[-1, 0] <= summary["failure"]["t_s"]
+    assert summary["max_displacement_m"] == pytest.approx(history[:, 1].max())
 
 
 EH101 = str(ROOT / "models" / "eh101.toml")

@@ -104,7 +104,14 @@ def _cmd_bag(args) -> int:
 def _simulate_and_print(args, case, dt) -> int:
     """One run: --out made first, then solved, written, printed (--json or the case's text)."""
     _output_folder(args)
-    run = simulate(case, solver=args.solver, dt=dt)
+    try:
+        run = simulate(case, solver=args.solver, dt=dt)
+    except SolverError as err:      # the files up to the failure, then the one error line
+        if args.out and err.run is not None:
+            err.run.write(args.out)
+            print(f"wrote {args.out}/history.csv and {args.out}/summary.json up to the failure "
+                  f"at t = {err.t:.6g} s")
+        raise
     if args.out:
         run.write(args.out)
     if args.json:

@@ -12,6 +12,7 @@ the kind itself:
 from __future__ import annotations
 
 import json
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Protocol
@@ -93,7 +94,22 @@ class Run:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         self.result.to_csv(out / "history.csv", self.history_columns())
-        atomic_write_text(out / "summary.json", json.dumps(self.summary(), indent=2) + "\n")
+        summary = self.summary() if self.result.failure is None else self.failed_summary()
+        atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+
+    def failed_summary(self) -> dict:
+        """A run cut short by a solver failure: what its summary can read of the part that
+        was solved, with ``end_reason`` "solver_failed" and the ``failure`` (time, cause,
+        backend) first; readings that need the rest of the run are left out, and why."""
+        head = {"end_reason": "solver_failed", "failure": self.result.failure}
+        try:
+            with warnings.catch_warnings(), np.errstate(all="ignore"):
+                warnings.simplefilter("ignore", RuntimeWarning)    # means of empty windows
+                return {**head, **self.summary(), **head}
+        except (ArithmeticError, IndexError, KeyError, ValueError) as exc:
+            r = self.result
+            return {**head, "end_time_s": r.t_end, "summary_not_read": str(exc),
+                    "solver": {"name": r.backend, **r.stats}}
 
 
 @dataclass(frozen=True)

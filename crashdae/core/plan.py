@@ -12,6 +12,20 @@ from dataclasses import dataclass, field
 #: summary rule kinds (the same numbers in crashdae/codegen/c/crashdae_model.h)
 MIN_REFINED, MAX, NEG_MIN, AT_MAX_OF, EVENT_TIME, NULL, AT_EVENT = range(7)
 
+#: an adaptive run's step budget: this many internal steps per output interval of its
+#: span, at least MIN_STEP_BUDGET (the same numbers in crashdae/codegen/c/driver.h).
+#: The digest runs take at most 8% of it (3,852 of 50,000 steps, a 13 m/s crash); a run
+#: whose step size collapses near a singularity stops at 50,000 steps in a crash, not
+#: 200,000 (docs/theory.md).
+STEPS_PER_OUTPUT_INTERVAL = 2
+MIN_STEP_BUDGET = 20_000
+
+
+def step_budget(t_span_s: float, output_step_s: float) -> int:
+    """The most internal steps an adaptive backend takes over ``t_span_s``."""
+    intervals = int(t_span_s / output_step_s + 0.5) if output_step_s > 0 else 0
+    return max(MIN_STEP_BUDGET, STEPS_PER_OUTPUT_INTERVAL * intervals)
+
 
 @dataclass(frozen=True)
 class SummaryRule:

@@ -84,6 +84,10 @@ class SolverError(RuntimeError):
                  t_state: float | None = None):
         self.backend, self.t, self.state, self.cause = backend, t, state, cause
         self.t_state = t if t_state is None else t_state
+        #: the run up to its last good step (end_reason "solver_failed"), where the
+        #: backend has one; the workflow turns it into ``run`` (a case's Run)
+        self.partial: "Result | None" = None
+        self.run = None
         shown = ", ".join(f"{k}={v:.6g}" for k, v in list(state.items())[:12])
         super().__init__(f"{backend} failed at t = {t:.9g} s: {cause}; "
                          f"state at t = {self.t_state:.9g} s: {shown}")
@@ -112,6 +116,8 @@ class Result:
     states: StateTrajectory | None = None
     #: forward sensitivities on the stored-state points (solve/forward.py), if asked for
     sensitivities: object | None = None
+    #: a run cut short by a solver failure: {"t_s", "cause", "backend"} (else None)
+    failure: dict | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name in ("t", "t_s"):

@@ -95,10 +95,15 @@ class FixedStepSolver:
         while done < n_total and end_reason == "t_end":
             tn = t0 + dt * (done + 1 + np.arange(self.chunk))
             n_use = min(self.chunk, n_total - done)
-            pairs, recs, evs, norms, K = self._chunk(pair, tn, n_use, p, work)
-            evs = np.array(evs).T.reshape(self.chunk, -1)
-            cut, end_reason = self._events_in_chunk(events, tn, n_use, evs, ev_prev)
-            self._check_newton(norms[:cut], pairs, tn, K)
+            try:
+                pairs, recs, evs, norms, K = self._chunk(pair, tn, n_use, p, work)
+                evs = np.array(evs).T.reshape(self.chunk, -1)
+                cut, end_reason = self._events_in_chunk(events, tn, n_use, evs, ev_prev)
+                self._check_newton(norms[:cut], pairs, tn, K)
+            except SolverError as err:      # the run up to the last good chunk
+                err.partial = self._finish(T, REC, TS, YS, p, events, "solver_failed", done,
+                                           work, wall0)
+                raise
             ev_prev = evs[n_use - 1]
             rec = [j for j in range(cut) if (done + j + 1) % self.record_every == 0 or j == cut - 1]
             T.append(tn[rec])
@@ -110,6 +115,11 @@ class FixedStepSolver:
             work["residual_evals"] += cut * (K + 1)     # steps past a terminal event: not counted
             work["newton_iters"] += cut * K
             done += cut
+        return self._finish(T, REC, TS, YS, p, events, end_reason, done, work, wall0)
+
+    def _finish(self, T, REC, TS, YS, p, events, end_reason, done, work, wall0) -> Result:
+        """The Result of the chunks kept so far."""
+        m = self.model
         T, REC = np.concatenate(T), np.concatenate(REC)
         TS, YS = np.concatenate(TS), np.concatenate(YS)
         states = StateTrajectory(m, TS, YS[:, :m.nx], YS[:, m.nx:], p)

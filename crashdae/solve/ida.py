@@ -25,6 +25,7 @@ import numpy as np
 from scikits.odes import dae as odes_dae
 
 from crashdae.core.dae import Model
+from crashdae.core.plan import step_budget
 from crashdae.codegen.ccode import LibraryFunction
 from crashdae.core.result import RecordedSignals, Result, SolverError, StateTrajectory
 from crashdae.solve.events import EventTracker, terminal_events
@@ -32,7 +33,6 @@ from crashdae.solve.idas import check_tolerances
 from crashdae.solve.native import native_library
 
 #: internal steps before the run is given up as too much work
-MAX_STEPS = 200_000
 #: IDA stops on the root it located, where an event's function may be left a
 #: rounding error above zero: up to this much of max(1, |g before|) counts as zero
 IDA_ROOT_TOL = 1e-12
@@ -77,14 +77,15 @@ class IdaSolver:
         y_now = np.array(first.values.y, float)
         T, Y, YP = [float(first.values.t)], [y_now], [np.array(first.values.ydot, float)]
         events.arm(self._ev(t0, y_now[:m.nx], y_now[m.nx:], p, q)[0])
-        end_reason, steps = "t_end", 0
+        end_reason, steps, budget = "t_end", 0, step_budget(t_end - t0, self.output_step_s)
         while True:
             out = solver.step(t_end)
             steps += 1
             if out.flag < 0:
                 t_err = out.errors.t if out.errors.t is not None else T[-1]
-                raise SolverError(self.name, float(t_err), self._state(Y[-1]),
-                                  f"SUNDIALS IDA {out.message}", t_state=float(T[-1]))
+                raise self._failure(SolverError(self.name, float(t_err), self._state(Y[-1]),
+                                                f"SUNDIALS IDA {out.message}", t_state=float(T[-1])),
+                                    T, Y, YP, p, events)
             t, y, yp = float(out.values.t), np.array(out.values.y, float), np.array(out.values.ydot, float)
             if t > T[-1]:
                 T.append(t), Y.append(y), YP.append(yp)
@@ -95,10 +96,11 @@ class IdaSolver:
                 break
             if t >= t_end * (1 - 1e-14):
                 break
-            if steps >= MAX_STEPS:
-                raise SolverError(self.name, t, self._state(y),
-                                  f"{MAX_STEPS} internal steps before t_end = {t_end:g} s "
-                                  "(too much work: a stiff or singular region)")
+            if steps >= budget:
+                raise self._failure(SolverError(
+                    self.name, t, self._state(y), f"{budget} internal steps before t_end = "
+                    f"{t_end:g} s (the run's step budget: too much work, a stiff or singular "
+                    "region)"), T, Y, YP, p, events)
         stats = {"steps": steps, **counts, "newton_iters": None, "wall_s": 0.0}
         # IDA's last step may pass t_end (its stop time is not always kept): the output
         # ends at t_end, on the step's interpolant
@@ -109,6 +111,13 @@ class IdaSolver:
         result.stats = stats
         result.step_times = np.array(T)         # IDA's own steps (step-size studies)
         return result
+
+    def _failure(self, err: SolverError, T, Y, YP, p, events) -> SolverError:
+        """The error, with the run up to its last good step as ``err.partial``."""
+        err.partial = (self._dense_output(np.array(T), np.array(Y), np.array(YP), p,
+                                          events.hits_until(T[-1]), "solver_failed", T[-1])
+                       if len(T) > 1 else None)
+        return err
 
     def _start(self, p, q, t_end, t0, counts, events):
         """scikits-odes' IDA on the compiled residual, iteration matrix and events;
@@ -144,7 +153,8 @@ class IdaSolver:
                     algebraic_vars_idx=list(range(m.nx, m.nx + m.nz)) or None,
                     compute_initcond="yp0" if m.nz else None,
                     compute_initcond_t0=min(1e-6, t_end / 10),
-                    one_step_compute=True, max_steps=MAX_STEPS, tstop=t_end)
+                    one_step_compute=True, max_steps=step_budget(t_end - t0, self.output_step_s),
+                    tstop=t_end)
         if m.events:
             opts.update(rootfn=roots, nr_rootfns=len(m.events))
         if self.max_step_s:

@@ -22,6 +22,7 @@ import numpy as np
 
 from crashdae.core.dae import Model
 from crashdae.core.quiet import captured_c_output
+from crashdae.core.plan import step_budget
 from crashdae.core.result import RecordedSignals, Result, SolverError, StateTrajectory
 from crashdae.solve.events import EventTracker, crossing_time, terminal_events
 from crashdae.solve.forward import StateSensitivities, sensitivity_system
@@ -227,8 +228,18 @@ class IdasSolver:
         e_prev = np.array(m.event_fn(t0, x, z, p)).ravel()
         events = EventTracker(m.events, terminal, e_prev)
         end_reason, t, h = "t_end", t0, self.chunk_s
+        budget = step_budget(t_end - t0, self.chunk_s / (len(self._grid) - 1))
         while t < t_end - 1e-15 and end_reason == "t_end":
-            h_used, xs, zs = self._advance(t, h, x, z, p)
+            try:
+                h_used, xs, zs = self._advance(t, h, x, z, p)
+                if self._stats.get("steps", 0) > budget:
+                    raise SolverError(self.name, float(t + h_used), {}, (
+                        f"{self._stats['steps']:.0f} internal steps before t_end = {t_end:g} s "
+                        "(the run's step budget: too much work, a stiff or singular region)"),
+                        t_state=float(t))
+            except SolverError as err:
+                err.partial = self._finish(kept, events, "solver_failed", None, t, p, wall0)
+                raise
             h = min(self.chunk_s, 2 * h_used)
             ts = t + h_used * self._grid
             trow = ca.DM(ts).T
@@ -243,15 +254,21 @@ class IdasSolver:
             t = ts[-1]
             x, z = _column(xs, zs, len(ts) - 1)
             e_prev = ev[-1]
-        T, Y, TS, XS, ZS = kept.arrays(t_end if end_reason == "t_end" else None)
+        # a chunk may pass t_end: its recorded hits after t_end are not the run's
+        return self._finish(kept, events, end_reason, t_end if end_reason == "t_end" else None,
+                            cut[0] if end_reason != "t_end" else t_end, p, wall0)
+
+    def _finish(self, kept, events, end_reason, cut_at, t_last, p, wall0) -> Result:
+        """The Result of the kept chunks (cut at ``cut_at`` if given), with the event hits
+        up to ``t_last``: the run's end, or its last good chunk before a failure."""
+        m = self.model
+        T, Y, TS, XS, ZS = kept.arrays(cut_at)
         self._stats["wall_s"] = time.perf_counter() - wall0
         states = StateTrajectory(m, TS, XS, ZS, p)
         signals = RecordedSignals({n: Y[:, j] for j, n in enumerate(self.record)}, states,
                                   same_grid=self.keep_every == 1)
-        # a chunk may pass t_end: its recorded hits after t_end are not the run's
-        hits = events.hits_until(cut[0] if end_reason != "t_end" else t_end)
-        return Result(m.name, self.name, T, signals, hits, end_reason, dict(self._stats),
-                      dict(zip(m.param_names, map(float, p))), states)
+        return Result(m.name, self.name, T, signals, events.hits_until(t_last), end_reason,
+                      dict(self._stats), dict(zip(m.param_names, map(float, p))), states)
 
     def _advance(self, t, h, x, z, p):
         """The next chunk from t: its length and the solution on its grid.  A terminal

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from crashdae.core.dae import Model
+from crashdae.core.plan import step_budget
 from crashdae.codegen.ccode import CACHE_DIR
 from crashdae.codegen.generate import STRUCTURE_FILES, write_sources
 from crashdae.solve.forward import StateSensitivities, native_sensitivity
@@ -43,7 +44,8 @@ class _Sensitivity(ctypes.Structure):
 class _Options(ctypes.Structure):
     _fields_ = [(n, ctypes.c_double) for n in ("t0", "t_end", "output_step", "rtol", "atol",
                                                  "max_step", "fixed_dt")] + [
-        ("keep_every", ctypes.c_int), ("terminal", _ip), ("sens", ctypes.POINTER(_Sensitivity))]
+        ("keep_every", ctypes.c_int), ("terminal", _ip), ("sens", ctypes.POINTER(_Sensitivity)),
+        ("max_steps", ctypes.c_long)]
 
 
 class _Result(ctypes.Structure):
@@ -140,6 +142,7 @@ class NativeSolver:
         term = (ctypes.c_int * max(1, len(m.events)))(*[int(e.name in terminal) for e in m.events])
         opt = _Options(t0, t_end, self.output_step_s, self.rtol, self.atol, self.max_step_s,
                        0.0, self.keep_every, term)          # fixed_dt 0: adaptive IDAS
+        opt.max_steps = step_budget(t_end - t0, self.output_step_s)
         names = tuple(sensitivities)
         if names:
             keep_alive = self._sensitivity_options(p, t0, t_end, names)
@@ -151,8 +154,10 @@ class NativeSolver:
                 names = m.state_names + m.alg_names
                 state = (dict(zip(names, np.ctypeslib.as_array(res.y_state, (len(names),)).copy()))
                          if res.y_state else {})      # none when the set-up ran out of memory
-                raise SolverError(self.name, res.t_fail, state, res.message.decode(),
+                err = SolverError(self.name, res.t_fail, state, res.message.decode(),
                                   t_state=res.t_state)
+                err.partial = self._result(res, p, "solver_failed") if res.n_out > 1 else None
+                raise err
             result = self._result(res, p)
             if names:
                 ns, ny = len(names), m.nx + m.nz
@@ -186,7 +191,7 @@ class NativeSolver:
                             ptr(s_keep), cap)
         return sens, s_keep, s0, pbar, dq, lib
 
-    def _result(self, res: _Result, p) -> Result:
+    def _result(self, res: _Result, p, end: str | None = None) -> Result:
         m, ny = self.model, self.model.nx + self.model.nz
         arr = lambda ptr, shape: np.ctypeslib.as_array(ptr, shape).copy()
         t = arr(res.t, (res.n_out,))
@@ -196,7 +201,7 @@ class NativeSolver:
         hits = [EventHit(m.events[res.hit_event[i]].name, float(res.hit_t[i]),
                          bool(res.hit_terminal[i]), m.events[res.hit_event[i]].doc)
                 for i in range(res.n_hits)]
-        end = "t_end" if res.end_event < 0 else m.events[res.end_event].name
+        end = end or ("t_end" if res.end_event < 0 else m.events[res.end_event].name)
         states = StateTrajectory(m, t_keep, y_keep[:, :m.nx], y_keep[:, m.nx:], p)
         signals = RecordedSignals({n: rec[:, j] for j, n in enumerate(self.record)}, states,
                                   same_grid=self.keep_every == 1 and len(t_keep) == len(t))

@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 from crashdae.cases.base import Case, Run
+from crashdae.core.result import SolverError
 from crashdae.solve import plan_solver
 
 
@@ -17,5 +18,11 @@ def simulate(case: Case, solver: str = "idas", dt: float = 1e-5, rtol: float | N
     model = case.model()
     run_plan = case.plan(model, rtol, atol)
     backend = plan_solver(solver, model, run_plan, dt)
-    result = backend.solve(case.parameters(model), run_plan.t_end_s, set(run_plan.terminal))
+    try:
+        result = backend.solve(case.parameters(model), run_plan.t_end_s, set(run_plan.terminal))
+    except SolverError as err:        # the run up to the failure, for its files
+        if err.partial is not None:
+            err.partial.failure = {"t_s": err.t, "cause": err.cause, "backend": err.backend}
+            err.run = case.run(model, err.partial)
+        raise
     return case.run(model, result)

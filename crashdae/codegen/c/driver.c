@@ -42,7 +42,6 @@
 #include "driver.h"
 
 /* the same limits and rules as crashdae/solve/ida.py and fixed.py */
-#define MAX_STEPS 200000L
 #define IC_ABSTOL 1e-12
 #define IC_MAX_ITER 100
 #define IC_RESIDUAL_OK 1e-8
@@ -502,7 +501,7 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
   SETUP(IDASVtolerances(mem, o->rtol, atol));
   SETUP(IDASetUserData(mem, r));
   SETUP(IDASetId(mem, id));
-  SETUP(IDASetMaxNumSteps(mem, MAX_STEPS));
+  SETUP(IDASetMaxNumSteps(mem, o->max_steps));
   SETUP(IDASetStopTime(mem, o->t_end));
   if (o->max_step > 0) SETUP(IDASetMaxStep(mem, o->max_step));
   SUNMatrix A = csc_matrix(cd_jacobian_sparsity_out(0), ctx);
@@ -566,10 +565,10 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
   while (!status) {
     double tret;
     int flag = IDASolve(mem, o->t_end, &tret, yy, yp, IDA_ONE_STEP);
-    if (flag >= 0 && ++returns > MAX_STEPS) {
+    if (flag >= 0 && ++returns > o->max_steps) {
       char msg[200];
-      snprintf(msg, sizeof msg, "%ld internal steps before t_end = %g s (too much work: a stiff "
-               "or singular region)", MAX_STEPS, o->t_end);
+      snprintf(msg, sizeof msg, "%ld internal steps before t_end = %g s (the run's step budget: "
+               "too much work, a stiff or singular region)", o->max_steps, o->t_end);
       fail(r, msg, tret, tret, y0);
       status = 3;
       break;

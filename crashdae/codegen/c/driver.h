@@ -34,7 +34,17 @@ typedef struct {
   int keep_every;           /* full state on every keep_every-th output point */
   const int *terminal;      /* per event (cd_nev entries): 1 = ends the run, 0 = recorded only */
   const cd_sensitivity *sens; /* NULL: no sensitivities (IDAS only, not the fixed step) */
+  long max_steps;           /* IDA: the step budget (cd_step_budget) */
 } cd_options;
+
+/* the step budget of a run, as crashdae/core/plan.py: step_budget */
+#define CD_STEPS_PER_OUTPUT_INTERVAL 2L
+#define CD_MIN_STEP_BUDGET 20000L
+static inline long cd_step_budget(double t_span, double output_step) {
+  long intervals = output_step > 0 ? (long)(t_span / output_step + 0.5) : 0;
+  long steps = CD_STEPS_PER_OUTPUT_INTERVAL * intervals;
+  return steps > CD_MIN_STEP_BUDGET ? steps : CD_MIN_STEP_BUDGET;
+}
 
 typedef struct {
   /* output grid and the recorded outputs on it (row-major, n_out x cd_nrec) */

@@ -472,6 +472,7 @@ int main(int argc, char **argv) {
   o.fixed_dt = fixed_dt;
   o.keep_every = cd_keep_every;
   o.terminal = in.terminal;
+  o.max_steps = cd_step_budget(o.t_end - o.t0, o.output_step);
   cd_result r;
   int status = cd_simulate(in.params, &o, &r);
   if (status) {
