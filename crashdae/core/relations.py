@@ -10,6 +10,8 @@ program refuse the same values for the same reasons.
 """
 from __future__ import annotations
 
+import re
+
 from dataclasses import dataclass
 from typing import Callable
 
@@ -140,7 +142,7 @@ def export_checks(model, schema: dict, values: dict, relations: list[Relation]) 
     ``values`` (a constant of the exported case)."""
     bounds = []
     for i, name in enumerate(model.param_names):
-        field = schema[name.split("[")[0]]
+        field = schema[re.sub(r"\[\d+\]$", "", name)]     # a list entry: its list's Field
         refusing, warning = cfg.bounds_of(field)
         bounds += [ParameterBound(i, b, False) for b in refusing]
         bounds += [ParameterBound(i, b, True) for b in warning]

@@ -101,11 +101,12 @@ class _Aircraft:
         self.bag_prm, reach = None, self.panel
         if case.gear_down:
             reach = ca.fmax(reach, self.panel + self.clearance)
-        if self.bags:
-            self.bag_prm = declare_bag_parameters(self.dae, "airbag.bag", case.airbag.structure,
-                                                  self.p_atm)
-            self.bag_height = 2 * self.bag_prm.Y
-            reach = ca.fmax(reach, self.panel + self.bag_height)
+        if self.bags:     # one parameter set per design ("airbag", "airbag[<group>]")
+            self.bag_prm = {prefix: declare_bag_parameters(self.dae, f"{prefix}.bag", design.structure,
+                                                           self.p_atm)
+                            for prefix, design in case.bag_designs()}
+            for prm in self.bag_prm.values():
+                reach = ca.fmax(reach, self.panel + 2 * prm.Y)
         self.H0 = reach
 
     def place_nodes(self):
@@ -185,12 +186,12 @@ class _Aircraft:
                 n_springs = int(a[f"nodes.{n}.springs_per_bag"])
                 if n_springs == 0:
                     continue
-                node = self.frame.nodes[n]
-                compression = self.panel + self.bag_height - (self.z0[n] + node.w)
+                node, prefix = self.frame.nodes[n], self.case.bag_design_of(n)
+                compression = self.panel + 2 * self.bag_prm[prefix].Y - (self.z0[n] + node.w)
                 if self.case.airbag_model == "gas":
-                    force, bag_gauge[n] = self._gas_bag(n, n_springs, node, compression)
+                    force, bag_gauge[n] = self._gas_bag(n, n_springs, node, compression, prefix)
                 else:
-                    force = self._spring_bag(n, n_springs, node, compression)
+                    force = self._spring_bag(n, n_springs, node, compression, prefix)
                 self.frame.apply(n, fz=force)
                 bag_forces[n] = force
                 dae.output(f"airbag_load[{n}]_N", force)
@@ -201,24 +202,27 @@ class _Aircraft:
         if cabin:     # gas bags: the mean gauge pressure of the cabin bag's parts
             dae.output("cabin_airbag_pressure_gauge_Pa", sum(cabin) / len(cabin))
 
-    def _gas_bag(self, n, n_springs, node, compression):
-        """One AIRBAGSIM bag part (docs/theory.md): its force and gauge pressure."""
-        s_c, flat_slope = flattened(smooth_ramp(compression, self.eps), self.bag_prm.Y)
+    def _gas_bag(self, n, n_springs, node, compression, prefix):
+        """One AIRBAGSIM bag part (docs/theory.md) of design ``prefix``: its force and
+        gauge pressure."""
+        prm = self.bag_prm[prefix]
+        s_c, flat_slope = flattened(smooth_ramp(compression, self.eps), prm.Y)
         slope = smooth_ramp_slope(compression, self.eps) * flat_slope
-        terms = add_airbag(self.dae, self.bag_prm, s_c, -node.dw * slope, name=f"bag[{n}]",
+        terms = add_airbag(self.dae, prm, s_c, -node.dw * slope, name=f"bag[{n}]",
                            area_fraction=1.0 / n_springs,
                            vent_cutoff_Pa=self.P("regularisation.vent_cutoff_Pa", "Pa"),
                            contact=compression)
         return terms.force * slope, terms.pressure - self.p_atm
 
-    def _spring_bag(self, n, n_springs, node, compression):
-        """The KRASH spring that stands for a bag (paper Fig 16): its force."""
-        P = self.P
-        S1, S3 = P("airbag.krash_spring.S1_m", "m"), P("airbag.krash_spring.S3_m", "m")
+    def _spring_bag(self, n, n_springs, node, compression, prefix):
+        """The KRASH spring that stands for a bag of design ``prefix`` (paper Fig 16):
+        its force."""
+        P, k = self.P, f"{prefix}.krash_spring"
+        S1, S3 = P(f"{k}.S1_m", "m"), P(f"{k}.S3_m", "m")
         j = n_springs - 1
-        F1 = P(f"airbag.krash_spring.F1_N[{j}]", "N")
-        F2 = P(f"airbag.krash_spring.F2_N[{j}]", "N")
-        Kx = P(f"airbag.krash_spring.Kx_N_per_m[{j}]", "N/m")
+        F1 = P(f"{k}.F1_N[{j}]", "N")
+        F2 = P(f"{k}.F2_N[{j}]", "N")
+        Kx = P(f"{k}.Kx_N_per_m[{j}]", "N/m")
         force, _ = crush_force(self.dae, f"bag[{n}]", compression, -node.dw, [S1, S3], [F1, F2],
                                contact_eps=self.eps, end_slope=Kx)
         return force

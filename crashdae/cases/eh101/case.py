@@ -27,8 +27,28 @@ class CrashCase:
     design: str             # "none" or the design file's stem
     seats: str = "rigid"    # "rigid" (the paper's) or "stroking"
     test: str = "1"         # as given: a paper test or a scenario file
-    airbags: str = "none"   # as given: none, a shipped design or a design file
+    airbags: str = "none"   # as given: none, a shipped design, a design file or positions
+    #: --airbags positions: the aircraft file's other designs, (group, design, its nodes)
+    airbag_groups: tuple = ()
     kind = "eh101"
+
+    # -- bag designs by position -------------------------------------------------------
+    def bag_designs(self) -> list[tuple[str, "bagcase.BagCase"]]:
+        """(parameter prefix, design): ``airbag`` for the design of every bag not in a
+        group, ``airbag[<group>]`` for each group of ``[airbag_positions]``."""
+        if not self.airbag:
+            return []
+        return [("airbag", self.airbag)] + [(f"airbag[{g}]", d) for g, d, _ in self.airbag_groups]
+
+    def positions(self) -> dict:
+        """--airbags positions: the design file of every bag and of each group."""
+        return {"default": self.airbag.source,
+                **{g: {"design": d.source, "nodes": list(nodes)} for g, d, nodes in self.airbag_groups}}
+
+    def bag_design_of(self, node: str) -> str:
+        """The parameter prefix of the bag design at ``node``."""
+        return next((f"airbag[{g}]" for g, _, nodes in self.airbag_groups if node in nodes),
+                    "airbag")
 
     # -- the Case protocol (cases/base.py) -------------------------------------------
     @property
@@ -92,8 +112,10 @@ class CrashCase:
                       for g in self.gear_names())
         roles = tuple(a[f"aircraft.{r}"] for r in ("lift_node", "pilot_node", "passenger_node",
                                                   "engine_node"))
-        bag = (self.airbag_model, self.airbag.structure if self.airbag else None,
-               len(self.airbag.values_by_key["krash_spring.F1_N"]) if self.airbag else 0)
+        bag = (self.airbag_model, tuple(
+            (prefix, d.structure, len(d.values_by_key["krash_spring.F1_N"]),
+             tuple(n for n in self.node_names() if self.bag_design_of(n) == prefix))
+            for prefix, d in self.bag_designs()))
         seats = (self.seats, tuple(len(a[f"seats.{r}.stroke_m"]) for r in OCCUPANTS)
                  if self.seats == "stroking" else ())
         return (nodes, beams, limited, belly, gears, roles, tuple(a["aircraft.cabin_centre_bag"]),
@@ -103,8 +125,8 @@ class CrashCase:
     def values(self) -> dict[str, float]:
         """All numeric keys (lists expanded to key[i]) -> value."""
         items = list(self.aircraft.items()) + list(self.scenario.items())
-        if self.airbag:
-            items += [(f"airbag.{k}", v) for k, v in self.airbag.values_by_key.items()]
+        for prefix, design in self.bag_designs():
+            items += [(f"{prefix}.{k}", v) for k, v in design.values_by_key.items()]
         return cfg.numeric_values(items)
 
     def parameters(self, model: Model) -> np.ndarray:
@@ -117,8 +139,8 @@ class CrashCase:
         scenario's and the airbag design's (prefixed ``airbag.``)."""
         out = _aircraft_schema(cfg.read_toml(self.aircraft_file), self.aircraft_file)
         out.update(SCENARIO_SCHEMA)
-        if self.airbag:
-            out.update({f"airbag.{k}": f for k, f in bagcase.SCHEMA.items()})
+        for prefix, _ in self.bag_designs():
+            out.update({f"{prefix}.{k}": f for k, f in bagcase.SCHEMA.items()})
         return out
 
     def relations(self) -> list:
@@ -127,9 +149,9 @@ class CrashCase:
         schema, flat = self.schema(), {**self.aircraft, **self.scenario}
         out = (beam_relations(self.aircraft["structure.beams"]) + gear_relations(self.aircraft)
                + seat_relations(self.aircraft))
-        if self.airbag:
-            out += bagcase.relations(self.airbag.values_by_key, "airbag.")
-            flat.update({f"airbag.{k}": v for k, v in self.airbag.values_by_key.items()})
+        for prefix, design in self.bag_designs():
+            out += bagcase.relations(design.values_by_key, f"{prefix}.")
+            flat.update({f"{prefix}.{k}": v for k, v in design.values_by_key.items()})
         return out + [r for key, value in flat.items() if key in schema
                       and schema[key].kind == "list" and cfg.is_increasing(schema[key])
                       for r in validity.order_relations(key, len(value))]

@@ -69,7 +69,27 @@ def _check_topology(v, origins):
         if key.startswith("seats.") and key.endswith(".force_N"):
             if len(val) != len(v[key[:-len("force_N")] + "stroke_m"]):
                 raise ConfigError(where(key), key, "needs one force per stroke point")
+    _check_airbag_positions(v, where)
     validity.check(gear_relations(v) + seat_relations(v), v, where)
+
+
+def _check_airbag_positions(v, where):
+    """Each group of [airbag_positions] names bag nodes (springs_per_bag > 0), each node
+    in one group at most; group names are words (they become ``airbag[<group>]``)."""
+    seen = {}
+    for key in (k for k in v if k.startswith("airbag_positions.") and k.endswith(".nodes")):
+        group = key[len("airbag_positions."):-len(".nodes")]
+        if not group.isidentifier():
+            raise ConfigError(where(key), key, "a group name must be a word (letters, digits, _)")
+        nodes = v[key]
+        bags = lambda n: v.get(f"nodes.{n}.springs_per_bag", 0) > 0
+        if not (isinstance(nodes, list) and nodes and all(isinstance(n, str) and bags(n) for n in nodes)):
+            raise ConfigError(where(key), key, "expected a list of nodes that carry airbags "
+                                               "(springs_per_bag > 0)")
+        for n in nodes:
+            if n in seen:
+                raise ConfigError(where(key), key, f"node {n!r} is also in group {seen[n]!r}")
+            seen[n] = group
 
 
 def seat_relations(v) -> list:

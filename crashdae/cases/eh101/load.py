@@ -29,17 +29,21 @@ from crashdae.core.schema import ConfigError
 
 
 def _split_overrides(overrides):
-    """--set keys go to the file their namespace names."""
-    air, scen, bag = [], [], []
+    """--set keys go to the file their namespace names: ``airbag.`` the (default) design,
+    ``airbag[<group>].`` a group's design of --airbags positions."""
+    air, scen, bag, groups = [], [], [], {}
     for text in overrides or []:
         key = text.split("=", 1)[0].strip()
         if key.startswith("scenario."):
             scen.append(text)
         elif key.startswith("airbag."):
             bag.append(text[len("airbag."):].lstrip())
+        elif key.startswith("airbag[") and "]." in key:
+            group = key[len("airbag["):key.index("].")]
+            groups.setdefault(group, []).append(text[len(f"airbag[{group}]."):].lstrip())
         else:
             air.append(text)
-    return air, scen, bag
+    return air, scen, bag, groups
 
 
 def load_aircraft(path, overrides=None) -> dict:
@@ -93,7 +97,7 @@ def load_case(aircraft_path, test, airbags: str = "none", airbag_model: str = "g
     cfg.check_repeated(overrides)
     if seats not in SEAT_MODELS:
         raise ConfigError("--seats", str(seats), f"must be one of {', '.join(SEAT_MODELS)}")
-    air_o, scen_o, bag_o = _split_overrides(overrides)
+    air_o, scen_o, bag_o, group_o = _split_overrides(overrides)
     aircraft = load_aircraft(aircraft_path, air_o)
     missing = [r for r in OCCUPANTS if f"seats.{r}.stroking_mass_kg" not in aircraft]
     if seats == "stroking" and missing:
@@ -104,28 +108,47 @@ def load_case(aircraft_path, test, airbags: str = "none", airbag_model: str = "g
     cfg.check_output_grid(scenario, "scenario.t_end_s", "scenario.output_step_s",
                           cfg.origin_of(scen_o, scen_path))
     if airbags == "none":
-        if bag_o:
-            raise ConfigError("--set", "airbag." + bag_o[0].split("=")[0].strip(),
-                              "no airbags in this case")
+        if bag_o or group_o:
+            key = ("airbag." + bag_o[0] if bag_o else f"airbag[{next(iter(group_o))}].").split("=")[0]
+            raise ConfigError("--set", key.strip(), "no airbags in this case")
         return CrashCase(str(aircraft_path), aircraft, scenario, None, "none", "none", seats,
                          str(test), "none")
     if airbag_model not in AIRBAG_MODELS:
         raise ConfigError("--airbag-model", "", f"must be one of {', '.join(AIRBAG_MODELS)}")
-    bag_path = airbag_design_path(airbags, models_dir)
+    positions = airbags == "positions"
+    if positions and "airbag_positions.default" not in aircraft:
+        raise ConfigError("--airbags", "positions", f"{aircraft_path} has no [airbag_positions]")
+    groups = sorted({k.split(".")[1] for k in aircraft if k.startswith("airbag_positions.")} - {"default"})
+    unknown = sorted(set(group_o) - set(groups if positions else ()))
+    if unknown:
+        raise ConfigError("--set", f"airbag[{unknown[0]}]", "no such group in --airbags positions"
+                          if positions else "groups need --airbags positions")
+    name = aircraft["airbag_positions.default"] if positions else airbags
+    design = _load_design(name, "airbag", bag_o, airbag_model, models_dir)
+    designs = tuple((g, _load_design(aircraft[f"airbag_positions.{g}.design"], f"airbag[{g}]",
+                                     group_o.get(g, []), airbag_model, models_dir),
+                     tuple(aircraft[f"airbag_positions.{g}.nodes"])) for g in groups) if positions else ()
+    return CrashCase(str(aircraft_path), aircraft, scenario, design, airbag_model,
+                     "positions" if positions else Path(airbag_design_path(airbags, models_dir)).stem,
+                     seats, str(test), str(airbags), designs)
+
+
+def _load_design(name, prefix, overrides, airbag_model, models_dir) -> "bagcase.BagCase":
+    """One airbag design (a shipped name or a file) for the parameters ``prefix``."""
+    bag_path = airbag_design_path(name, models_dir)
     try:
-        design = bagcase.load_case(bag_path, bag_o)
+        design = bagcase.load_case(bag_path, overrides)
     except ConfigError as exc:
         if exc.origin == "--set":
-            raise ConfigError("--set", f"airbag.{exc.key}", exc.reason) from None
+            raise ConfigError("--set", f"{prefix}.{exc.key}", exc.reason) from None
         raise
     if design.structure.inflating:
-        raise ConfigError("--set" if any(o.startswith("bag.inflator.") for o in bag_o) else str(bag_path),
-                          "airbag.bag.inflator.kind", "the crash starts at first contact: an inflator "
+        raise ConfigError("--set" if any(o.startswith("bag.inflator.") for o in overrides) else str(bag_path),
+                          f"{prefix}.bag.inflator.kind", "the crash starts at first contact: an inflator "
                           "is modelled for the single bag (crashdae bag) only")
     if airbag_model == "spring" and not design.reference():
         raise ConfigError(str(bag_path), "krash_spring", "no KRASH spring stored for --airbag-model spring")
-    return CrashCase(str(aircraft_path), aircraft, scenario, design, airbag_model,
-                     Path(bag_path).stem, seats, str(test), str(airbags))
+    return design
 
 
 def load(source, options: dict, overrides: list[str]) -> CrashCase:

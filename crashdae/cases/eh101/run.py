@@ -199,6 +199,7 @@ class CrashRun(Run):
                      "scenario": {k.split(".", 1)[1]: v for k, v in self.case.scenario.items()
                                   if k.startswith("scenario.")},
                      "airbags": self.case.design, "airbag_model": self.case.airbag_model,
+                     **({"airbag_positions": self.case.positions()} if self.case.airbag_groups else {}),
                      "seats": self.case.seats},
             **top,
             "peak_cut": {"shift_s": CUT_SHIFT_S, **self.cut_dependence()},

@@ -115,6 +115,15 @@ def _aircraft_schema(raw: dict, origin: str) -> dict[str, Field]:
     for role in OCCUPANTS:          # another name under [seats] is an unknown key
         if role in (raw.get("seats") or {}):
             schema.update(_seat_schema(role))
+    positions = raw.get("airbag_positions")
+    if isinstance(positions, dict):         # used by --airbags positions
+        schema["airbag_positions.default"] = Field("string", REQUIRED, None,
+                                                   "the design of every bag not in a group")
+        for group, table in positions.items():
+            if isinstance(table, dict):
+                p = f"airbag_positions.{group}."
+                schema[p + "design"] = Field("string", REQUIRED, None, "the group's design")
+                schema[p + "nodes"] = Field("raw", REQUIRED, None, "its bags' nodes")
     belly_names = tuple((raw.get("belly") or {}).keys())
     for name in (raw.get("nodes") or {}):
         p = f"nodes.{name}."
