@@ -81,6 +81,19 @@ def test_the_folded_bag_unfolds_at_ambient_pressure_then_pressurises(models):
     assert s["gauge_at_contact_Pa"] > 10e3
 
 
+@pytest.mark.parametrize("solver", ["native", "idas"])
+def test_a_slack_bag_is_not_a_bag_below_ambient_pressure(models, solver):
+    """While it unfolds the bag is 1e-3 Pa above ambient at most, the sign of which is the
+    integration's noise: the Fig 3 below-ambient criterion is not an inflating bag's (it
+    ended these runs within 1 ms before), so they reach contact."""
+    hot = [o for o in GENERATOR if not o.startswith(("bag.inflator.gas_temp", "bag.inflator.mass_flow"))]
+    run = bag.simulate(_case(models, hot, ["bag.inflator.gas_temperature_K=500.0",
+                                           "bag.inflator.mass_flow_kg_per_s=[7.0, 7.0, 7.0, 0.0]"]),
+                       solver=solver)
+    assert "bag.pressure_below_ambient" not in [e.name for e in run.model.events]
+    assert run.summary()["inflation"]["contact_t_s"] == pytest.approx(0.3, abs=1e-6)
+
+
 @pytest.mark.parametrize("overrides", [GENERATOR, BOTTLE], ids=["generator", "bottle"])
 def test_the_energy_audit_closes_with_the_inflator(models, overrides):
     """Sum of every term constant within ENERGY_TOL of what entered: the impact energy plus

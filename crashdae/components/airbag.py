@@ -224,7 +224,8 @@ def add_airbag(dae: DAE, prm: BagParameters, compression, compression_rate, *,
     dae.energy(f"{prefix}.vented_energy_J", vent_energy)
     dae.energy(f"{prefix}.slack_work_J", w_slack)
 
-    _add_fig3_events(dae, prefix, V / V0, g, (2 * Y * BOTTOMED_AT - s) / Y)
+    _add_fig3_events(dae, prefix, V / V0, None if prm.inflator is not None else g,
+                     (2 * Y * BOTTOMED_AT - s) / Y)
     return AirbagTerms(force=force, pressure=P, volume=V, area=A)
 
 
@@ -312,10 +313,14 @@ class _InnerGeometry:
 
 
 def _add_fig3_events(dae, prefix, volume_ratio, gauge, clearance):
-    """Fig 3's termination criteria, each positive while the bag model is valid."""
+    """Fig 3's termination criteria, each positive while the bag model is valid.  An
+    inflating bag (``gauge`` None) has no below-ambient criterion: its fabric goes slack
+    at ambient pressure instead (components/inflator.py), a gauge of 1e-3 Pa or less
+    whose sign is the integration's noise."""
     dae.event(f"{prefix}.volume_exhausted", volume_ratio, "bag volume <= 0 (Fig 3)")
-    dae.event(f"{prefix}.pressure_below_ambient", gauge / 1e3,
-              "bag pressure below atmospheric (Fig 3)")
+    if gauge is not None:
+        dae.event(f"{prefix}.pressure_below_ambient", gauge / 1e3,
+                  "bag pressure below atmospheric (Fig 3)")
     dae.event(f"{prefix}.bottomed_out", clearance,
               f"bag crushed to {1 - BOTTOMED_AT:.0%} of its height 2Y (Fig 3: s > 2Y)")
 
