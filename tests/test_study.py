@@ -1,5 +1,6 @@
 """The bag validation and sensitivity studies write their reports and figures."""
 import numpy as np
+import pytest
 
 from crashdae.app.study import bag_validation
 
@@ -58,3 +59,17 @@ def test_occupant_study_parts_smoke(tmp_path, monkeypatch):
     assert f"{rigid['dri']:.1f} **F**" in text            # a rigid seat at 11 m/s fails
     assert "BOTTOMED" in text and "rigid seats, without airbags" in text
     assert all(f.stat().st_size > 10_000 and f.name in text for f in figures)
+
+
+def test_landing_study_quick_writes_maps_and_inflation(tmp_path):
+    """`crashdae study landing --quick`: a 2 x 2 vent map of design 1 with its figure, and
+    the inflation of design 1, whose simulated gas mass matches the closed-form energy
+    balance within 1e-3 (what the balance leaves out, the fabric's stretch work, is 4e-5
+    of the enthalpy; the slack-fabric smoothing 1e-7)."""
+    from crashdae.app.study import landing
+    report = landing.run(tmp_path, quick=True, progress=False, jobs=1).read_text()
+    assert "### design1, 1000 kg at 10 m/s" in report and (tmp_path / "vent_map_paper_design1.png").is_file()
+    row = landing.inflation_row(("design1", 0.1))
+    assert row["mass_kg"] == pytest.approx(row["estimate_kg"], rel=1e-3)
+    assert row["gauge_Pa"] == pytest.approx(4000.0, abs=1.0) and row["fill"] == pytest.approx(1.0, abs=1e-6)
+    assert f"| design1 | 0.1 | {row['mass_kg']:.3f} |" in report

@@ -148,7 +148,7 @@ def _cmd_crash(args) -> int:
 #: matplotlib, which the other commands do not load
 STUDIES = {"bag": "bag_validation", "paper": "paper", "steps": "steps", "export": "export",
            "sensitivity": "sensitivity", "calibration": "calibration", "occupant": "occupant",
-           "matrix": "matrix"}
+           "matrix": "matrix", "landing": "landing"}
 
 
 def _study_options(args) -> dict:
