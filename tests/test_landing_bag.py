@@ -159,3 +159,23 @@ def test_bad_vent_settings_are_refused_in_one_line(models, capfd, overrides, mes
     assert main(argv) == 2
     err = capfd.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and message in err[0], err
+
+
+def test_the_valve_table_may_be_given_as_pairs(models, capfd):
+    """``area_vs_gauge = [[gauge_Pa, area_m2], ...]`` (the issue's form) is the two lists:
+    the same run to the last digit; mixing both forms, a malformed pair and gauges out of
+    order are refused in one line."""
+    pairs = "bag.vent.area_vs_gauge=[[10e3, 0.0], [40e3, 0.02], [100e3, 0.03]]"
+    source = models / "airbags" / "design1.toml"
+    base = ["bag.vent.model='orifice'", "bag.vent.rate_Pa_per_s=0"]
+    as_pairs = bag.simulate(bag.load_case(source, base + [pairs])).summary()
+    as_lists = bag.simulate(bag.load_case(source, base + VALVE)).summary()
+    assert {k: as_pairs[k] for k in ("peak_force_N", "peak_deceleration_g")} == \
+           {k: as_lists[k] for k in ("peak_force_N", "peak_deceleration_g")}
+    for extra, message in (([pairs] + VALVE[:1], "not both"),
+                           (["bag.vent.area_vs_gauge=[[10e3, 0.0], [40e3]]"], "pairs"),
+                           (["bag.vent.area_vs_gauge=[[40e3, 0.0], [10e3, 0.02]]"], "gauge_Pa column must be")):
+        args = ["bag", str(source)] + [a for o in base + extra for a in ("--set", o)]
+        assert main(args) == 2
+        err = capfd.readouterr().err.strip()
+        assert err.startswith("error: ") and message in err and "\n" not in err, err

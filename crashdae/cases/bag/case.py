@@ -7,6 +7,7 @@ summary.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from functools import lru_cache
 from pathlib import Path
 
@@ -62,6 +63,8 @@ SCHEMA: dict[str, Field] = {
                                            "timed vent: opens this long after contact (absent: never)"),
     "bag.vent.opening_time_s": Field("number", 1e-3, cfg.both(cfg.positive, cfg.within(0, 1, "s")),
                                      "time constant of a burst or timed vent's opening"),
+    "bag.vent.area_vs_gauge": Field("raw", [], lambda v: _pairs_problem(v),
+                                    "relief valve: [[gauge_Pa, area_m2], ...] (or the two lists below)"),
     "bag.vent.area_vs_gauge.gauge_Pa": Field("list", [], cfg.both(cfg.increasing_positive, cfg.each(cfg.within(0, 1e6, "Pa"))),
                                              "relief valve: gauge pressures of its area table"),
     "bag.vent.area_vs_gauge.area_m2": Field("list", [], cfg.each(cfg.within(0, 10, "m^2")),
@@ -131,9 +134,35 @@ FIG3_EVENTS = {"bag.volume_exhausted", "bag.pressure_below_ambient", "bag.bottom
                "bag_left"}
 
 
+def _pairs_problem(v) -> str | None:
+    """Why ``v`` is not a list of [number, number] pairs (None if it is)."""
+    ok = isinstance(v, list) and all(
+        isinstance(p, list) and len(p) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                  and math.isfinite(x) for x in p) for p in v)
+    return None if ok else f"expected a list of [gauge_Pa, area_m2] pairs, got {v!r}"
+
+
+def _unpack_valve_pairs(values, where):
+    """``area_vs_gauge = [[g, A], ...]`` into its two lists, checked as if given so."""
+    pairs = values["bag.vent.area_vs_gauge"]
+    if not pairs:
+        return
+    if any(values[k] for k in VALVE):
+        raise cfg.ConfigError(where("bag.vent.area_vs_gauge"), "bag.vent.area_vs_gauge",
+                              "give the table as pairs or as gauge_Pa and area_m2 lists, not both")
+    for i, key in enumerate(VALVE):
+        column = [float(p[i]) for p in pairs]
+        reason = SCHEMA[key].check(column)
+        if reason:
+            raise cfg.ConfigError(where("bag.vent.area_vs_gauge"), "bag.vent.area_vs_gauge",
+                                  f"{key.rsplit('.', 1)[1]} column {reason}")
+        values[key] = column
+
+
 def load_case(path: str | Path, overrides: list[str] | None = None) -> "BagCase":
     values = cfg.load(path, SCHEMA, overrides)
     where = cfg.origin_of(overrides, path)
+    _unpack_valve_pairs(values, where)
     _check_vent(values, where)
     _check_anti_bottoming(values, where)
     _check_inflator(values, where)
@@ -173,7 +202,7 @@ def relations(values: dict, prefix: str = "") -> list:
 
 
 #: keys that only the orifice vent reads
-ORIFICE_ONLY = ("bag.vent.area_m2", "bag.vent.porosity_m3_per_s_Pa", "bag.vent.burst_gauge_Pa",
+ORIFICE_ONLY = ("bag.vent.area_vs_gauge", "bag.vent.area_m2", "bag.vent.porosity_m3_per_s_Pa", "bag.vent.burst_gauge_Pa",
                 "bag.vent.open_after_contact_s", "bag.vent.opening_time_s",
                 "bag.vent.area_vs_gauge.gauge_Pa", "bag.vent.area_vs_gauge.area_m2")
 VALVE = ("bag.vent.area_vs_gauge.gauge_Pa", "bag.vent.area_vs_gauge.area_m2")
