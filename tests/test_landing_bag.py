@@ -179,3 +179,19 @@ def test_the_valve_table_may_be_given_as_pairs(models, capfd):
         assert main(args) == 2
         err = capfd.readouterr().err.strip()
         assert err.startswith("error: ") and message in err and "\n" not in err, err
+
+
+@pytest.mark.parametrize("prm", ["bag.vent.area_vs_gauge.area_m2[1]", "bag.vent.area_vs_gauge.gauge_Pa[1]"])
+def test_relief_valve_sensitivities_match_central_differences(models, prm):
+    """The valve's table entries are parameters: every result's forward sensitivity by
+    them within 1% of central differences (its secants all positive: a smooth table)."""
+    source = models / "airbags" / "design1.toml"
+
+    def make(changed):
+        tables = {"gauge_Pa": [10e3, 40e3, 100e3], "area_m2": [0.0, 0.02, 0.03]}
+        for key, value in changed.items():
+            name, index = key.rsplit(".", 1)[1].split("[")
+            tables[name][int(index[:-1])] = value
+        return bag.load_case(source, ["bag.vent.model='orifice'", "bag.vent.rate_Pa_per_s=0", *TIGHT]
+                             + [f"bag.vent.area_vs_gauge.{k}={v}" for k, v in tables.items()])
+    assert_forward_matches_central_differences(make, prm, FD_BOUND, REL_STEP)
