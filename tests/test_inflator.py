@@ -155,6 +155,9 @@ def test_inflator_sensitivities_match_central_differences(models, prm):
     (GENERATOR[:-2] + ["bag.inflator.mass_flow_kg_per_s=[5.0]"], "at least 2"),
     (BOTTLE[:-1], "orifice_area_m2: must be > 0 for a bottle"),
     (BOTTLE + ["bag.inflator.bottle_pressure_Pa=9e4"], "must be above the ambient pressure"),
+    (["bag.inflator.gamma=1.3"], "not used by inflator kind 'none'"),
+    (GENERATOR + ["bag.inflator.gamma=1.3", "bag.gamma=1.3"], "give the bag's gas once"),
+    (GENERATOR + ["bag.inflator.gamma=0.9"], "must be > 1"),
 ])
 def test_bad_inflator_settings_are_refused_in_one_line(models, capfd, overrides, message):
     args = ["bag", str(models / "airbags" / "design1.toml")]
@@ -166,6 +169,15 @@ def test_bad_inflator_settings_are_refused_in_one_line(models, capfd, overrides,
     assert main(args) == 2
     err = capfd.readouterr().err.strip()
     assert err.startswith("error: ") and message in err and "\n" not in err
+
+
+def test_the_inflator_gas_is_the_bag_gas(models):
+    """An inflator's gamma and molar mass are the bag's gamma and R = 8.314462618 / M: the
+    same run as giving those (nitrogen, 0.028 kg/mol, gamma 1.4 -> R = 296.95 J/(kg K))."""
+    given = _case(models, GENERATOR, ["bag.inflator.gamma=1.4", "bag.inflator.molar_mass_kg_per_mol=0.028"])
+    assert given.values_by_key["bag.gas_constant_J_per_kgK"] == pytest.approx(8.314462618 / 0.028, rel=1e-15)
+    as_bag = _case(models, GENERATOR, [f"bag.gas_constant_J_per_kgK={8.314462618 / 0.028!r}"])
+    assert (bag.simulate(given).summary()["inflation"] == bag.simulate(as_bag).summary()["inflation"])
 
 
 def test_the_crash_refuses_an_inflator_in_one_line(models, capfd):

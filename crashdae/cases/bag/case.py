@@ -93,6 +93,10 @@ SCHEMA: dict[str, Field] = {
                                              "generator: mass flow at each time"),
     "bag.inflator.gas_temperature_K": Field("number", 600.0, cfg.within(150, 3000, "K"),
                                             "generator: gas temperature"),
+    "bag.inflator.gamma": Field("number", 0.0, cfg.within(0, 2),
+                                "inflator gas: isentropic exponent (0: bag.gamma's)"),
+    "bag.inflator.molar_mass_kg_per_mol": Field("number", 0.0, cfg.within(0, 1, "kg/mol"),
+                                                "inflator gas: molar mass (0: bag.gas_constant's)"),
     "bag.inflator.bottle_volume_m3": Field("number", 0.0, cfg.within(0, 10, "m^3"), "bottle: volume"),
     "bag.inflator.bottle_pressure_Pa": Field("number", 0.0, cfg.within(0, 1e9, "Pa"),
                                              "bottle: absolute pressure at firing"),
@@ -166,6 +170,7 @@ def load_case(path: str | Path, overrides: list[str] | None = None) -> "BagCase"
     _check_vent(values, where)
     _check_anti_bottoming(values, where)
     _check_inflator(values, where)
+    _inflator_gas(values, where)
     validity.check(relations(values), values, where)
     _check_krash_spring(values, path)
     cfg.check_output_grid(values, "simulation.t_end_s", "simulation.output_step_s", where)
@@ -259,6 +264,26 @@ def _check_inflator(values, origin):
     for key, ok, reason in needs:
         if not ok:
             raise cfg.ConfigError(origin(key), key, reason)
+
+
+#: J/(mol K), the molar gas constant (CODATA 2018, exact)
+R_MOLAR = 8.314462618
+
+
+def _inflator_gas(values, origin):
+    """The bag holds one gas: an inflator's gamma and molar mass, where given, are the
+    bag's ``gamma`` and ``gas_constant_J_per_kgK`` (R = R_molar / M), which are then
+    not given as well."""
+    for key, bag_key, value in (("bag.inflator.gamma", "bag.gamma", lambda v: v),
+                                ("bag.inflator.molar_mass_kg_per_mol", "bag.gas_constant_J_per_kgK",
+                                 lambda v: R_MOLAR / v)):
+        if values[key] == 0:
+            continue
+        if key == "bag.inflator.gamma" and not values[key] > 1:
+            raise cfg.ConfigError(origin(key), key, "must be > 1 (an ideal gas's isentropic exponent)")
+        if values[bag_key] != SCHEMA[bag_key].default:
+            raise cfg.ConfigError(origin(key), key, f"give the bag's gas once: here or as {bag_key}")
+        values[bag_key] = value(values[key])
 
 
 def _check_vent(values, origin):
