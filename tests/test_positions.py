@@ -88,3 +88,16 @@ def test_the_exported_program_runs_the_positions_and_sets_a_group(tmp_path):
     refused = subprocess.run([str(folder / "simulate"), "--out", str(tmp_path / "no"),
                               "airbag[fore].bag.p0_gauge_Pa=5000"], capture_output=True, text=True)
     assert refused.returncode == 2 and "unknown key" in refused.stderr
+
+
+@pytest.mark.parametrize("prm", ["airbag[aft].bag.p0_gauge_Pa", "airbag.bag.p0_gauge_Pa"])
+def test_a_group_parameter_has_its_own_sensitivities(prm):
+    """Forward sensitivities by the aft group's and by the default design's pressure (two
+    parameters of one crash) match central differences within 1% (tests/conftest.py; the
+    crash's rtol 1e-9 of tests/test_sensitivity.py)."""
+    from conftest import assert_forward_matches_central_differences
+
+    def make(changed):
+        return load(str(EH101), {"test": "2", "airbags": "positions"},
+                    [*SHORT, *(f"{k}={v!r}" for k, v in changed.items())])
+    assert_forward_matches_central_differences(make, prm, tolerances=(1e-9, 1e-11))
