@@ -204,11 +204,9 @@ def add_airbag(dae: DAE, prm: BagParameters, compression, compression_rate, *,
     g = P - p_atm
 
     vent_energy = _add_gas(dae, prefix, prm, V, P, V0, P0, area_fraction, E0,
-                           g, vent_cutoff_Pa, s if contact is None else contact, inner)
+                           g, vent_cutoff_Pa, s if contact is None else contact, inner, V_r0)
 
-    # stretch work: S/2 (V_r g^2 - V_r0 p0^2) + int S/2 g^2 dV_r, dV_r = -A ds
-    w_path = E0 * dae.integral(f"{prefix}.stretch_path_work_ratio",
-                               -S / 2 * g**2 * A_exact * ds / E0, unit="J/(P0 V0)")
+    stretch_work = _stretch_work(dae, prefix, S, g, p0, V_r, V_r0, A_exact, ds, E0)
     force, slack_power = _force(g, A, A_exact, ds, inner)
     if inner is not None:
         inner.add_energy(dae, f"{prefix}.anti_bottoming", ds, E0)
@@ -220,7 +218,7 @@ def add_airbag(dae: DAE, prm: BagParameters, compression, compression_rate, *,
     dae.output(f"{prefix}.compression_rate_mps", ds)
     dae.energy(f"{prefix}.gas_internal_energy_J", P * V / (gamma - 1))
     dae.energy(f"{prefix}.atmosphere_work_J", p_atm * (V - V0))
-    dae.energy(f"{prefix}.stretch_work_J", S / 2 * (V_r * g**2 - V_r0 * p0**2) + w_path)
+    dae.energy(f"{prefix}.stretch_work_J", stretch_work)
     dae.energy(f"{prefix}.vented_energy_J", vent_energy)
     dae.energy(f"{prefix}.slack_work_J", w_slack)
 
@@ -247,6 +245,15 @@ def _add_envelope(dae, prefix, prm: BagParameters, inner, V_r, V_r0, S, V0, P0, 
         inner.add(dae, f"{prefix}.anti_bottoming", P, E0)
         dae.constraint(f"{prefix}.stretch", (V + inner.V - V_r * (1 + S * g)) / V0)
     return V, P
+
+
+def _stretch_work(dae, prefix, S, g, g0, V_r, V_r0, A_exact, ds, E0):
+    """The fabric's stretch work int g d(V - V_r) under the pressure difference g (g0 at
+    t = 0) for V = V_r (1 + S g): S/2 (V_r g^2 - V_r0 g0^2) + int S/2 g^2 dV_r, with
+    dV_r = -A ds (the integral a state ``{prefix}.stretch_path_work_ratio``)."""
+    w_path = E0 * dae.integral(f"{prefix}.stretch_path_work_ratio",
+                               -S / 2 * g**2 * A_exact * ds / E0, unit="J/(P0 V0)")
+    return S / 2 * (V_r * g**2 - V_r0 * g0**2) + w_path
 
 
 def _force(g, A, A_exact, ds, inner):
@@ -295,7 +302,8 @@ class _InnerGeometry:
             self.chamber = chamber.add_chamber(dae, prefix, self.P, self.V, self.P0, self.V0, m0,
                                                self.gamma, inflow=True)
         else:
-            dae.constraint(f"{prefix}.gas", (self.P - self.P0 * (self.V0 / self.V) ** self.gamma) / self.P0)
+            dae.constraint(f"{prefix}.gas", chamber.gas_law_residual(self.P, self.V, self.P0, self.V0,
+                                                                     self.gamma))
         dae.output(f"{prefix}.pressure_gauge_Pa", self.g)
         dae.output(f"{prefix}.volume_m3", self.V)
         dae.output(f"{prefix}.contact_area_m2", self.A)
@@ -304,12 +312,10 @@ class _InnerGeometry:
     def add_energy(self, dae: DAE, prefix: str, ds, E0):
         """Its gas energy, the atmosphere's share of its volume and its fabric's stretch
         work int (P_i - P) d(V_i - V_ri) (as the main bag's, with d for g)."""
-        S, d = self.S, self.d
-        w_path = E0 * dae.integral(f"{prefix}.stretch_path_work_ratio",
-                                   -S / 2 * d**2 * self.A_exact * ds / E0, unit="J/(P0 V0)")
+        work = _stretch_work(dae, prefix, self.S, self.d, self.d0, self.V_r, self.V_r0, self.A_exact, ds, E0)
         dae.energy(f"{prefix}.gas_internal_energy_J", self.P * self.V / (self.gamma - 1))
         dae.energy(f"{prefix}.atmosphere_work_J", self.p_atm * (self.V - self.V0))
-        dae.energy(f"{prefix}.stretch_work_J", S / 2 * (self.V_r * d**2 - self.V_r0 * self.d0**2) + w_path)
+        dae.energy(f"{prefix}.stretch_work_J", work)
 
 
 def _add_fig3_events(dae, prefix, volume_ratio, gauge, clearance):
@@ -326,7 +332,7 @@ def _add_fig3_events(dae, prefix, volume_ratio, gauge, clearance):
 
 
 def _add_gas(dae, prefix, prm: BagParameters, V, P, V0, P0, area_fraction, E0, g,
-             vent_cutoff_Pa, contact, inner=None):
+             vent_cutoff_Pa, contact, inner=None, V_r0=None):
     """Gas law with venting; returns the vented-energy expression (J)."""
     gamma, p_atm = prm.gamma, prm.p_atm
     if prm.vent_model == "constant_rate":
@@ -347,8 +353,8 @@ def _add_gas(dae, prefix, prm: BagParameters, V, P, V0, P0, area_fraction, E0, g
     m0 = P0 * V0 / (v["R"] * v["T0"])
     passage = inner is not None and inner.chamber is not None
     inflating = prm.inflator is not None
-    start = (inflation.packed_state(p_atm, prm.inflator["packed"] * ellipsoid.rigid_volume(
-        prm.X * ca.sqrt(area_fraction), prm.Y, 0), P0, V0, gamma) if inflating else (1.0, 1.0))
+    start = (inflation.packed_state(p_atm, prm.inflator["packed"] * V_r0, P0, V0, gamma)
+             if inflating else (1.0, 1.0))
     gas = chamber.add_chamber(dae, prefix, P, V, P0, V0, m0, gamma, inflow=passage or inflating,
                               start=start)
     rho = gas.density

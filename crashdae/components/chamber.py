@@ -52,11 +52,16 @@ def add_chamber(dae: DAE, prefix: str, P, V, P0, V0, m0, gamma, *, inflow: bool,
     reference state P0, V0, m0 itself by default)."""
     mu = dae.state(f"{prefix}.gas_mass_fraction", start[0], unit="m/m0")
     theta = dae.state(f"{prefix}.entropy_ratio", start[1], unit="sigma/sigma0") if inflow else 1
-    if inflow:
-        dae.constraint(f"{prefix}.gas", (P - P0 * theta * (mu * V0 / V) ** gamma) / P0)
-    else:
-        dae.constraint(f"{prefix}.gas", (P - P0 * (mu * V0 / V) ** gamma) / P0)    # eq 13
+    dae.constraint(f"{prefix}.gas", gas_law_residual(P, V, P0, V0, gamma, mu, theta if inflow else None))
     return Chamber(prefix, P, V, mu, theta, m0, gamma)
+
+
+def gas_law_residual(P, V, P0, V0, gamma, mass_fraction=None, entropy_ratio=None):
+    """0 = (P - P0 theta (mu V0 / V)^gamma) / P0 (eq 13; mu, theta = 1 where None: a
+    sealed, isentropic gas)."""
+    compressed = V0 / V if mass_fraction is None else mass_fraction * V0 / V
+    scale = P0 if entropy_ratio is None else P0 * entropy_ratio
+    return (P - scale * compressed ** gamma) / P0
 
 
 def set_flows(dae: DAE, chamber: Chamber, outflow, inflows=()) -> None:

@@ -32,7 +32,6 @@ from crashdae.solve.events import EventTracker, terminal_events
 from crashdae.solve.idas import check_tolerances
 from crashdae.solve.native import native_library
 
-#: internal steps before the run is given up as too much work
 #: IDA stops on the root it located, where an event's function may be left a
 #: rounding error above zero: up to this much of max(1, |g before|) counts as zero
 IDA_ROOT_TOL = 1e-12
@@ -70,14 +69,15 @@ class IdaSolver:
         counts = {"residual_evals": 0, "jacobian_evals": 0}
         q = self._derived(p)[0].copy()      # the parameter-only subexpressions, once
         events = EventTracker(m.events, terminal_events(m, terminal), root_tol=IDA_ROOT_TOL)
-        solver, y0 = self._start(p, q, t_end, t0, counts, events)
+        budget = step_budget(t_end - t0, self.output_step_s)
+        solver, y0 = self._start(p, q, t_end, t0, counts, events, budget)
         first = solver.init_step(t0, y0[0], y0[1])
         if first.flag < 0:
             raise SolverError(self.name, t0, self._state(y0[0]), f"SUNDIALS IDA {first.message}")
         y_now = np.array(first.values.y, float)
         T, Y, YP = [float(first.values.t)], [y_now], [np.array(first.values.ydot, float)]
         events.arm(self._ev(t0, y_now[:m.nx], y_now[m.nx:], p, q)[0])
-        end_reason, steps, budget = "t_end", 0, step_budget(t_end - t0, self.output_step_s)
+        end_reason, steps = "t_end", 0
         while True:
             out = solver.step(t_end)
             steps += 1
@@ -119,7 +119,7 @@ class IdaSolver:
                        if len(T) > 1 else None)
         return err
 
-    def _start(self, p, q, t_end, t0, counts, events):
+    def _start(self, p, q, t_end, t0, counts, events, max_steps):
         """scikits-odes' IDA on the compiled residual, iteration matrix and events;
         returns it with the consistent-in-x start (y0, y'0)."""
         m = self.model
@@ -153,8 +153,7 @@ class IdaSolver:
                     algebraic_vars_idx=list(range(m.nx, m.nx + m.nz)) or None,
                     compute_initcond="yp0" if m.nz else None,
                     compute_initcond_t0=min(1e-6, t_end / 10),
-                    one_step_compute=True, max_steps=step_budget(t_end - t0, self.output_step_s),
-                    tstop=t_end)
+                    one_step_compute=True, max_steps=max_steps, tstop=t_end)
         if m.events:
             opts.update(rootfn=roots, nr_rootfns=len(m.events))
         if self.max_step_s:

@@ -367,7 +367,7 @@ SETTING_KEYS = ("simulation.t_end_s", "simulation.output_step_s", "simulation.rt
 def plan(case: "BagCase", rtol: float | None = None, atol: float | None = None) -> RunPlan:
     """Settings, recorded signals and terminal events of a bag run (Fig 3 criteria end it)."""
     v = case.values_by_key
-    terminal = set(FIG3_EVENTS) - ({"bag.pressure_below_ambient"} if case.structure.inflating else set())
+    terminal = set(FIG3_EVENTS) & {e.name for e in case.model().events}   # an inflating bag has fewer
     if v["simulation.stop_at_max_compression"]:
         terminal.add("max_compression")
     return RunPlan(t_end_s=v["simulation.t_end_s"], rtol=rtol or v["simulation.rtol"],
