@@ -206,6 +206,9 @@ class _Aircraft:
         """One AIRBAGSIM bag part (docs/theory.md) of design ``prefix``: its force and
         gauge pressure."""
         prm = self.bag_prm[prefix]
+        # how far the airframe has closed on the bag, as a fraction of its height (not
+        # levelled off): the optimiser's bottoming clearance (workflows/optimize)
+        self.dae.output(f"bag[{n}].crush_fraction", compression / (2 * prm.Y))
         s_c, flat_slope = flattened(smooth_ramp(compression, self.eps), prm.Y)
         slope = smooth_ramp_slope(compression, self.eps) * flat_slope
         terms = add_airbag(self.dae, prm, s_c, -node.dw * slope, name=f"bag[{n}]",
