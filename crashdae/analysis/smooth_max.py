@@ -18,8 +18,8 @@ gradient jump and may stall.  Here the maximum is taken in two steps:
 KS is smooth where the peaks swap, and bounds the maximum from above:
 m <= KS <= m + scale ln(N) / rho, with N the number of peaks within a few
 scale / rho of the top (peaks far below weigh exp(-rho (m - v) / scale), nothing;
-maxima closer than PEAK_SEPARATION_S, or equal to PLATEAU_REL, are one peak, so
-ripple does not add to N).
+maxima closer than PEAK_SEPARATION_S, or on one plateau (no dip deeper than
+PLATEAU_REL between them), are one peak, so ripple does not add to N).
 So a constraint KS <= limit is conservative by at most scale ln(N) / rho; with
 rho = 100 and the limit as scale, 0.7% of the limit when two peaks tie, 0 when one
 peak stands alone.
@@ -38,8 +38,9 @@ DEFAULT_SHARPNESS = 100.0
 #: two maxima closer than this are one peak (ripple on a plateau would otherwise count
 #: many times, and KS's bound scale ln(N) / rho grows with N)
 PEAK_SEPARATION_S = 5e-3
-#: peaks of one signal within this (times the scale) of each other are one plateau (a
-#: body in free flight keeps its momentum: the rounding ripple makes many equal maxima)
+#: neighbouring peaks of one signal with no dip deeper than this (times the scale)
+#: between them are one plateau (a body in free flight keeps its momentum: rounding
+#: ripple makes many equal maxima)
 PLATEAU_REL = 1e-6
 #: peaks whose KS weight is below this are left out of the gradient (and of nothing else)
 NEGLIGIBLE_WEIGHT = 1e-12
@@ -92,12 +93,19 @@ def local_peaks(name: str, t: np.ndarray, v: np.ndarray) -> list[Peak]:
     return peaks
 
 
-def _distinct(peaks: list[Peak], tolerance: float) -> list[Peak]:
-    """The peaks with those within ``tolerance`` of an earlier kept one left out."""
+def _plateaus_merged(peaks: list[Peak], t: np.ndarray, v: np.ndarray, tolerance: float) -> list[Peak]:
+    """Neighbouring peaks between which the signal never dips by more than ``tolerance``
+    are one plateau: only the first of them is kept.  Peaks with a real dip between them
+    stay separate, however close their heights (merging by height alone would make KS
+    jump where two heights cross)."""
     kept: list[Peak] = []
-    for pk in peaks:
-        if all(abs(pk.value - k.value) > tolerance for k in kept):
-            kept.append(pk)
+    for pk in sorted(peaks, key=lambda q: q.t_s):
+        if kept:
+            last = kept[-1]
+            between = v[(t >= last.t_s) & (t <= pk.t_s)]
+            if len(between) and min(last.value, pk.value) - between.min() <= tolerance:
+                continue
+        kept.append(pk)
     return kept
 
 
@@ -118,7 +126,7 @@ def smooth_max(signals: dict[str, tuple[np.ndarray, np.ndarray]],
     """KS over the local peaks of every signal (name -> (t, values)); ``sensitivity(name,
     t)`` gives d signal/dp at t (asked only at the samples of the peaks that weigh)."""
     peaks = [pk for name, (t, v) in signals.items()
-             for pk in _distinct(local_peaks(name, t, v), PLATEAU_REL * scale)]
+             for pk in _plateaus_merged(local_peaks(name, t, v), t, v, PLATEAU_REL * scale)]
     values = np.array([pk.value for pk in peaks])
     top = int(np.argmax(values))
     m = values[top]

@@ -16,6 +16,7 @@ from crashdae.core.terminal import library_output_captured, summary_line, warnin
 from crashdae.solve.idas import MIN_ATOL, MIN_RTOL
 from crashdae.workflows import bench, sweep
 from crashdae.workflows.export import export_case
+from crashdae.workflows.optimize.workflow import connect, optimize
 from crashdae.workflows.run import simulate
 from crashdae.workflows.sensitivity import sensitivities
 
@@ -408,6 +409,57 @@ def _add_sweep_command(sub) -> None:
     p.set_defaults(func=_cmd_sweep)
 
 
+def _add_optimize_command(sub) -> None:
+    p = sub.add_parser("optimize", help="the bag design that best meets a specification "
+                                        "(gradients from forward sensitivities)",
+                       description="Minimise a specification's objective (worst occupant DRI, "
+                                   "bag volume, gas mass) under its limits over its load cases, "
+                                   "by SLSQP with exact gradients; verified by full runs. "
+                                   "Example: crashdae optimize models/optimisation/test1_vent.toml "
+                                   "--out out/opt")
+    p.add_argument("spec", help="specification file (models/optimisation/*.toml, docs/optimisation.md)")
+    p.add_argument("--out", metavar="DIR", required=True,
+                   help="folder of evaluations.jsonl, history.csv, optimum.toml, report.md; "
+                        "run again with the same DIR to resume")
+    p.add_argument("--starts", type=int, help="multi-start: the spec's start and N - 1 from a "
+                                              "Latin hypercube (default: optimizer.starts)")
+    p.add_argument("--front", type=int, default=0, metavar="N",
+                   help="also trace the size / worst-DRI front with N epsilon-constraint points")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                   help="local processes running the load cases (default: one per core)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run the cases on a Dask cluster")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=_cmd_optimize)
+
+
+def _cmd_optimize(args) -> int:
+    if args.workers < 1:
+        raise ConfigError("--workers", "", f"must be >= 1 (got {args.workers})")
+    client = connect(args.scheduler) if args.scheduler else None
+
+    def progress(k, found):
+        print(f"start {k}: objective {found.objective:.6g}, "
+              f"{'feasible' if found.feasible else 'infeasible'}, {found.iterations} iterations, "
+              f"{found.evaluations} designs run", file=sys.stderr)
+    def evaluated(n, values, wall_s):
+        design = ", ".join(f"{k.rsplit('.', 1)[-1]}={v:.4g}" for k, v in values.items())
+        print(f"design {n}: {design}: " + ("running (the first design builds and compiles each "
+              "case's model: up to a minute per new structure)" if wall_s is None
+              else f"{wall_s:.1f} s"), file=sys.stderr, flush=True)
+    doc = optimize(args.spec, args.out, workers=args.workers, client=client, starts=args.starts,
+                   front=args.front, progress=progress, on_evaluation=evaluated)
+    if args.json:
+        print(json.dumps({k: doc[k] for k in ("objective", "variables", "constraints", "feasible",
+                                               "evaluations")}, indent=2))
+    else:
+        print("\n".join([f"optimum ({'feasible' if doc['feasible'] else 'NOT feasible'}): "
+                         f"objective {doc['objective']:.6g}"]
+                        + [f"  {k} = {v:.6g}" for k, v in doc["variables"].items()]
+                        + [f"{doc['evaluations']} designs, {doc['wall_s']:.0f} s; "
+                           f"{args.out}/report.md, {args.out}/optimum.toml"]))
+    return 0
+
+
 def _add_bench_command(sub) -> None:
     p = sub.add_parser("bench", help="time the backends side by side and print ratios",
                        description="IDAS, IDA and the 1e-5 s fixed step on the same cases, "
@@ -423,7 +475,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "solved with adaptive SUNDIALS IDAS.")
     sub = parser.add_subparsers(dest="command", required=True)
     for add_command in (_add_bag_command, _add_springs_command, _add_crash_command, _add_study_command,
-                        _add_export_command, _add_sens_command, _add_sweep_command, _add_bench_command):
+                        _add_export_command, _add_sens_command, _add_sweep_command, _add_optimize_command,
+                        _add_bench_command):
         add_command(sub)
     return parser
 

@@ -199,7 +199,7 @@ def _check_spec(out: Path, spec: SweepSpec) -> None:
 def run(spec: SweepSpec, out_dir, workers: int = 1, scheduler: str | None = None,
         progress: bool = True, connect_timeout_s: float = 20.0) -> dict:
     """Run every row not yet in DIR/runs.csv; returns counts of the whole sweep."""
-    client = _dask_client(scheduler, connect_timeout_s) if scheduler else None  # before any file
+    client = dask_client(scheduler, connect_timeout_s) if scheduler else None  # before any file
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     _check_spec(out, spec)
@@ -250,7 +250,7 @@ def _run_local(spec, todo, workers, record) -> None:
             raise
 
 
-def _dask_client(scheduler: str, timeout_s: float):
+def dask_client(scheduler: str, timeout_s: float):
     from distributed import Client
     try:
         return Client(scheduler, timeout=f"{timeout_s}s")

@@ -99,7 +99,7 @@ def load_spec(path) -> OptimisationSpec:
         variables=[_variable(k, v, origin) for k, v in _table(raw, "variables", origin).items()],
         cases=_cases(raw["cases"], here, origin),
         objective=_objective(objective, origin), weights=_weights(objective, origin),
-        constraints=_settings(raw.get("constraints", {}), CONSTRAINT_DEFAULTS, origin, "constraints"),
+        constraints=_constraints(raw.get("constraints", {}), origin),
         optimizer=_settings(raw.get("optimizer", {}), OPTIMIZER_DEFAULTS, origin, "optimizer"),
         description=str(raw.get("description", "")))
     _check(spec, origin)
@@ -229,6 +229,12 @@ def _weights(entry, origin: str) -> dict:
             raise ConfigError(origin, f"objective.weights.{term}", "not a term (worst_dri, volume, gas_mass)")
         _number(w, origin, f"objective.weights.{term}")
     return {k: float(v) for k, v in weights.items()}
+
+
+def _constraints(table, origin: str) -> dict:
+    """[constraints]: a number imposes the limit, false leaves it out."""
+    out = _settings(table, CONSTRAINT_DEFAULTS, origin, "constraints")
+    return {k: None if v is False else v for k, v in out.items()}
 
 
 def _settings(table, defaults: dict, origin: str, where: str) -> dict:

@@ -1,0 +1,140 @@
+"""crashdae optimize (workflows/optimize): the specification's checks, one short
+optimisation end to end (files, resume, a different request refused, the optimum a
+design file the crash takes), and the measures' gradients against central
+differences of full runs."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from crashdae.core.schema import ConfigError
+from crashdae.workflows.optimize.gradcheck import gradient_check
+from crashdae.workflows.optimize.problem import Evaluator
+from crashdae.workflows.optimize.spec import load_spec
+from crashdae.workflows.optimize.workflow import optimize
+
+ROOT = Path(__file__).resolve().parents[1]
+EH101 = ROOT / "models" / "eh101.toml"
+
+#: test 1 cut at 0.15 s (the occupants' DRI and lumbar peaks are at 0.10-0.13 s, the
+#: bags' largest crush at 0.156 s is then the cut's), two vent variables, 3 iterations
+SHORT = f'''
+description = "test: design 1's vent on a short test 1"
+aircraft = "{EH101}"
+airbags = "design1"
+set = ["airbag.bag.vent.model='orifice'", "airbag.bag.vent.rate_Pa_per_s=0"]
+[variables."airbag.bag.vent.area_m2"]
+lower = 0.005
+upper = 0.08
+scale = 0.01
+start = 0.03
+[variables."airbag.bag.vent.burst_gauge_Pa"]
+lower = 5000.0
+upper = 80000.0
+scale = 10000.0
+start = 40000.0
+[[cases]]
+name = "short1"
+test = "1"
+set = ["scenario.t_end_s=0.15"]
+[objective]
+kind = "worst_dri"
+[constraints]
+dri_max = false
+[optimizer]
+max_iterations = 3
+'''
+
+
+def crashdae(*args):
+    return subprocess.run([sys.executable, "-m", "crashdae", *args], capture_output=True,
+                          text=True, cwd=ROOT, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def optimised(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("opt")
+    spec = folder / "short.toml"
+    spec.write_text(SHORT)
+    doc = optimize(spec, folder / "out", workers=1)
+    return spec, folder / "out", doc
+
+
+def test_the_optimum_is_reported_verified_and_written(optimised):
+    spec, out, doc = optimised
+    assert set(doc["variables"]) == {"airbag.bag.vent.area_m2", "airbag.bag.vent.burst_gauge_Pa"}
+    assert doc["evaluations"] >= 2 and doc["feasible"] in (True, False)
+    assert doc["kkt_residual"] is not None and doc["kkt_residual"] >= 0
+    # the worst DRI objective is tau / 17.7: at the optimum tau is the worst KS DRI
+    worst = max(doc["verification"]["optimum"]["summary"]["dri"], 0)
+    assert doc["objective"] * 17.7 == pytest.approx(worst, rel=0.01)
+    assert len(doc["verification"]["perturbations"]) == 4
+    for name in ("evaluations.jsonl", "history.csv", "optimum.toml", "report.md",
+                 "convergence.png", "occupants.png", "result.json"):
+        assert (out / name).stat().st_size > 0, name
+    rows = (out / "history.csv").read_text().splitlines()
+    assert rows[0].startswith("start,iteration,airbag.bag.vent.area_m2")
+    assert len(rows) >= 2
+
+
+def test_the_optimum_file_is_a_design_the_crash_takes(optimised):
+    _, out, doc = optimised
+    run = crashdae("crash", str(EH101), "--airbags", str(out / "optimum.toml"), "--solver",
+                   "native", "--seats", "stroking", "--set", "scenario.t_end_s=0.15", "--json")
+    assert run.returncode == 0, run.stderr
+    summary = json.loads(run.stdout)
+    dri = max(o["dri"] for o in summary["occupants"].values())
+    assert dri == pytest.approx(doc["verification"]["optimum"]["summary"]["dri"], rel=1e-6)
+
+
+def test_a_second_run_resumes_from_the_recorded_evaluations(optimised):
+    spec, out, doc = optimised
+    again = optimize(spec, out, workers=1)
+    assert again["solved_here"] == 0
+    assert again["variables"] == doc["variables"]
+
+
+def test_another_request_in_the_same_folder_is_refused(optimised):
+    spec, out, _ = optimised
+    run = crashdae("optimize", str(spec), "--out", str(out), "--starts", "3")
+    assert run.returncode == 2
+    assert run.stderr.strip().splitlines() == [
+        f"error: --out: {out}: holds the results of a different optimisation (spec or options "
+        "changed): give another folder"]
+
+
+def test_measure_gradients_match_central_differences_of_full_runs(optimised, tmp_path):
+    spec, out, doc = optimised
+    evaluator = Evaluator(load_spec(spec), tmp_path)
+    rows = gradient_check(evaluator, list(doc["variables"].values()))
+    assert len(rows) > 10
+    bad = [r for r in rows if not r["ok"]]
+    assert bad == [], bad[:3]
+
+
+@pytest.mark.parametrize("edit, key", [
+    ('[variables."airbag.bag.vent.area_m2"]\nlower = 0.005', "variables.airbag.bag.vent.area_m2"),
+    ("[optimizer]\nmax_iterations = 3", "optimizer.method"),
+    ('[objective]\nkind = "worst_dri"', "objective.kind"),
+    ("[constraints]\ndri_max = false", "constraints.dri_maxx"),
+])
+def test_a_bad_specification_is_refused_in_one_line(tmp_path, edit, key):
+    broken = {
+        "variables.airbag.bag.vent.area_m2": SHORT.replace("upper = 0.08\n", "upper = 0.001\n", 1),
+        "optimizer.method": SHORT.replace(edit, edit + '\nmethod = "newton"'),
+        "objective.kind": SHORT.replace(edit, '[objective]\nkind = "smallest"'),
+        "constraints.dri_maxx": SHORT.replace(edit, "[constraints]\ndri_maxx = 17"),
+    }[key]
+    path = tmp_path / "bad.toml"
+    path.write_text(broken)
+    with pytest.raises(ConfigError) as err:
+        load_spec(path)
+    assert err.value.key == key
+    run = crashdae("optimize", str(path), "--out", str(tmp_path / "out"))
+    assert run.returncode == 2
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {path}: {key}: ")
+    assert not (tmp_path / "out").exists()
