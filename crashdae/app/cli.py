@@ -149,7 +149,7 @@ def _cmd_crash(args) -> int:
 #: matplotlib, which the other commands do not load
 STUDIES = {"bag": "bag_validation", "paper": "paper", "steps": "steps", "export": "export",
            "sensitivity": "sensitivity", "calibration": "calibration", "occupant": "occupant",
-           "matrix": "matrix", "landing": "landing"}
+           "matrix": "matrix", "landing": "landing", "design": "design"}
 
 
 def _study_options(args) -> dict:
@@ -332,7 +332,9 @@ def _add_study_command(sub) -> None:
                                    "results (bounded least squares with sensitivities). occupant: DRI, lumbar "
                                    "load and seat-pan peak of pilot and passenger, rigid and "
                                    "stroking seats, tests 1-3 and the 13 m/s requirement crash. "
-                                   "matrix: every backend on every shipped crash case.")
+                                   "matrix: every backend on every shipped crash case. "
+                                   "design: the optimiser's gradient check, multi-start and "
+                                   "the smallest bag system for the paper's crashes.")
     p.add_argument("name", choices=list(STUDIES), help="which study")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress display")

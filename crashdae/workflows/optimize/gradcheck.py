@@ -3,9 +3,11 @@ against central finite differences of full runs,
 
     (m(x + h e_j) - m(x - h e_j)) / 2h,   h = ``rel_step`` * scale_j,
 
-agreeing within ``rel_tol`` of the larger of |exact| and a floor: the difference of
-two runs carries the solver's error, about NOISE_RTOLS * rtol * |m|, over 2h,
-so the floor is NOISE_RTOLS * rtol * |m| / (2h) (the case's rtol, 1e-6 for the crash)."""
+agreeing within ``rel_tol`` of the larger of the two, or within a noise floor: the
+difference of two runs carries the solver's error, up to about NOISE_RTOLS * rtol * |m|,
+over 2h, so the floor is NOISE_RTOLS * rtol * |m| / (2h) (rtol the crash's 1e-6).  The
+step, 1% of the variable's scale, keeps the floor below 1% of the gradients that matter
+and the central difference's O(h^2) error small."""
 from __future__ import annotations
 
 import numpy as np
@@ -13,11 +15,11 @@ import numpy as np
 from crashdae.workflows.optimize.problem import Evaluator
 
 #: run-to-run error of a measure, in units of the relative tolerance
-NOISE_RTOLS = 100.0
+NOISE_RTOLS = 10.0
 RTOL = 1e-6
 
 
-def gradient_check(evaluator: Evaluator, x, rel_step: float = 1e-3, rel_tol: float = 0.01) -> list[dict]:
+def gradient_check(evaluator: Evaluator, x, rel_step: float = 1e-2, rel_tol: float = 0.01) -> list[dict]:
     """One row per (case, measure, variable): exact, central difference, error, floor, ok."""
     spec = evaluator.spec
     x = np.asarray(x, float)
@@ -34,7 +36,8 @@ def gradient_check(evaluator: Evaluator, x, rel_step: float = 1e-3, rel_tol: flo
                 fd = (plus[case]["measures"][name]["value"] - minus[case]["measures"][name]["value"]) / (2 * h)
                 floor = NOISE_RTOLS * RTOL * abs(m["value"]) / (2 * h)
                 err = abs(exact - fd)
+                within = err <= rel_tol * max(abs(exact), abs(fd))
                 rows.append({"case": case, "measure": name, "variable": v.key, "exact": exact,
                              "central_difference": fd, "error": err, "floor": floor,
-                             "ok": bool(err <= rel_tol * max(abs(exact), abs(fd)) or err <= floor)})
+                             "within_rel_tol": bool(within), "ok": bool(within or err <= floor)})
     return rows

@@ -87,6 +87,9 @@ def _last_u(history, u0):
 
 
 def _result(problem, x0, u, message, history, evaluations, extra) -> StartResult:
+    """The design found, judged as a design: an epigraph variable is set to the worst DRI
+    there (SLSQP ends with it up to its tolerance below, an artefact, not a violation)."""
+    u = problem.start(problem.design(u))
     names, values, _ = problem.constraints(u)
     extra_values = {name: float(fn(u)[0]) for name, fn in extra or []}
     constraints = {**dict(zip(names, map(float, values))), **extra_values}
