@@ -107,9 +107,12 @@ def test_another_request_in_the_same_folder_is_refused(optimised):
 
 
 def test_measure_gradients_match_central_differences_of_full_runs(optimised, tmp_path):
+    """At the start design (clearance 2% from bottoming: the differences' steps stay off
+    the C1 onset of a bag's flattening, where the optimum sits and second derivatives
+    jump)."""
     spec, out, doc = optimised
     evaluator = Evaluator(load_spec(spec), tmp_path)
-    rows = gradient_check(evaluator, list(doc["variables"].values()))
+    rows = gradient_check(evaluator, [0.03, 40000.0])
     assert len(rows) > 10
     bad = [r for r in rows if not r["ok"]]
     assert bad == [], bad[:3]
