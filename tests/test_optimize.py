@@ -141,3 +141,22 @@ def test_a_bad_specification_is_refused_in_one_line(tmp_path, edit, key):
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"error: {path}: {key}: ")
     assert not (tmp_path / "out").exists()
+
+
+def test_load_cases_on_a_dask_cluster_give_the_local_measures(optimised, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    spec, _, _ = optimised
+    two = tmp_path / "two.toml"
+    two.write_text(SHORT + '[[cases]]\nname = "short1_rigid"\ntest = "1"\nseats = "rigid"\n'
+                           'set = ["scenario.t_end_s=0.15"]\n')
+    x = np.array([0.03, 40000.0])
+    (tmp_path / "local").mkdir(), (tmp_path / "dask").mkdir()
+    local = Evaluator(load_spec(two), tmp_path / "local", workers=2)(x)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster.scheduler_address) as client:
+        remote = Evaluator(load_spec(two), tmp_path / "dask", client=client)(x)
+    for case in ("short1", "short1_rigid"):
+        for name, m in local["cases"][case]["measures"].items():
+            assert remote["cases"][case]["measures"][name]["value"] == m["value"]   # same digits
+            assert remote["cases"][case]["measures"][name]["grad"] == m["grad"]

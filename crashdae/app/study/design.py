@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 from crashdae.core.files import MODELS_DIR, atomic_write_text
-from crashdae.workflows.optimize.gradcheck import gradient_check
+from crashdae.workflows.optimize.gradcheck import STEPS, gradient_check
 from crashdae.workflows.optimize.problem import Evaluator, Problem
 from crashdae.workflows.optimize.search import latin_starts
 from crashdae.workflows.optimize.spec import load_spec
@@ -74,12 +74,13 @@ def _gradients(out: Path, n_points: int, say) -> dict:
     for k, x in enumerate(points):
         say(f"gradient check at design {k + 1} of {n_points}")
         rows += [{"point": k + 1, **r} for r in gradient_check(evaluator, x)]
-    # the gradients well above the noise floor: judged on their relative error alone
-    clear = [r for r in rows if abs(r["exact"]) > 10 * r["floor"]]
-    rel = [r["error"] / abs(r["exact"]) for r in clear]
+    # the gradients well above the larger step's noise floor: judged on their relative error
+    clear = [r for r in rows if abs(r["exact"]) > 10 * r["floor_0.01"]]
+    rel = [min(abs(r["exact"] - r[f"fd_{s:g}"]) for s in STEPS) / abs(r["exact"]) for r in clear]
     return {"rows": rows, "checked": len(rows), "ok": sum(r["ok"] for r in rows),
             "clear": len(clear), "clear_within_1pct": sum(r["within_rel_tol"] for r in clear),
             "largest_relative_error_clear": max(rel, default=0.0),
+            "failed": [r for r in rows if not r["ok"]],
             "points": [list(map(float, x)) for x in points]}
 
 
@@ -95,10 +96,12 @@ def report(sections: dict, quick: bool) -> str:
              f"{' --quick' if quick else ''}).", "", "## 1. Gradient check", "",
              f"{g['ok']} of {g['checked']} gradients (every measure x variable x case at "
              f"{len(g['points'])} designs) within 1% of central differences of full runs "
-             "(step 1% of the variable's scale) or within the noise floor 10 rtol |m| / 2h. "
-             f"Of the {g['clear']} gradients larger than 10x their floor, "
+             "(steps 1% and 0.1% of the variable's scale) or within the noise floor "
+             f"10 rtol |m| / 2h.  Of the {g['clear']} gradients larger than 10x their floor, "
              f"{g['clear_within_1pct']} are within 1%; the largest relative error among them is "
              f"{g['largest_relative_error_clear']:.2e}.", ""]
+    lines += [f"- not within: {r['case']} {r['measure']} by `{r['variable']}`: {r['exact']:.5g} against "
+              f"{r['fd_0.01']:.5g} (1%) and {r['fd_0.001']:.5g} (0.1%)" for r in g["failed"]]
     lines += _optimum_lines("## 2. Multi-start (test1_vent)", sections["multistart"])
     for key, title in (("five_cases", "## 3. Five load cases, smallest volume"),
                        ("five_cases_lowest_dri", "## 3b. Five load cases, lowest worst DRI"),

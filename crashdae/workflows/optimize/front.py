@@ -1,10 +1,11 @@
 """The trade-off between bag size and the worst occupant's DRI: an ε-constraint sweep.
 
-First the design with the lowest worst-case DRI (the objective worst_dri, no DRI
-limit); then, for N levels ε from that DRI up to ``FRONT_TOP`` times the DRI limit,
-the smallest bag system (total gas volume, or gas mass when the spec's objective is
-gas mass) with worst DRI <= ε and every other constraint of the spec, each started
-from its neighbour's design.  The paper's three designs are evaluated (not
+Its two ends: the design with the lowest worst-case DRI (the objective worst_dri, no
+DRI limit), and the smallest bag system (total gas volume, or gas mass when the
+spec's objective is gas mass) with no DRI limit; between them, for N - 2 levels ε of
+the worst DRI, the smallest bag system with worst DRI <= ε, each started from its
+neighbour's design.  Every point keeps the spec's other constraints (lumbar load,
+seat stroke, no bottoming): past the smallest system's DRI a looser ε buys nothing.  The paper's three designs are evaluated (not
 optimised) on the same load cases for the same axes.
 """
 from __future__ import annotations
@@ -19,29 +20,36 @@ from crashdae.workflows.optimize.problem import Problem, load_case
 from crashdae.workflows.optimize.search import optimise_from
 from crashdae.workflows.run import simulate
 
-#: the front reaches up to this multiple of the DRI limit
-FRONT_TOP = 1.25
 PAPER_DESIGNS = ("design1", "design2", "design3")
 
 
 def epsilon_front(problem: Problem, chosen, n: int, out, progress=None) -> dict:
-    spec = problem.spec
-    size = "gas_mass" if spec.objective == "gas_mass" else "volume"
-    lowest = optimise_from(_variant(problem, "worst_dri", None), chosen.x, label="front: lowest DRI")
-    d_min = lowest.objective * problem.dri_limit
-    levels = np.linspace(d_min, max(FRONT_TOP * problem.dri_limit, 1.1 * d_min), n)
-    points, x = [], lowest.x
+    """N points from the lowest worst DRI to the smallest bag system with no DRI limit."""
+    size = "gas_mass" if problem.spec.objective == "gas_mass" else "volume"
+    history = out / "history.csv"
+    lowest = optimise_from(_variant(problem, "worst_dri", None), chosen.x, history_file=history,
+                           label="front: lowest DRI")
+    smallest = optimise_from(_variant(problem, size, None), chosen.x, history_file=history,
+                             label="front: no DRI limit")
+    ends = [_point(problem, r, size) for r in (lowest, smallest)]
+    levels = np.linspace(ends[0]["worst_dri"], ends[1]["worst_dri"], max(n, 2))[1:-1]
+    points, x = [ends[0]], lowest.x
     for k, eps in enumerate(levels):
-        found = optimise_from(_variant(problem, size, float(eps)), x, label=f"front: DRI <= {eps:.3f}")
+        found = optimise_from(_variant(problem, size, float(eps)), x, history_file=history,
+                              label=f"front: DRI <= {eps:.3f}")
         x = found.x
-        entry = problem.evaluate(np.array(x))
-        points.append({"epsilon_dri": float(eps), "size": _size(problem, entry, size),
-                       "worst_dri": _worst_dri(entry), "feasible": found.feasible,
-                       **dict(zip(problem.keys, map(float, x)))})
+        points.append({**_point(problem, found, size), "epsilon_dri": float(eps)})
         if progress is not None:
             progress(k + 1, found)
+    points.append(ends[1])
     _write_csv(out / "front.csv", points)
     return {"size": size, "points": points, "paper_designs": paper_designs(problem, size)}
+
+
+def _point(problem: Problem, found, size: str) -> dict:
+    entry = problem.evaluate(np.array(found.x))
+    return {"epsilon_dri": None, "size": _size(problem, entry, size), "worst_dri": _worst_dri(entry),
+            "feasible": found.feasible, **dict(zip(problem.keys, map(float, found.x)))}
 
 
 def _variant(problem: Problem, objective: str, dri_max) -> Problem:

@@ -43,12 +43,15 @@ class Measure:
     where: str = ""                 # which signal, when
 
 
-def evaluate_case(case, keys: list[str], limits: dict, sharpness: float) -> dict:
+def evaluate_case(case, keys: list[str], limits: dict, sharpness: float,
+                  error_control: bool = True) -> dict:
     """Solve ``case`` with the sensitivities of ``keys`` and read every measure:
     {"measures": name -> Measure as dict, "summary": the run's summary, "wall_s",
-    "solver_wall_s"}."""
+    "solver_wall_s"}.  ``error_control``: the sensitivities take part in IDAS's error
+    test: without it they go wrong inside a seat's or a bag's bottoming (a passenger's
+    stroke margin's gradient 0.42 against 1.545 by differences in one measured case)."""
     t0 = time.perf_counter()
-    sens = sensitivities(case, params=keys)
+    sens = sensitivities(case, params=keys, error_control=error_control)
     run, result = sens.run, sens.run.result
     inside = [k for k in keys if k not in sens.absent]
     reader = _Reader(result, sensitivity_system(run.model, tuple(inside)), keys, inside)

@@ -51,7 +51,8 @@ def run_load_case(spec: OptimisationSpec, index: int, values: dict[str, float]) 
     try:
         case = load_case(spec, index, values)
         return evaluate_case(case, [v.key for v in spec.variables], spec.constraints,
-                             float(spec.optimizer["sharpness"]))
+                             float(spec.optimizer["sharpness"]),
+                             bool(spec.optimizer["sensitivity_error_control"]))
     except (SolverError, ConfigError) as exc:
         return {"failed": f"{spec.cases[index].name}: {exc}"}
 
@@ -134,6 +135,9 @@ class Problem:
         self.epigraph = spec.objective == "worst_dri" or "worst_dri" in spec.weights
         self.references = references              # volume, gas mass of the start design
         self.dri_limit = spec.constraints["dri_max"] or 17.7
+        #: a design is feasible when no constraint is below -feasible_tol: the spec's
+        #: optimizer tolerance, in the constraints' normalised units (1e-4 of a limit)
+        self.feasible_tol = float(spec.optimizer["tolerance"])
 
     # -- variables ----------------------------------------------------------------------
     def design(self, u: np.ndarray) -> np.ndarray:

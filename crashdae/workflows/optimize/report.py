@@ -104,8 +104,8 @@ def _verification_table(checked) -> list[str]:
 def _front_table(traced) -> list[str]:
     lines = ["", "## Front", "", f"| DRI bound | worst DRI | {traced['size']} | feasible |",
              "|---|---|---|---|"]
-    lines += [f"| {p['epsilon_dri']:.3f} | {p['worst_dri']:.3f} | {p['size']:.4g} | {p['feasible']} |"
-              for p in traced["points"]]
+    lines += [f"| {'none' if p['epsilon_dri'] is None else format(p['epsilon_dri'], '.3f')} | "
+              f"{p['worst_dri']:.3f} | {p['size']:.4g} | {p['feasible']} |" for p in traced["points"]]
     lines += ["", "Paper designs (evaluated): " + "; ".join(
         f"{d['design']}: worst DRI {d['worst_dri']:.2f}, {traced['size']} "
         f"{'n/a' if d['size'] is None else format(d['size'], '.4g')}" for d in traced["paper_designs"])]

@@ -20,9 +20,6 @@ from crashdae.workflows.optimize.problem import EvaluationFailed, Problem, load_
 
 #: a constraint within this of zero (its normalised units) counts as active (KKT check)
 ACTIVE_TOL = 1e-3
-#: a design is feasible when no constraint is below -FEASIBLE_TOL (normalised units: 1e-5
-#: of a limit, far below any physical meaning and above SLSQP's end violations, ~1e-6)
-FEASIBLE_TOL = 1e-5
 
 
 @dataclass
@@ -93,7 +90,7 @@ def _result(problem, x0, u, message, history, evaluations, extra) -> StartResult
     names, values, _ = problem.constraints(u)
     extra_values = {name: float(fn(u)[0]) for name, fn in extra or []}
     constraints = {**dict(zip(names, map(float, values))), **extra_values}
-    feasible = min(constraints.values()) >= -FEASIBLE_TOL if constraints else True
+    feasible = min(constraints.values()) >= -problem.feasible_tol if constraints else True
     kkt, active = kkt_residual(problem, u, extra)
     return StartResult(list(map(float, x0)), list(map(float, problem.design(u))),
                        float(problem.objective(u)[0]), constraints, bool(feasible),

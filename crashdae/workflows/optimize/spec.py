@@ -30,7 +30,7 @@ CONSTRAINT_DEFAULTS = {
     "gas_mass_max_kg": None,
 }
 OPTIMIZER_DEFAULTS = {"method": "SLSQP", "starts": 1, "tolerance": 1e-4, "max_iterations": 40,
-                      "sharpness": DEFAULT_SHARPNESS, "seed": 1}
+                      "sharpness": DEFAULT_SHARPNESS, "seed": 1, "sensitivity_error_control": True}
 METHODS = ("SLSQP", "trust-constr")
 CASE_KEYS = {"name", "test", "seats", "weight", "set"}
 TOP_KEYS = {"description", "aircraft", "airbags", "set", "variables", "cases", "objective",
@@ -79,7 +79,7 @@ class OptimisationSpec:
 
     def case_overrides(self, case: LoadCase, values: dict[str, float]) -> list[str]:
         """The spec's and the case's --set lines with the variables' values last."""
-        return [*self.overrides, *case.overrides, *(f"{k}={v!r}" for k, v in values.items())]
+        return [*self.overrides, *case.overrides, *(f"{k}={float(v)!r}" for k, v in values.items())]
 
 
 def load_spec(path) -> OptimisationSpec:
@@ -114,6 +114,8 @@ def _check(spec: OptimisationSpec, origin: str) -> None:
     for key in ("starts", "max_iterations"):
         if int(spec.optimizer[key]) < 1 or spec.optimizer[key] != int(spec.optimizer[key]):
             raise ConfigError(origin, f"optimizer.{key}", "a whole number >= 1")
+    if not isinstance(spec.optimizer["sensitivity_error_control"], bool):
+        raise ConfigError(origin, "optimizer.sensitivity_error_control", "true or false")
     for key in ("tolerance", "sharpness"):
         if not spec.optimizer[key] > 0:
             raise ConfigError(origin, f"optimizer.{key}", "must be > 0")

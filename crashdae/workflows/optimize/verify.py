@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from crashdae.workflows.optimize.problem import EvaluationFailed, Problem
-from crashdae.workflows.optimize.search import FEASIBLE_TOL, StartResult
+from crashdae.workflows.optimize.search import StartResult
 
 
 def verify(problem: Problem, chosen: StartResult, fraction: float) -> dict:
@@ -41,7 +41,7 @@ def design_point(problem: Problem, x) -> dict:
         return {"objective": None, "min_constraint": None, "feasible": False, "failed": str(exc)}
     summary_ok, worst = summary_limits(problem, entry)
     return {"objective": float(problem.objective(u)[0]), "min_constraint": float(values.min()),
-            "feasible": bool(values.min() >= -FEASIBLE_TOL), "summary_within_limits": summary_ok,
+            "feasible": bool(values.min() >= -problem.feasible_tol), "summary_within_limits": summary_ok,
             "summary": worst}
 
 

@@ -109,9 +109,11 @@ def _document(problem: Problem, chosen: StartResult, results, checked: dict, eva
 
 
 def _write(out: Path, spec, problem, chosen, results, checked, traced, doc) -> None:
-    atomic_write_text(out / "result.json", json.dumps(doc, indent=2, default=float) + "\n")
     atomic_write_text(out / "optimum.toml", optimum_toml(spec, dict(zip(problem.keys, chosen.x))))
-    report.write_report(out, spec, problem, chosen, results, checked, traced, doc)
+    report.write_report(out, spec, problem, chosen, results, checked, traced, doc)   # adds the cost
+    if traced:
+        doc["front"] = traced
+    atomic_write_text(out / "result.json", json.dumps(doc, indent=2, default=float) + "\n")
 
 
 # -- the optimum as a design file ----------------------------------------------------------
@@ -123,7 +125,7 @@ def optimum_toml(spec: OptimisationSpec, values: dict[str, float]) -> str:
     path = airbag_design_path(base, Path(spec.aircraft).parent)
     design = read_toml(path)
     rest = []
-    for text in [*spec.overrides, *(f"{k}={v!r}" for k, v in values.items())]:
+    for text in [*spec.overrides, *(f"{k}={float(v)!r}" for k, v in values.items())]:
         key, value = parse_override(text)
         if key.startswith("airbag.bag."):
             _set_nested(design, key[len("airbag."):].split("."), value)
