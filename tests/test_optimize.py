@@ -160,3 +160,14 @@ def test_load_cases_on_a_dask_cluster_give_the_local_measures(optimised, tmp_pat
         for name, m in local["cases"][case]["measures"].items():
             assert remote["cases"][case]["measures"][name]["value"] == m["value"]   # same digits
             assert remote["cases"][case]["measures"][name]["grad"] == m["grad"]
+
+
+@pytest.mark.parametrize("option, reason", [(["--starts", "0"], "error: --starts: must be >= 1 (got 0)"),
+                                            (["--front", "1"], "error: --front: 0 (none) or at least 2 points (got 1)"),
+                                            (["--workers", "0"], "error: --workers: must be >= 1 (got 0)")])
+def test_bad_options_are_refused_in_one_line_before_any_file(tmp_path, option, reason):
+    run = crashdae("optimize", str(ROOT / "models" / "optimisation" / "test1_vent.toml"),
+                   "--out", str(tmp_path / "out"), *option)
+    assert run.returncode == 2
+    assert run.stderr.strip().splitlines() == [reason]
+    assert not (tmp_path / "out").exists()

@@ -10,8 +10,10 @@
    timed: the smallest total bag volume meeting every limit, or the binding constraint
    and its miss; and the lowest worst-case DRI the bounds allow.
 4. The requirement set (``requirement_cases.toml``: test 1 and the 13 m/s crashes, the
-   design requirement's envelope): its smallest bag system and the front of bag volume
-   against worst DRI, the paper's designs placed on it.
+   design requirement's envelope), started from the five cases' optimum (it meets
+   these three cases' limits; from design 1, where the seats bottom at 13 m/s, SLSQP
+   wandered for 28 iterations to 3x the volume): its smallest bag system and the front
+   of bag volume against worst DRI, the paper's designs placed on it.
 
 Every number is a prediction of the shipped model; the specifications (bounds, starts,
 limits) are fixed in the files, before any run.
@@ -31,7 +33,7 @@ from crashdae.workflows.optimize.workflow import optimize
 
 SPECS = MODELS_DIR / "optimisation"
 STARTS = 8
-FRONT_POINTS = 5
+FRONT_POINTS = 3
 
 
 def run(out_dir, quick: bool = False, progress: bool = True, jobs: int = 2) -> Path:
@@ -49,9 +51,11 @@ def run(out_dir, quick: bool = False, progress: bool = True, jobs: int = 2) -> P
         lowest = SPECS / "five_cases_lowest_dri.toml"
         say("five load cases: the lowest worst-case DRI")
         sections["five_cases_lowest_dri"] = _timed(optimize, lowest, out / "five_lowest", workers=jobs)
-        say("the requirement cases, with the front")
+        # warm start: the five cases' optimum meets the limits of these three of them
+        say("the requirement cases from the five cases' optimum, with the front")
         sections["requirement"] = _timed(optimize, SPECS / "requirement_cases.toml",
-                                         out / "requirement", workers=jobs, front=FRONT_POINTS)
+                                         out / "requirement", workers=jobs, front=FRONT_POINTS,
+                                         start=sections["five_cases"]["variables"])
     atomic_write_text(out / "results.json", json.dumps(sections, indent=1, default=float) + "\n")
     path = out / "report.md"
     atomic_write_text(path, report(sections, quick))
@@ -117,7 +121,8 @@ def _optimum_lines(title: str, doc: dict) -> list[str]:
     lines = [title, "", f"Objective {doc['objective_kind']} = {doc['objective']:.6g}, "
              f"{'feasible' if doc['feasible'] else 'NOT feasible'}; smallest constraint "
              f"{worst[0]} = {worst[1]:.4g}; KKT residual {doc['kkt_residual']:.2e}; "
-             f"{doc['evaluations']} designs, {doc['study_wall_s']:.0f} s "
+             f"{doc['evaluations']} designs ({doc['solved_here']} solved in this run, "
+             f"{doc['study_wall_s']:.0f} s) "
              f"(sensitivities {100 * doc['cost']['sensitivity_share']:.0f}% of a case evaluation).", "",
              f"Starts: {s['count']}, reaching the best within 1%: {s['reaching_best']}; objectives "
              f"{s['objective_min']:.6g} to {s['objective_max']:.6g}.", "",

@@ -76,7 +76,30 @@ def optimise_from(problem: Problem, x0, extra=None, history_file=None, label: st
         u, message = res.x, str(res.message)
     except EvaluationFailed as exc:
         u, message = np.array(_last_u(history, u0)), f"stopped: a run failed ({exc})"
+    u, message = _best_feasible(problem, u, message, history, extra)
     return _result(problem, x0, u, message, history, problem.evaluate.count - before, extra)
+
+
+def _best_feasible(problem, u, message: str, history, extra):
+    """SLSQP's last point, or the best feasible iterate it passed when that is better (on
+    steep constraints, such as a seat's stop, SLSQP can leave the feasible region and
+    end outside it)."""
+    def judged(v):
+        v = problem.start(problem.design(np.asarray(v, float)))
+        values = list(problem.constraints(v)[1]) + [fn(v)[0] for _, fn in extra or []]
+        return min(values, default=0.0) >= -problem.feasible_tol, problem.objective(v)[0]
+    try:
+        final_ok, final_f = judged(u)
+        found = [(judged(h["u"]), k) for k, h in enumerate(history) if "u" in h]
+    except EvaluationFailed:
+        return u, message
+    better = [(f, k) for (ok, f), k in found if ok and (not final_ok or f < final_f)]
+    if not better:
+        return u, message
+    f, k = min(better)
+    return (np.array(history[k]["u"]), f"{message}; reported: iterate {k}, the best feasible "
+            f"one (objective {f:.6g}; the last point: {final_f:.6g}, "
+            f"{'feasible' if final_ok else 'infeasible'})")
 
 
 def _last_u(history, u0):

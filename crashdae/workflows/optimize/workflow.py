@@ -7,6 +7,7 @@ by full runs, the optional ε-constraint front, and the files (docs/optimisation
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import time
@@ -33,15 +34,22 @@ PERTURBATION = 0.01
 
 
 def optimize(spec_path, out_dir, workers: int = 1, client=None, starts: int | None = None,
-             front: int = 0, progress=None, on_evaluation=None) -> dict:
+             front: int = 0, progress=None, on_evaluation=None, start: dict | None = None) -> dict:
     """Run the specification; returns the ``--json`` document (and writes DIR's files).
     ``progress(k, StartResult)`` after each start, ``on_evaluation(n, values, wall_s)``
-    after each design solved."""
+    after each design solved.  ``start``: {key: value} in place of the spec's first start
+    (a warm start, e.g. from another optimisation's optimum)."""
     spec = load_spec(spec_path)
+    if start:
+        spec.variables = [_started(v, start) for v in spec.variables]
     if starts is not None:
+        if starts < 1:
+            raise ConfigError("--starts", "", f"must be >= 1 (got {starts})")
         spec.optimizer["starts"] = int(starts)
+    if front < 0 or front == 1:
+        raise ConfigError("--front", "", f"0 (none) or at least 2 points (got {front})")
     out = make_output_folder(out_dir)
-    _claim(out, spec_path, spec, front)
+    _claim(out, spec_path, spec, front, start)
     t0 = time.perf_counter()
     evaluator = Evaluator(spec, out, workers, client, on_evaluation)
     try:
@@ -73,11 +81,21 @@ def _problem(spec: OptimisationSpec, evaluator: Evaluator) -> Problem:
     return problem
 
 
-def _claim(out: Path, spec_path, spec: OptimisationSpec, front: int) -> None:
+def _started(variable, start: dict):
+    """The variable with the given start (clipped to its bounds)."""
+    if variable.key not in start:
+        return variable
+    value = float(np.clip(start[variable.key], variable.lower, variable.upper))
+    return dataclasses.replace(variable, start=value)
+
+
+def _claim(out: Path, spec_path, spec: OptimisationSpec, front: int, start) -> None:
     """DIR belongs to one request (the spec's text and the options): a different one
     is refused rather than mixed with, or written over, the earlier results."""
     request = {"spec_sha256": hashlib.sha256(Path(spec_path).read_bytes()).hexdigest(),
                "starts": spec.optimizer["starts"], "front": front}
+    if start:
+        request["start"] = {k: float(v) for k, v in start.items()}
     path = out / REQUEST
     if path.exists():
         earlier = json.loads(path.read_text())
