@@ -171,3 +171,25 @@ def test_bad_options_are_refused_in_one_line_before_any_file(tmp_path, option, r
     assert run.returncode == 2
     assert run.stderr.strip().splitlines() == [reason]
     assert not (tmp_path / "out").exists()
+
+
+def test_the_front_has_its_two_ends_and_the_paper_designs(tmp_path):
+    """--front 2 on a volume objective over the bag height (2 iterations: the pipeline,
+    not the optimum): its ends (lowest worst DRI, smallest bag with no DRI limit),
+    front.csv, front.png and the paper's designs evaluated on the same case."""
+    spec = tmp_path / "front.toml"
+    spec.write_text(SHORT.replace('[variables."airbag.bag.vent.burst_gauge_Pa"]\nlower = 5000.0\n'
+                                  'upper = 80000.0\nscale = 10000.0\nstart = 40000.0\n',
+                                  '[variables."airbag.bag.semi_axis_y_m"]\nlower = 0.45\nupper = 0.6\n'
+                                  'scale = 0.1\nstart = 0.5\n')
+                    .replace('kind = "worst_dri"', 'kind = "volume"')
+                    .replace("max_iterations = 3", "max_iterations = 2"))
+    doc = optimize(spec, tmp_path / "out", workers=1, front=2)
+    front = doc["front"]
+    assert front["size"] == "volume" and len(front["points"]) == 2
+    assert all(p["epsilon_dri"] is None and p["size"] > 0 and p["worst_dri"] > 0
+               for p in front["points"])                           # the two ends: no DRI bound
+    assert [d["design"] for d in front["paper_designs"]] == ["design1", "design2", "design3"]
+    assert all(d["worst_dri"] > 0 and d["size"] > 0 for d in front["paper_designs"])
+    assert (tmp_path / "out" / "front.png").stat().st_size > 0
+    assert len((tmp_path / "out" / "front.csv").read_text().splitlines()) == 3

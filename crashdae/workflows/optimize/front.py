@@ -21,6 +21,8 @@ from crashdae.workflows.optimize.search import optimise_from
 from crashdae.workflows.run import simulate
 
 PAPER_DESIGNS = ("design1", "design2", "design3")
+#: iterations of each front point's search (it starts next to its answer)
+FRONT_ITERATIONS = 15
 
 
 def epsilon_front(problem: Problem, chosen, n: int, out, progress=None) -> dict:
@@ -53,9 +55,12 @@ def _point(problem: Problem, found, size: str) -> dict:
 
 
 def _variant(problem: Problem, objective: str, dri_max) -> Problem:
-    """The same evaluations (and measures) with another objective and DRI limit."""
+    """The same evaluations (and measures) with another objective and DRI limit, and at
+    most FRONT_ITERATIONS iterations (each point starts from a neighbour's optimum)."""
     spec = copy.copy(problem.spec)
-    spec = dataclasses.replace(spec, objective=objective, weights={},
+    optimizer = {**spec.optimizer, "max_iterations": min(FRONT_ITERATIONS,
+                                                         int(spec.optimizer["max_iterations"]))}
+    spec = dataclasses.replace(spec, objective=objective, weights={}, optimizer=optimizer,
                                constraints={**spec.constraints, "dri_max": dri_max})
     variant = Problem(spec, problem.evaluate, problem.references)
     variant.dri_limit = problem.dri_limit

@@ -152,11 +152,15 @@ def _plot_occupants(path, spec, runs) -> None:
 def _plot_front(path, traced, limit) -> None:
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(6, 4.2))
-    pts = traced["points"]
+    pts = sorted(traced["points"], key=lambda p: p["size"])
     ax.plot([p["size"] for p in pts], [p["worst_dri"] for p in pts], "o-", label="front (optimised)")
+    dris = [p["worst_dri"] for p in pts]
     for d in traced["paper_designs"]:
         if d["size"] is not None:
             ax.plot(d["size"], d["worst_dri"], "s", label=f"paper {d['design']} (evaluated)")
+            dris.append(d["worst_dri"])
+    if max(dris) > 3 * min(dris):            # the paper's designs far above: a log axis
+        ax.set_yscale("log")
     ax.axhline(limit, color="r", ls="--", lw=0.8, label=f"DRI limit {limit:g}")
     ax.set(xlabel="total bag gas volume (m^3)" if traced["size"] == "volume" else "gas mass (kg)",
            ylabel="worst occupant DRI over the cases")
