@@ -192,24 +192,16 @@ def test_outputs_are_replaced_atomically_and_runs_are_deterministic(tmp_path, mo
     strip = lambda text: {k: v for k, v in json.loads(text).items() if k != "solver"}
     assert strip((tmp_path / "summary.json").read_text()) == strip(first[1])
 
-    import csv as csv_module
-    real_writer = csv_module.writer
+    real_savetxt = np.savetxt
 
     class Interrupted(Exception):
         pass
 
-    def dying_writer(fh):
-        w = real_writer(fh)
-        rows = iter(range(50))
+    def dying_savetxt(fh, data, **kw):
+        real_savetxt(fh, data[:50], **kw)          # 50 rows written, then the writer dies
+        raise Interrupted
 
-        class W:
-            def writerow(self, row):
-                if next(rows, None) is None:
-                    raise Interrupted
-                w.writerow(row)
-        return W()
-
-    monkeypatch.setattr(csv_module, "writer", dying_writer)
+    monkeypatch.setattr(np, "savetxt", dying_savetxt)
     with pytest.raises(Interrupted):
         run.write(tmp_path)
     assert (tmp_path / "history.csv").read_bytes() == first[0]

@@ -145,12 +145,12 @@ class Result:
         columns = columns or {name: name for name in self.signals}
         if hasattr(self.signals, "fetch"):
             self.signals.fetch(columns.values())
-        data = [self.t] + [self[sig] for sig in columns.values()]
+        data = np.column_stack([self.t] + [np.asarray(self[sig], float) for sig in columns.values()])
         with atomic_open(path, "w", newline="") as fh:
-            writer = csv.writer(fh)
-            writer.writerow(["t_s", *columns])
-            for row in zip(*data):
-                writer.writerow([f"{v:.10g}" for v in row])
+            csv.writer(fh).writerow(["t_s", *columns])
+            # one %-format per row (the same digits as f"{v:.10g}" per value, the csv
+            # module's \r\n line ends): 25,001 rows of a crash in a fraction of a second
+            np.savetxt(fh, data, fmt="%.10g", delimiter=",", newline="\r\n")
 
     def summary(self) -> dict:
         return {
