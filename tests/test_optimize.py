@@ -193,3 +193,20 @@ def test_the_front_has_its_two_ends_and_the_paper_designs(tmp_path):
     assert all(d["worst_dri"] > 0 and d["size"] > 0 for d in front["paper_designs"])
     assert (tmp_path / "out" / "front.png").stat().st_size > 0
     assert len((tmp_path / "out" / "front.csv").read_text().splitlines()) == 3
+
+
+def test_the_optimum_file_holds_the_tied_keys_and_lists_the_others(tmp_path):
+    """optimum.toml: airbag.bag.* values go into the design file; a position group's keys
+    and keys outside the bag are listed as the --set lines they need."""
+    import tomllib
+    from crashdae.workflows.optimize.workflow import optimum_toml
+    path = tmp_path / "spec.toml"
+    path.write_text(SHORT.replace('airbags = "design1"', 'airbags = "positions"'))
+    spec = load_spec(path)
+    text = optimum_toml(spec, {"airbag.bag.vent.area_m2": 0.031, "airbag[aft].bag.semi_axis_y_m": 0.8,
+                               "seats.pilot.limit_load_N": 9000.0})
+    design = tomllib.loads(text)
+    assert design["bag"]["semi_axis_y_m"] == 0.75        # the aircraft's default design, design 2
+    assert design["bag"]["vent"] == {**design["bag"]["vent"], "model": "orifice", "area_m2": 0.031}
+    assert "# also: --set airbag[aft].bag.semi_axis_y_m=0.8\n" in text
+    assert "# also: --set seats.pilot.limit_load_N=9000.0\n" in text

@@ -139,7 +139,8 @@ def optimum_toml(spec: OptimisationSpec, values: dict[str, float]) -> str:
     """The base design file with the spec's and the optimum's airbag.bag.* values: a file
     for ``crashdae crash --airbags``.  Keys of a position group (airbag[<group>].) and
     keys outside the bag are listed in its header as the --set lines they need."""
-    base = spec.airbags if spec.airbags != "positions" else "design1"
+    base = spec.airbags if spec.airbags != "positions" else \
+        read_toml(spec.aircraft)["airbag_positions"]["default"]      # every bag not in a group
     path = airbag_design_path(base, Path(spec.aircraft).parent)
     design = read_toml(path)
     rest = []
