@@ -10,7 +10,6 @@ optimised) on the same load cases for the same axes.
 """
 from __future__ import annotations
 
-import copy
 import csv
 import dataclasses
 
@@ -57,7 +56,7 @@ def _point(problem: Problem, found, size: str) -> dict:
 def _variant(problem: Problem, objective: str, dri_max) -> Problem:
     """The same evaluations (and measures) with another objective and DRI limit, and at
     most FRONT_ITERATIONS iterations (each point starts from a neighbour's optimum)."""
-    spec = copy.copy(problem.spec)
+    spec = problem.spec
     optimizer = {**spec.optimizer, "max_iterations": min(FRONT_ITERATIONS,
                                                          int(spec.optimizer["max_iterations"]))}
     spec = dataclasses.replace(spec, objective=objective, weights={}, optimizer=optimizer,

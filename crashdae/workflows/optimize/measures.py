@@ -27,11 +27,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from crashdae.analysis.criteria import LUMBAR_LIMIT_N, PEAK_LIMIT_G
 from crashdae.analysis.derivatives import Trajectory
 from crashdae.analysis.smooth_max import smooth_max
 from crashdae.cases.eh101.schema import OCCUPANTS
 from crashdae.components.airbag import BOTTOMED_AT
 from crashdae.solve.forward import sensitivity_system
+from crashdae.workflows.optimize.spec import STANAG_DRI_LIMIT
 from crashdae.workflows.sensitivity import sensitivities
 
 
@@ -62,7 +64,7 @@ def evaluate_case(case, keys: list[str], limits: dict, sharpness: float,
         out["bag_clearance"] = Measure(1 - km.value / BOTTOMED_AT, list(-km.grad / BOTTOMED_AT),
                                        km.peak, km.where)
     out["rebound_energy_fraction"] = _rebound(reader, sharpness)
-    eng = reader.ks_max(["engine_accel_g"], limits.get("engine_peak_max_g") or 25.0, sharpness, sign=-1)
+    eng = reader.ks_max(["engine_accel_g"], limits.get("engine_peak_max_g") or PEAK_LIMIT_G, sharpness, sign=-1)
     out["engine_peak_g"] = Measure(eng.value, list(eng.grad), eng.peak, eng.where)
     out.update(_design_measures(reader, run.model))
     stats = result.stats
@@ -73,9 +75,9 @@ def evaluate_case(case, keys: list[str], limits: dict, sharpness: float,
 def _occupant_measures(reader: "_Reader", limits: dict, sharpness: float) -> dict:
     out = {}
     for occ in OCCUPANTS:
-        dri = reader.ks_max([f"{occ}_dri"], limits.get("dri_max") or 17.7, sharpness)
+        dri = reader.ks_max([f"{occ}_dri"], limits.get("dri_max") or STANAG_DRI_LIMIT, sharpness)
         out[f"dri.{occ}"] = Measure(dri.value, list(dri.grad), dri.peak, dri.where)
-        lum = reader.ks_max([f"{occ}_lumbar_load_N"], limits.get("lumbar_max_N") or 6672.0, sharpness)
+        lum = reader.ks_max([f"{occ}_lumbar_load_N"], limits.get("lumbar_max_N") or LUMBAR_LIMIT_N, sharpness)
         out[f"lumbar_N.{occ}"] = Measure(lum.value, list(lum.grad), lum.peak, lum.where)
         margin = f"{occ}_seat.stroke_margin_m"
         if margin in reader.model.output_names:

@@ -29,7 +29,7 @@ from crashdae import cases
 from crashdae.core.result import SolverError
 from crashdae.core.schema import ConfigError
 from crashdae.workflows.optimize.measures import evaluate_case
-from crashdae.workflows.optimize.spec import OptimisationSpec
+from crashdae.workflows.optimize.spec import STANAG_DRI_LIMIT, OptimisationSpec
 
 EVALUATIONS = "evaluations.jsonl"
 #: a stroke margin's normaliser (m): a margin of 0.1 m counts as 1
@@ -134,7 +134,7 @@ class Problem:
         self.scale = np.array([v.scale for v in spec.variables])
         self.epigraph = spec.objective == "worst_dri" or "worst_dri" in spec.weights
         self.references = references              # volume, gas mass of the start design
-        self.dri_limit = spec.constraints["dri_max"] or 17.7
+        self.dri_limit = spec.constraints["dri_max"] or STANAG_DRI_LIMIT
         #: a design is feasible when no constraint is below -feasible_tol: the spec's
         #: optimizer tolerance, in the constraints' normalised units (1e-4 of a limit)
         self.feasible_tol = float(spec.optimizer["tolerance"])
