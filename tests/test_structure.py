@@ -3,7 +3,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from crashdae.analysis.filters import cfc_filter
+from crashdae.analysis.filters import cfc_coefficients, cfc_filter, two_pole
 from crashdae.analysis.peaks import negative_peak
 from crashdae.core.dae import DAE
 from crashdae.components.crush import piecewise_linear, smooth_ramp
@@ -73,6 +73,20 @@ def test_cfc_filter_passes_low_and_stops_high_frequencies():
     assert np.max(np.abs(y_high[mid])) < 0.01
     with pytest.raises(ValueError):
         cfc_filter(np.arange(0, 1, 1e-2), np.zeros(100), 180)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 255, 256, 257, 1000])
+@pytest.mark.parametrize("cfc, dt", [(60, 1e-5), (180, 1e-4), (1000, 1e-5)])
+def test_two_pole_recursion_equals_scipy_lfilter_started_at_rest(n, cfc, dt):
+    """The blocked numpy evaluation against scipy's sample-by-sample lfilter from the
+    steady state of x[0]: the same recursion, so they differ only by rounding, which
+    the filter's poles near 1 (|z| = 0.9945 at CFC 60, 1e-5 s) amplify by about
+    1 / (1 - |z|)^2 = 3e4: 1e-10 of the signal's size bounds it."""
+    from scipy.signal import lfilter, lfilter_zi
+    x = np.cumsum(np.random.default_rng(n).normal(size=n)) + 3.0
+    b, a = cfc_coefficients(cfc, dt)
+    expected, _ = lfilter(b, a, x, zi=lfilter_zi(b, a) * x[0])
+    assert np.max(np.abs(two_pole(b, a, x) - expected)) <= 1e-10 * np.max(np.abs(x))
 
 
 def test_negative_peak_refined_between_samples():

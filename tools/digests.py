@@ -5,6 +5,9 @@
     python tools/digests.py compare tools/digests-baseline.json ida fixed  # runs named so
     python tools/digests.py keep DIR            # the canonical files themselves, before a change
     python tools/digests.py contains DIR        # after: every value kept is unchanged
+    python tools/digests.py within DIR 1e-4     # after a speed change: every number kept
+                                                # within 1e-4 relative (columns: of their
+                                                # largest value), largest change printed
 
 ``keep``/``contains`` are for a change that adds results (new summary keys): every
 value of a kept JSON file must be equal in the new one (new keys are listed, not
@@ -190,11 +193,76 @@ def contains(folder: Path, got: dict[str, dict[str, bytes]]) -> int:
     return 1 if bad else 0
 
 
+def _flat_numbers(doc, where=""):
+    """{path: number} of a JSON document (booleans and strings: compared as they are)."""
+    if isinstance(doc, dict):
+        return {k: v for key, val in doc.items() for k, v in _flat_numbers(val, f"{where}.{key}").items()}
+    if isinstance(doc, list):
+        return {k: v for i, val in enumerate(doc) for k, v in _flat_numbers(val, f"{where}[{i}]").items()}
+    return {where or ".": doc}
+
+
+def _relative_changes(name: str, old: bytes, new: bytes) -> dict[str, float]:
+    """Each kept value's relative change (inf: gone, not a number, or text that differs).
+    JSON numbers relative to themselves; CSV columns relative to the column's largest |value|."""
+    if name.endswith(".json") or name == "stdout":
+        a, b = _flat_numbers(json.loads(old)), _flat_numbers(json.loads(new))
+        out = {}
+        for k, v in a.items():
+            w = b.get(k, object())
+            num = lambda z: isinstance(z, (int, float)) and not isinstance(z, bool)
+            if num(v) and num(w):
+                out[k] = abs(v - w) / max(abs(v), abs(w)) if v != w else 0.0
+            else:
+                out[k] = 0.0 if v == w else float("inf")
+        return out
+    rows_a = list(csv.reader(io.StringIO(old.decode())))
+    rows_b = list(csv.reader(io.StringIO(new.decode())))
+    if rows_a[0] != rows_b[0] or len(rows_a) != len(rows_b):
+        return {"(columns or rows)": float("inf")}
+    try:
+        A = [[float(c) for c in r] for r in rows_a[1:]]
+        B = [[float(c) for c in r] for r in rows_b[1:]]
+    except ValueError:
+        return {"(text)": 0.0 if old == new else float("inf")}
+    out = {}
+    for j, col in enumerate(rows_a[0]):
+        scale = max((abs(r[j]) for r in A), default=0.0)
+        diff = max((abs(r[j] - q[j]) for r, q in zip(A, B)), default=0.0)
+        out[col] = diff / scale if scale else (0.0 if diff == 0 else float("inf"))
+    return out
+
+
+def within(folder: Path, got: dict[str, dict[str, bytes]], rtol: float) -> int:
+    """Every kept number within ``rtol`` relative in ``got``; the largest change of each file."""
+    bad, runs = 0, 0
+    for run, files in got.items():
+        for name, data in files.items():
+            kept = folder / run / name
+            if not kept.exists():
+                continue
+            runs += 1
+            changes = _relative_changes(name, kept.read_bytes(), data)
+            worst = max(changes, key=changes.get) if changes else "-"
+            value = changes.get(worst, 0.0)
+            bad += value > rtol
+            print(f"{'OUTSIDE' if value > rtol else 'within'}: {run}: {name}: largest relative "
+                  f"change {value:.2e} ({worst})")
+    print(f"{runs - bad} of {runs} files within {rtol:g}")
+    return 1 if bad else 0
+
+
 def main(argv: list[str]) -> int:
-    if len(argv) < 2 or argv[0] not in ("record", "compare", "keep", "contains"):
-        print("\n".join(__doc__.strip().splitlines()[2:7]), file=sys.stderr)
+    if len(argv) < 2 or argv[0] not in ("record", "compare", "keep", "contains", "within"):
+        print("\n".join(__doc__.strip().splitlines()[2:10]), file=sys.stderr)
         return 2
     mode, path, words = argv[0], argv[1], argv[2:]
+    rtol = None
+    if mode == "within":
+        if not words:
+            print("within DIR RTOL: give the relative tolerance", file=sys.stderr)
+            return 2
+        rtol, words = float(words[0]), words[1:]
     if mode == "record" and words:
         print("a record holds every run: no run names with record", file=sys.stderr)
         return 2
@@ -208,6 +276,8 @@ def main(argv: list[str]) -> int:
         return 0
     if mode == "contains":
         return contains(Path(path), files)
+    if mode == "within":
+        return within(Path(path), files, rtol)
     got = {run: {name: _digest(data) for name, data in named.items()} for run, named in files.items()}
     if mode == "record":
         Path(path).write_text(json.dumps(got, indent=1, sort_keys=True) + "\n")

@@ -29,7 +29,6 @@ def cfc_coefficients(cfc: float, dt: float):
 
 def cfc_filter(t, x, cfc: float):
     """Filter x(t) with CFC ``cfc``; returns (uniform t, filtered x)."""
-    from scipy.signal import lfilter, lfilter_zi     # 2.4 s to import: only where used
     t, x = np.asarray(t, float), np.asarray(x, float)
     dt = float(np.median(np.diff(t)))
     if not 10 * cfc * 2.0775 * dt < 1:
@@ -37,8 +36,50 @@ def cfc_filter(t, x, cfc: float):
     tu = np.arange(t[0], t[-1] + dt / 2, dt)
     xu = np.interp(tu, t, x)
     b, a = cfc_coefficients(cfc, dt)
-    zi = lfilter_zi(b, a)
-    y, _ = lfilter(b, a, xu, zi=zi * xu[0])
-    y = y[::-1]
-    y, _ = lfilter(b, a, y, zi=zi * y[0])
-    return tu, y[::-1]
+    y = two_pole(b, a, xu)[::-1]
+    return tu, two_pole(b, a, y)[::-1]
+
+
+#: samples per block of the recursion's blocked evaluation (two_pole)
+BLOCK = 256
+
+
+def two_pole(b, a, x) -> np.ndarray:
+    """y[i] = b0 x[i] + b1 x[i-1] + b2 x[i-2] - a1 y[i-1] - a2 y[i-2] (a0 = 1), started
+    from x held at x[0] before the first sample and y at its steady value (no start
+    transient: what scipy's lfilter gives with zi = lfilter_zi(b, a) x[0]).
+
+    The recursion is linear, so it is evaluated by blocks of BLOCK samples in
+    numpy: within a block, the forced response is a product with the lower-
+    triangular Toeplitz matrix of the impulse response, and the two values
+    carried from the previous block add their free responses.  Exact up to
+    rounding; no Python loop over samples (scipy.signal takes 1-2 s to import)."""
+    x = np.asarray(x, float)
+    n = len(x)
+    if n == 0:
+        return x.copy()
+    x_past = np.concatenate([[x[0], x[0]], x])
+    u = b[0] * x_past[2:] + b[1] * x_past[1:-1] + b[2] * x_past[:-2]
+    h, free1, free2 = _responses(a, min(BLOCK, n))
+    k = len(h)
+    blocks = -(-n // k)
+    u = np.concatenate([u, np.zeros(blocks * k - n)]).reshape(blocks, k)
+    toeplitz = np.tril(h[np.subtract.outer(np.arange(k), np.arange(k)).clip(0)])
+    forced = u @ toeplitz.T
+    y = np.empty_like(forced)
+    y1 = y2 = x[0] * np.sum(b) / np.sum(a)          # steady state of a constant x[0]
+    for i in range(blocks):
+        y[i] = forced[i] + free1 * y1 + free2 * y2
+        y1, y2 = y[i, -1], y[i, -2] if k > 1 else y1
+    return y.ravel()[:n]
+
+
+def _responses(a, k: int):
+    """The first k samples of the impulse response of 1 / (1 + a1 z^-1 + a2 z^-2), and
+    the free responses to y[-1] = 1 and to y[-2] = 1."""
+    def run(y_1, y_2, impulse):
+        y = [y_2, y_1]
+        for i in range(k):
+            y.append((impulse if i == 0 else 0.0) - a[1] * y[-1] - a[2] * y[-2])
+        return np.array(y[2:])
+    return run(0.0, 0.0, 1.0), run(1.0, 0.0, 0.0), run(0.0, 1.0, 0.0)

@@ -10,12 +10,9 @@ a numpy <-> DM conversion per call.
 from __future__ import annotations
 
 import ctypes
-import os
-from pathlib import Path
 
 import numpy as np
 
-CACHE_DIR = Path(os.environ.get("CRASHDAE_CACHE", Path.home() / ".cache" / "crashdae"))
 _int_p = ctypes.POINTER(ctypes.c_longlong)
 
 

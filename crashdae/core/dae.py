@@ -18,6 +18,7 @@ for implicit backends (IDA, fixed-step BDF).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -187,24 +188,37 @@ class Model:
         self.z_guess_fn = ca.Function(
             "z_guess", [p], [ca.vertcat(*[v.start for v in dae._algebraics])])
 
-        # implicit form for IDA / fixed-step backends: F(t, y, y', p) = [x' - f; g]
+    # -- built on first use (the native backend's warm runs need none of them) ----------
+    @cached_property
+    def _implicit(self):
+        """F(t, y, y', p) = [x' - f; g] for the IDA / fixed-step backends, with y, y'."""
         xdot = ca.SX.sym("xdot", self.nx)
         zdot = ca.SX.sym("zdot", self.nz)
-        y, yp = ca.vertcat(x, z), ca.vertcat(xdot, zdot)
-        res = ca.vertcat(xdot - f, g)
-        cj = ca.SX.sym("cj")
-        self.residual_fn = ca.Function("residual", [t, y, yp, p], [res],
-                                       ["t", "y", "yp", "p"], ["res"])
-        self.residual_jac_fn = ca.Function(
-            "residual_jac", [t, y, yp, p, cj],
-            [ca.jacobian(res, y) + cj * ca.jacobian(res, yp)],
-            ["t", "y", "yp", "p", "cj"], ["jac"])
+        y, yp = ca.vertcat(self.x_sym, self.z_sym), ca.vertcat(xdot, zdot)
+        return ca.vertcat(xdot - self.f_expr, self.g_expr), y, yp
 
-        # consistent algebraic initial values: Newton on g(t0, x0, z, p) = 0
-        g_of_z = ca.Function("g_of_z", [z, ca.vertcat(t, x, p)], [g])
-        self._ic_solver = ca.rootfinder("consistent_ic", "newton", g_of_z,
-                                        {"abstol": 1e-12, "max_iter": 100,
-                                         "error_on_fail": True})
+    @cached_property
+    def residual_fn(self) -> ca.Function:
+        res, y, yp = self._implicit
+        return ca.Function("residual", [self.t_sym, y, yp, self.p_sym], [res],
+                           ["t", "y", "yp", "p"], ["res"])
+
+    @cached_property
+    def residual_jac_fn(self) -> ca.Function:
+        """The iteration matrix dF/dy + cj dF/dy'."""
+        res, y, yp = self._implicit
+        cj = ca.SX.sym("cj")
+        return ca.Function("residual_jac", [self.t_sym, y, yp, self.p_sym, cj],
+                           [ca.jacobian(res, y) + cj * ca.jacobian(res, yp)],
+                           ["t", "y", "yp", "p", "cj"], ["jac"])
+
+    @cached_property
+    def _ic_solver(self) -> ca.Function:
+        """Consistent algebraic initial values: Newton on g(t0, x0, z, p) = 0."""
+        t, x, z, p = self.t_sym, self.x_sym, self.z_sym, self.p_sym
+        g_of_z = ca.Function("g_of_z", [z, ca.vertcat(t, x, p)], [self.g_expr])
+        return ca.rootfinder("consistent_ic", "newton", g_of_z,
+                             {"abstol": 1e-12, "max_iter": 100, "error_on_fail": True})
 
     # -- parameters -----------------------------------------------------------
     def parameter_vector(self, values: dict[str, float] | None = None) -> np.ndarray:

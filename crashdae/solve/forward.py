@@ -31,7 +31,6 @@ import ctypes
 import hashlib
 import subprocess
 import shutil
-import tempfile
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -42,7 +41,8 @@ import numpy as np
 from crashdae.core.dae import Model
 from crashdae.codegen.ccode import LibraryFunction
 from crashdae.codegen.generate import model_functions
-from crashdae.codegen.ccode import CACHE_DIR
+from crashdae.core.cache import CACHE_DIR
+from crashdae.codegen.library import cached_library
 
 LIBRARY = "libcrashdae_sens.so"
 
@@ -151,54 +151,27 @@ class NativeSensitivity:
     dF/dp_j = dF/dp_j|q + dF/dq dq/dp_j over the q's that depend on the p_j.
 
     Built from the model library's own hoisted residual and q (``model_functions``
-    of ``codegen/generate.py``), cached by the SHA-1 of its C source like the model
-    library, and loaded beside it; ``dq_dp(p)`` gives its last input, once per run."""
+    of ``codegen/generate.py``), cached by structure like the model library
+    (``codegen/library.py``), and loaded beside it; ``dq_dp(p)`` gives its last input, once per run."""
 
     def __init__(self, model: Model, record: tuple[str, ...], names: tuple[str, ...],
                  cache_dir: Path):
-        fns = {f.name(): f for f in model_functions(model, record)}
         system = sensitivity_system(model, names)
-        m = model
-        t, p = m.t_sym, m.p_sym
-        ny = m.nx + m.nz
-        y, yp = ca.SX.sym("y", ny), ca.SX.sym("yp", ny)
-        q = ca.SX.sym("q", fns["cd_derived"].nnz_out(0))
-        # Jacobians, not jtimes: they keep the structural zeros (a bag parameter
-        # touches a few hundred of the thousands of q's and residuals)
-        p_chosen = ca.vertcat(*[p[i] for i in system.index])
-        dq = ca.jacobian(fns["cd_derived"](p), p_chosen)
-        rows = sorted(set(dq.sparsity().get_triplet()[0]))
-        dq = dq[rows, :] if rows else ca.SX(0, system.ns)
-        dq_sym = ca.SX.sym("dq_dp", dq.sparsity())
-        F = fns["cd_residual"](t, y, yp, p, q)
-        B = ca.jacobian(F, p_chosen)
-        if rows:
-            B = B + ca.mtimes(ca.jacobian(F, ca.vertcat(*[q[i] for i in rows])), dq_sym)
-        b_fn = ca.Function("cd_sens_b", [t, y, yp, p, q, dq_sym], [ca.densify(B)],
-                           ["t", "y", "yp", "p", "q", "dq_dp"], ["b"])
-        # once per run, compiled too: dq/dp (nonzeros in dq_sym's pattern) and dx0/dp
-        dq_fn = ca.Function("cd_sens_dq", [p], [dq], ["p"], ["dq_dp"])
-        dx0_fn = ca.Function("cd_sens_dx0", [p], [ca.densify(system._dx0_fn(p))], ["p"], ["dx0"])
-        self.system = system
-        cache_dir = Path(cache_dir)
-        cache_dir.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=cache_dir) as tmp:
-            src = Path(tmp) / "src"
-            src.mkdir()
+        self.system, m = system, model
+
+        def write(src: Path) -> bytes:
             cg = ca.CodeGenerator("sens.c", {"with_header": False, "casadi_real": "double",
                                              "casadi_int": "long long int"})
-            for fn in (b_fn, dq_fn, dx0_fn):
+            for fn in _sensitivity_functions(model, record, system):
                 cg.add(fn)
             cg.generate(str(src) + "/")
-            digest = hashlib.sha1((src / "sens.c").read_bytes()).hexdigest()[:16]
-            target = cache_dir / f"sens-{digest}"
-            if not (target / LIBRARY).exists():
-                _compile_shared(src / "sens.c", src / LIBRARY)
-                try:
-                    src.rename(target)              # atomic: a finished build or nothing
-                except OSError:
-                    if not (target / LIBRARY).exists():
-                        raise
+            return (src / "sens.c").read_bytes()
+        digest = getattr(m, "structure_digest", None)
+        key = None if digest is None else hashlib.sha1(
+            f"{digest}\0{record!r}\0{names!r}".encode()).hexdigest()[:16]
+        target = cached_library("sens", LIBRARY, write,
+                                lambda src: _compile_shared(src / "sens.c", src / LIBRARY),
+                                key, cache_dir)
         self.dll = ctypes.CDLL(str(target / LIBRARY))
         self.b = ctypes.cast(self.dll.cd_sens_b, ctypes.c_void_p).value
         self.b_work = ctypes.cast(self.dll.cd_sens_b_work, ctypes.c_void_p).value
@@ -213,6 +186,31 @@ class NativeSensitivity:
     def dx0(self, p) -> np.ndarray:
         """dx0/dp of the chosen parameters, (nx, ns)."""
         return self._dx0(p)[0].reshape(self.system.ns, self._nx).T.copy()
+
+
+def _sensitivity_functions(m: Model, record, system) -> list[ca.Function]:
+    """cd_sens_b, and once per run cd_sens_dq (dq/dp in dq_sym's pattern) and cd_sens_dx0."""
+    fns = {f.name(): f for f in model_functions(m, record)}
+    t, p = m.t_sym, m.p_sym
+    ny = m.nx + m.nz
+    y, yp = ca.SX.sym("y", ny), ca.SX.sym("yp", ny)
+    q = ca.SX.sym("q", fns["cd_derived"].nnz_out(0))
+    # Jacobians, not jtimes: they keep the structural zeros (a bag parameter
+    # touches a few hundred of the thousands of q's and residuals)
+    p_chosen = ca.vertcat(*[p[i] for i in system.index])
+    dq = ca.jacobian(fns["cd_derived"](p), p_chosen)
+    rows = sorted(set(dq.sparsity().get_triplet()[0]))
+    dq = dq[rows, :] if rows else ca.SX(0, system.ns)
+    dq_sym = ca.SX.sym("dq_dp", dq.sparsity())
+    F = fns["cd_residual"](t, y, yp, p, q)
+    B = ca.jacobian(F, p_chosen)
+    if rows:
+        B = B + ca.mtimes(ca.jacobian(F, ca.vertcat(*[q[i] for i in rows])), dq_sym)
+    b_fn = ca.Function("cd_sens_b", [t, y, yp, p, q, dq_sym], [ca.densify(B)],
+                       ["t", "y", "yp", "p", "q", "dq_dp"], ["b"])
+    dq_fn = ca.Function("cd_sens_dq", [p], [dq], ["p"], ["dq_dp"])
+    dx0_fn = ca.Function("cd_sens_dx0", [p], [ca.densify(system._dx0_fn(p))], ["p"], ["dx0"])
+    return [b_fn, dq_fn, dx0_fn]
 
 
 def _compile_shared(source: Path, library: Path) -> None:

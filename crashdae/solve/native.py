@@ -2,8 +2,8 @@
 
 The model's CasADi Functions and crashdae's C driver (SUNDIALS IDA with the
 KLU sparse direct solver, ``codegen/c/driver.c``) are built once per model
-structure into a shared library, cached by the content of the generated
-sources (so a changed generator or model rebuilds it), and called through
+structure into a shared library, cached by the model's structure digest
+(``codegen/library.py``: a warm run generates no C), and called through
 ctypes with the parameter vector as input: a new parameter value never
 recompiles.  The same library serves the ``ida`` backend's residual,
 iteration matrix, events and outputs (one generated code for both).
@@ -15,7 +15,6 @@ import hashlib
 import os
 import shutil
 import subprocess
-import tempfile
 import time
 from functools import lru_cache
 from pathlib import Path
@@ -24,7 +23,8 @@ import numpy as np
 
 from crashdae.core.dae import Model
 from crashdae.core.plan import step_budget
-from crashdae.codegen.ccode import CACHE_DIR
+from crashdae.core.cache import CACHE_DIR
+from crashdae.codegen.library import cached_library
 from crashdae.codegen.generate import STRUCTURE_FILES, write_sources
 from crashdae.solve.forward import StateSensitivities, native_sensitivity
 from crashdae.solve.idas import check_tolerances
@@ -77,19 +77,15 @@ class NativeLibrary:
 
     def __init__(self, model: Model, record: tuple[str, ...], cache_dir: Path = CACHE_DIR):
         self.model, self.record = model, record
-        with tempfile.TemporaryDirectory(dir=_tmp_root(cache_dir)) as tmp:
-            src = write_sources(model, record, Path(tmp) / "src")
-            digest = hashlib.sha1()
-            for name in STRUCTURE_FILES:
-                digest.update(name.encode() + b"\0" + (src / name).read_bytes())
-            target = Path(cache_dir) / f"native-{digest.hexdigest()[:16]}"
-            if not (target / LIBRARY).exists():
-                _build(src)
-                try:
-                    src.rename(target)              # atomic: a finished build or nothing
-                except OSError:
-                    if not (target / LIBRARY).exists():
-                        raise
+
+        def write(src: Path) -> bytes:
+            write_sources(model, record, src)
+            return b"".join(name.encode() + b"\0" + (src / name).read_bytes()
+                            for name in STRUCTURE_FILES)
+        digest = getattr(model, "structure_digest", None)
+        key = None if digest is None else hashlib.sha1(
+            f"{digest}\0{record!r}".encode()).hexdigest()[:16]
+        target = cached_library("native", LIBRARY, write, _build, key, cache_dir)
         self.directory = target
         self.dll = ctypes.CDLL(str(target / LIBRARY))
         self.dll.cd_simulate.argtypes = [_dp, ctypes.POINTER(_Options), ctypes.POINTER(_Result)]
@@ -100,11 +96,6 @@ class NativeLibrary:
         want = (model.nx, model.nz, model.np, len(record), len(model.events))
         if got != want:
             raise RuntimeError(f"native library {target} has dimensions {got}, expected {want}")
-
-
-def _tmp_root(cache_dir) -> str:
-    Path(cache_dir).mkdir(parents=True, exist_ok=True)
-    return str(cache_dir)
 
 
 @lru_cache(maxsize=32)

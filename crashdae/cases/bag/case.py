@@ -14,6 +14,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from crashdae.core.cache import cached_model
 from crashdae.core import schema as cfg
 from crashdae.core import relations as validity
 from crashdae.core.schema import Field, REQUIRED
@@ -317,7 +318,12 @@ def _check_valve(values, origin):
 
 @lru_cache(maxsize=None)
 def bag_model(structure: BagStructure = BagStructure()) -> Model:
-    """Impactor on one bag; built once per structure (parameters stay symbolic)."""
+    """Impactor on one bag; built once per structure (parameters stay symbolic) and
+    kept in the on-disk cache (``core/cache.py``)."""
+    return cached_model("bag", structure, lambda: _assemble(structure))
+
+
+def _assemble(structure: BagStructure) -> Model:
     dae = DAE(f"airbagsim[{structure.label()}]")
     p_atm = dae.parameter("environment.p_atm_Pa", 101325.0, "Pa", "ambient pressure")
     imp = add_impactor(dae)

@@ -13,6 +13,7 @@ from crashdae.components.frame import Frame
 from crashdae.components.gear import GEAR_KEYS, add_gear
 from crashdae.components.seat import add_stroking_seat
 from crashdae.components.spine import add_spine
+from crashdae.core.cache import cached_model
 from crashdae.core.dae import DAE, Model
 
 G0 = 9.80665
@@ -21,10 +22,11 @@ _MODELS: dict[tuple, Model] = {}
 
 
 def crash_model(case: CrashCase) -> Model:
-    """The case's DAE, built once per structure (the case's values are defaults)."""
+    """The case's DAE, built once per structure (the case's values are defaults) and
+    kept in the on-disk cache for the next process (``core/cache.py``)."""
     key = case.structure_key()
     if key not in _MODELS:
-        _MODELS[key] = _assemble(case)
+        _MODELS[key] = cached_model("eh101", key, lambda: _assemble(case))
     return _MODELS[key]
 
 
@@ -61,7 +63,9 @@ class _Aircraft:
 
     def __init__(self, case: CrashCase):
         self.case, self.a, self._vals = case, case.aircraft, case.values()
-        self.dae = DAE(f"eh101[gear {case.scenario['scenario.gear']}, airbags {case.design}/"
+        # named by its structure alone: one model (and compiled library) serves every
+        # design, test and value of that structure
+        self.dae = DAE(f"eh101[gear {case.scenario['scenario.gear']}, airbags "
                        f"{case.airbag_model}, seats {case.seats}]")
         self._declared: dict[str, ca.SX] = {}
         self.power = _Power()

@@ -1,0 +1,79 @@
+"""Compiled libraries in the cache: found by structure, built once, checked on load.
+
+A library's folder is named by the content of its generated sources and the
+part that was compiled (``native-<sha1>``, ``sens-<sha1>``): a change of the
+generated C builds a new one, an edit that leaves the C as it was does not.
+``index/<part>-<key>`` maps a model's structure digest (``core/cache.py``)
+to that folder, so a warm run finds its library without generating any C.
+Every folder holds ``library.sha1``, the digest of the built library, written
+before the folder appears (the build happens in a temporary folder renamed
+into place); a folder whose library is missing or does not match it (a
+truncated or interrupted copy) is rebuilt, an index entry naming one is
+ignored.
+"""
+from __future__ import annotations
+
+import hashlib
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Callable
+
+from crashdae.core.cache import CACHE_DIR
+from crashdae.core.files import atomic_write_text
+
+MANIFEST = "library.sha1"
+
+
+def _sha1(path: Path) -> str:
+    return hashlib.sha1(path.read_bytes()).hexdigest()
+
+
+def valid(folder: Path, library: str) -> bool:
+    """The folder's library exists and matches the digest recorded at its build."""
+    try:
+        return (folder / MANIFEST).read_text().strip() == _sha1(folder / library)
+    except OSError:
+        return False
+
+
+def cached_library(prefix: str, library: str, write: Callable[[Path], bytes],
+                   build: Callable[[Path], None], key: str | None = None,
+                   cache_dir: Path = CACHE_DIR) -> Path:
+    """The cache folder holding a valid ``library``.
+
+    ``write(src)`` writes the sources into ``src`` and returns the bytes that
+    identify them; ``build(src)`` compiles ``src/library``.  With ``key``
+    (from a structure digest) an indexed valid folder is used without calling
+    ``write``."""
+    cache_dir = Path(cache_dir)
+    index = cache_dir / "index" / f"{prefix}-{key}" if key else None
+    if index is not None:
+        try:
+            folder = cache_dir / index.read_text().strip()
+            if valid(folder, library):
+                return folder
+        except OSError:
+            pass
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=cache_dir) as tmp:
+        src = Path(tmp) / "src"
+        src.mkdir()
+        target = cache_dir / f"{prefix}-{hashlib.sha1(write(src)).hexdigest()[:16]}"
+        if not valid(target, library):
+            _build_into(src, target, library, build)
+    if index is not None:
+        index.parent.mkdir(exist_ok=True)
+        atomic_write_text(index, target.name + "\n")
+    return target
+
+
+def _build_into(src: Path, target: Path, library: str, build) -> None:
+    build(src)
+    (src / MANIFEST).write_text(_sha1(src / library) + "\n")
+    shutil.rmtree(target, ignore_errors=True)        # an invalid entry, if any
+    try:
+        src.rename(target)                             # atomic: a finished build or nothing
+    except OSError:
+        if not valid(target, library):                 # another process finished first
+            raise

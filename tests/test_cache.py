@@ -1,0 +1,85 @@
+"""The on-disk cache (core/cache.py, codegen/library.py): a warm run builds and generates
+nothing, a stale or damaged entry is rebuilt rather than loaded."""
+import numpy as np
+import pytest
+
+from crashdae import cases
+from crashdae.codegen import library
+from crashdae.core import cache
+from crashdae.solve import native
+
+
+@pytest.fixture
+def design1(models):
+    return cases.load(models / "airbags" / "design1.toml")
+
+
+def _residual(model, p):
+    x0, z0 = model.initial_state(p)
+    return np.array(model.dae_fn(0.0, x0, z0, p)[0]).ravel()
+
+
+def test_a_cached_model_is_the_built_model(design1, tmp_path):
+    built = design1.model()
+    key = design1.structure
+    first = cache.cached_model("bag", key, lambda: built, tmp_path)
+    assert first is built and first.structure_digest == cache.structure_digest("bag", key)
+    loaded = cache.cached_model("bag", key, lambda: pytest.fail("rebuilt a cached model"),
+                                tmp_path)
+    p = design1.parameters(built)
+    assert loaded is not built and loaded.structure_digest == first.structure_digest
+    assert loaded.state_names == built.state_names and loaded.events == built.events
+    np.testing.assert_array_equal(_residual(loaded, p), _residual(built, p))
+
+
+def test_a_truncated_model_entry_is_rebuilt(design1, tmp_path):
+    built = design1.model()
+    cache.cached_model("bag", "k", lambda: built, tmp_path)
+    (entry,) = (tmp_path / "models").iterdir()
+    entry.write_bytes(entry.read_bytes()[:1000])
+    again = cache.cached_model("bag", "k", lambda: built, tmp_path)
+    assert again is built
+    assert len(entry.read_bytes()) > 1000           # written anew
+
+
+def test_the_digest_follows_the_structure_not_the_values():
+    assert cache.structure_digest("bag", ("a", 1)) == cache.structure_digest("bag", ("a", 1))
+    assert cache.structure_digest("bag", ("a", 1)) != cache.structure_digest("bag", ("a", 2))
+    assert cache.structure_digest("bag", 1) != cache.structure_digest("eh101", 1)
+
+
+def test_a_warm_library_generates_no_c_and_a_damaged_one_is_rebuilt(design1, tmp_path,
+                                                                     monkeypatch):
+    model = design1.model()
+    record = tuple(model.output_names)
+    cold = native.NativeLibrary(model, record, tmp_path)
+    assert library.valid(cold.directory, native.LIBRARY)
+
+    def no_generation(*args, **kwargs):
+        raise AssertionError("generated C on a warm run")
+    monkeypatch.setattr(native, "write_sources", no_generation)
+    warm = native.NativeLibrary(model, record, tmp_path)
+    assert warm.directory == cold.directory
+    monkeypatch.undo()
+    so = cold.directory / native.LIBRARY
+    data = so.read_bytes()
+    so.unlink()                                       # (this process has the old one mapped)
+    so.write_bytes(data[:4096])                       # an interrupted copy
+    assert not library.valid(cold.directory, native.LIBRARY)
+    rebuilt = native.NativeLibrary(model, record, tmp_path)
+    assert library.valid(rebuilt.directory, native.LIBRARY)
+
+
+def test_a_model_without_digest_is_found_by_its_generated_sources(design1, tmp_path):
+    """Models built outside a case (tests, scripts) have no structure digest."""
+    calls = []
+
+    def write(src):
+        calls.append(src)
+        (src / "lib.c").write_text("int f(void) { return 1; }")
+        return b"the sources"
+    build = lambda src: (src / "lib.so").write_bytes(b"a library")
+    one = library.cached_library("t", "lib.so", write, build, None, tmp_path)
+    two = library.cached_library("t", "lib.so", write, lambda src: pytest.fail("rebuilt"),
+                                 None, tmp_path)
+    assert one == two and len(calls) == 2 and not (tmp_path / "index").exists()
