@@ -28,14 +28,17 @@ import casadi as ca
 
 from crashdae.core import schema as cfg
 from crashdae.core.dae import Model
+from crashdae.codegen import chunks
 from crashdae.codegen.bdf2 import bdf2_pair
 from crashdae.core.plan import RunPlan
 from crashdae.core.relations import keys_of
 
 C_DIR = Path(__file__).with_name("c")
 DRIVER_FILES = ("crashdae_model.h", "driver.h", "driver.c", "main.c", "Makefile")
+#: the generated model's parts, compiled side by side (codegen/chunks.py)
+PART_FILES = tuple(f"model_part{k}.c" for k in range(chunks.PART_FILES))
 #: files whose content decides a native library (values are not among them)
-STRUCTURE_FILES = ("model.c", "model_derived.c", "model_info.c") + DRIVER_FILES
+STRUCTURE_FILES = ("model.c", "model_derived.c", "model_info.c") + PART_FILES + DRIVER_FILES
 
 
 @lru_cache(maxsize=16)
@@ -216,10 +219,10 @@ def write_sources(model: Model, record: tuple[str, ...], directory, plan: RunPla
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     functions = model_functions(model, record)
-    # cd_derived, called by no other Function, in a file of its own: make -j2
-    # compiles the two halves side by side
-    for name, group in (("model_derived.c", functions[:1]), ("model.c", functions[1:])):
-        _generate(out, name, group)
+    # cd_derived, called by no other Function and once per run, in a file of its own
+    # (compiled without optimisation: the Makefile); the others cut into parts
+    _generate(out, "model_derived.c", functions[:1])
+    _generate(out, "model.c", functions[1:], cut=True)
     (out / "model_info.c").write_text(model_info_c(model, record, functions[0].nnz_out(0)))
     for name in DRIVER_FILES:
         shutil.copyfile(C_DIR / name, out / name)
@@ -233,15 +236,23 @@ def write_sources(model: Model, record: tuple[str, ...], directory, plan: RunPla
     return out
 
 
-def _generate(out: Path, name: str, functions) -> None:
-    """CasADi's C for ``functions`` in out/name (one CodeGenerator: shared code once)."""
+def _generate(out: Path, name: str, functions, cut: bool = False) -> None:
+    """CasADi's C for ``functions`` in out/name (one CodeGenerator: shared code once);
+    with ``cut``, intermediates in the work vector and long functions cut into parts
+    in <stem>_part<k>.c (codegen/chunks.py)."""
     cg = ca.CodeGenerator(name, {"with_header": False, "casadi_real": "double",
-                                 "casadi_int": "long long int"})
+                                 "casadi_int": "long long int", "avoid_stack": cut})
     for fn in functions:
         cg.add(fn)
     cg.generate(str(out) + os.sep)
     source = out / name
-    source.write_text(_inline_helpers(source.read_text()))
+    code = _inline_helpers(source.read_text())
+    if cut:
+        stem = name[:-len(".c")]
+        code, parts = chunks.split_functions(code, stem)
+        for k, part in enumerate(parts):
+            (out / f"{stem}_part{k}.c").write_text(part)
+    source.write_text(code)
 
 
 def _inline_helpers(code: str) -> str:

@@ -18,12 +18,12 @@ from pathlib import Path
 from crashdae import cases
 from crashdae.core import relations as validity
 from crashdae.core.schema import ConfigError
-from crashdae.codegen.generate import DRIVER_FILES, write_sources
+from crashdae.codegen.generate import DRIVER_FILES, PART_FILES, write_sources
 
 #: what an export folder holds; anything else in DIR makes the request bad
-EXPORT_FILES = set(DRIVER_FILES) | {"model.c", "model_derived.c", "model_info.c", "model_run.c",
-                                      "model_checks.c", "model_margins.c",
-                                    "parameters.txt", "README.md"}
+EXPORT_FILES = set(DRIVER_FILES) | set(PART_FILES) | {
+    "model.c", "model_derived.c", "model_info.c", "model_run.c", "model_checks.c",
+    "model_margins.c", "parameters.txt", "README.md"}
 BUILD_FILES = {"simulate", "libcrashdae_model.so", "history.csv", "summary.json"}
 HEADERS = {"SUNDIALS IDAS": "/usr/include/idas/idas.h",
            "SUNDIALS KLU linear solver": "/usr/include/sunlinsol/sunlinsol_klu.h",

@@ -4,9 +4,14 @@
 #   make [-j2]                   -> ./simulate
 #   make libcrashdae_model.so    -> the model and driver as a shared library
 CFLAGS       ?= -O2 -Wall
-# the generated model is long straight-line code: -O1 compiles in half the time of
-# -O2 and runs as fast
-MODEL_CFLAGS ?= -O1 -Wall
+# the generated model is long straight-line code, cut into parts (model_part*.c) that
+# compile side by side: -O1 compiles in half the time of -O2 and runs as fast; the
+# derived parameters run once per run and need no optimisation
+# (no -Wall on generated code: its warnings say nothing to a reader, and it doubles
+# the time of -O0)
+MODEL_CFLAGS   ?= -O1
+DERIVED_CFLAGS ?= -O0
+PARTS        = model_part0.o model_part1.o model_part2.o model_part3.o
 SUITESPARSE  ?= /usr/include/suitesparse
 CPPFLAGS     += -I$(SUITESPARSE)
 LDLIBS       = -lsundials_idas -lsundials_sunlinsolklu -lsundials_sunmatrixsparse \
@@ -15,15 +20,19 @@ LDLIBS       = -lsundials_idas -lsundials_sunlinsolklu -lsundials_sunmatrixspars
 .PHONY: all clean
 all: simulate
 
-simulate: main.o driver.o model.o model_derived.o model_info.o model_run.o model_checks.o \
-          model_margins.o
+# longest first, so that make -j keeps every core busy to the end
+simulate: model_derived.o $(PARTS) driver.o model.o main.o model_info.o model_run.o \
+          model_checks.o model_margins.o
 	$(CC) $(LDFLAGS) -o $@ $^ $(LDLIBS)
 
-libcrashdae_model.so: driver.o model.o model_derived.o model_info.o
+libcrashdae_model.so: model_derived.o $(PARTS) driver.o model.o model_info.o
 	$(CC) -shared $(LDFLAGS) -o $@ $^ $(LDLIBS)
 
-model.o model_derived.o: %.o: %.c
+model.o $(PARTS): %.o: %.c
 	$(CC) $(CPPFLAGS) $(MODEL_CFLAGS) -fPIC -c -o $@ $<
+
+model_derived.o: model_derived.c
+	$(CC) $(CPPFLAGS) $(DERIVED_CFLAGS) -fPIC -c -o $@ $<
 
 %.o: %.c crashdae_model.h driver.h
 	$(CC) $(CPPFLAGS) $(CFLAGS) -fPIC -c -o $@ $<
