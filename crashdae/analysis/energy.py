@@ -35,7 +35,9 @@ def energy_audit(result: Result, energy_names: list[str], reference: str | float
     """Sum the energy terms; ``reference`` is a signal name (its value at t0)
     or a number in J, e.g. the initial kinetic energy."""
     terms = {name: result[name] for name in energy_names}
-    total = np.sum(list(terms.values()), axis=0)
+    total = np.zeros_like(next(iter(terms.values()), np.zeros(len(result.t))), dtype=float)
+    for values in terms.values():          # in order, as np.sum over axis 0, without
+        total += values                     # stacking the terms into one array first
     ref = float(result[reference][0]) if isinstance(reference, str) else float(reference)
     if ref <= 0:
         raise ValueError(f"reference energy must be positive (got {ref})")

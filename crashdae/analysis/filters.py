@@ -14,6 +14,8 @@ each pass starts from the first sample held constant (no start transient).
 """
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 
@@ -60,18 +62,30 @@ def two_pole(b, a, x) -> np.ndarray:
         return x.copy()
     x_past = np.concatenate([[x[0], x[0]], x])
     u = b[0] * x_past[2:] + b[1] * x_past[1:-1] + b[2] * x_past[:-2]
-    h, free1, free2 = _responses(a, min(BLOCK, n))
-    k = len(h)
+    k = min(BLOCK, n)
+    toeplitz, free1, free2 = _block_operators(float(a[1]), float(a[2]), k)
     blocks = -(-n // k)
-    u = np.concatenate([u, np.zeros(blocks * k - n)]).reshape(blocks, k)
-    toeplitz = np.tril(h[np.subtract.outer(np.arange(k), np.arange(k)).clip(0)])
-    forced = u @ toeplitz.T
-    y = np.empty_like(forced)
+    forced = np.concatenate([u, np.zeros(blocks * k - n)]).reshape(blocks, k) @ toeplitz.T
+    # the two values carried into each block, block by block (scalars: cheap)
+    carried1, carried2 = np.empty(blocks), np.empty(blocks)
     y1 = y2 = x[0] * np.sum(b) / np.sum(a)          # steady state of a constant x[0]
+    last, before = (k - 1, k - 2) if k > 1 else (0, 0)
     for i in range(blocks):
-        y[i] = forced[i] + free1 * y1 + free2 * y2
-        y1, y2 = y[i, -1], y[i, -2] if k > 1 else y1
+        carried1[i], carried2[i] = y1, y2
+        y1, y2 = (forced[i, last] + free1[last] * y1 + free2[last] * y2,
+                  forced[i, before] + free1[before] * carried1[i] + free2[before] * carried2[i]
+                  if k > 1 else y1)
+    y = forced + np.outer(carried1, free1) + np.outer(carried2, free2)
     return y.ravel()[:n]
+
+
+@lru_cache(maxsize=16)
+def _block_operators(a1: float, a2: float, k: int):
+    """The lower-triangular Toeplitz matrix of the impulse response over k samples, and
+    the free responses (two_pole)."""
+    h, free1, free2 = _responses((1.0, a1, a2), k)
+    toeplitz = np.tril(h[np.subtract.outer(np.arange(k), np.arange(k)).clip(0)])
+    return toeplitz, free1, free2
 
 
 def _responses(a, k: int):

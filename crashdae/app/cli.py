@@ -149,7 +149,7 @@ def _cmd_crash(args) -> int:
 #: matplotlib, which the other commands do not load
 STUDIES = {"bag": "bag_validation", "paper": "paper", "steps": "steps", "export": "export",
            "sensitivity": "sensitivity", "calibration": "calibration", "occupant": "occupant",
-           "matrix": "matrix", "landing": "landing", "design": "design"}
+           "matrix": "matrix", "landing": "landing", "design": "design", "scaling": "scaling"}
 
 
 def _study_options(args) -> dict:
@@ -334,7 +334,9 @@ def _add_study_command(sub) -> None:
                                    "stroking seats, tests 1-3 and the 13 m/s requirement crash. "
                                    "matrix: every backend on every shipped crash case. "
                                    "design: the optimiser's gradient check, multi-start and "
-                                   "the smallest bag system for the paper's crashes.")
+                                   "the smallest bag system for the paper's crashes. "
+                                   "scaling: build and run cost of the EH101 refined 2x and "
+                                   "4x (synthetic), table and log-log plot.")
     p.add_argument("name", choices=list(STUDIES), help="which study")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress display")
@@ -347,7 +349,7 @@ def _add_study_command(sub) -> None:
                         "sensitivity study: test 1 only, small grids and samples; "
                         "calibration: 16 screening points, 3 evaluations, one round; "
                         "occupant: test 1 and 13 m/s gear down, no airbags and design2; "
-                        "matrix: every run to 20 ms")
+                        "matrix: every run to 20 ms; scaling: 1x and 2x only, one run each")
     p.add_argument("--write", action="store_true",
                    help="calibration study: write the calibrated multipliers into the "
                         "[calibration] section of models/eh101.toml")

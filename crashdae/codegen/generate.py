@@ -211,18 +211,22 @@ def parameter_file(model: Model, plan: RunPlan, p, origin: str) -> str:
 
 
 def write_sources(model: Model, record: tuple[str, ...], directory, plan: RunPlan | None = None,
-                  p=None, origin: str = "", checks=None) -> Path:
+                  p=None, origin: str = "", checks=None, cut: bool = True) -> Path:
     """Write the exported model into ``directory``; with a ``plan`` also its values
     (``model_run.c``, ``parameters.txt``, ``README.md``) and, from ``checks``
     (validity.ExportChecks), the checks of values (``model_checks.c``) for the
-    standalone program."""
+    standalone program.  ``cut=False``: CasADi's code as it comes, one C function per
+    Function (empty part files; ``crashdae bench`` compares the two)."""
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     functions = model_functions(model, record)
     # cd_derived, called by no other Function and once per run, in a file of its own
     # (compiled without optimisation: the Makefile); the others cut into parts
     _generate(out, "model_derived.c", functions[:1])
-    _generate(out, "model.c", functions[1:], cut=True)
+    _generate(out, "model.c", functions[1:], cut=cut)
+    if not cut:
+        for name in PART_FILES:
+            (out / name).write_text("/* crashdae: generated uncut, nothing in this part */\n")
     (out / "model_info.c").write_text(model_info_c(model, record, functions[0].nnz_out(0)))
     for name in DRIVER_FILES:
         shutil.copyfile(C_DIR / name, out / name)

@@ -61,7 +61,7 @@ class _Result(ctypes.Structure):
         ("t_state", ctypes.c_double), ("y_state", _dp), ("message", ctypes.c_char * 512)]
 
 
-def _build(directory: Path) -> None:
+def build_library(directory: Path) -> None:
     """``make libcrashdae_model.so`` in ``directory`` with the exported Makefile."""
     if shutil.which("make") is None or shutil.which("cc") is None:
         raise RuntimeError("the native backend needs make and a C compiler "
@@ -85,7 +85,7 @@ class NativeLibrary:
         digest = getattr(model, "structure_digest", None)
         key = None if digest is None else hashlib.sha1(
             f"{digest}\0{record!r}".encode()).hexdigest()[:16]
-        target = cached_library("native", LIBRARY, write, _build, key, cache_dir)
+        target = cached_library("native", LIBRARY, write, build_library, key, cache_dir)
         self.directory = target
         self.dll = ctypes.CDLL(str(target / LIBRARY))
         self.dll.cd_simulate.argtypes = [_dp, ctypes.POINTER(_Options), ctypes.POINTER(_Result)]

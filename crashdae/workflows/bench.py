@@ -30,6 +30,8 @@ from crashdae.workflows.export import export_case
 from crashdae.workflows.run import simulate
 from crashdae.workflows.sensitivity import default_parameters, sensitivities
 from crashdae.workflows.verify import build
+from crashdae.codegen.generate import write_sources
+from crashdae.solve.native import build_library
 
 MODELS = MODELS_DIR
 
@@ -46,10 +48,11 @@ def _versions() -> str:
             f"system SUNDIALS {sundials}")
 
 
-def _crash(test, airbags: str, airbag_model: str, overrides):
+def _crash(test, airbags: str, airbag_model: str, overrides, seats: str = "rigid"):
     """An EH101 crash case of the shipped aircraft."""
     return cases.load(MODELS / "eh101.toml", {"test": str(test), "airbags": airbags,
-                      "airbag_model": airbag_model if airbags != "none" else None}, overrides)
+                      "airbag_model": airbag_model if airbags != "none" else None,
+                      "seats": seats}, overrides)
 
 
 def _median(fn, repeats):
@@ -127,6 +130,8 @@ def run(quick: bool = False, out=sys.stdout) -> None:
             row[solver] = _median(once, repeats)
         _print_rows(say, f"crash test {test} {design}{' (to 0.05 s)' if quick else ''}", row)
     compiled_model(say, repeats, quick)
+    command_line(say, repeats, quick)
+    compile_time(say, quick)
     sensitivity_cost(say, repeats, quick)
     sweep_throughput(say, quick)
 
@@ -178,6 +183,58 @@ def compiled_model(say, repeats: int, quick: bool) -> None:
             f"{row['ida'][0] / nat:.1f}x;  native / C program: wall {nat / row['C program'][0]:.2f}x "
             f"(C program's solver time; whole process incl. history.csv "
             f"{row['C program'][1]['process_s']:.3f} s)")
+
+
+#: the issue-22 run: test 1, design-1 gas bags, stroking seats, compiled model
+TARGET_RUN = ["--test", "1", "--airbags", "design1", "--seats", "stroking", "--solver", "native"]
+
+
+def command_line(say, repeats: int, quick: bool) -> None:
+    """``crashdae crash`` as a user runs it, history.csv included, warm cache: process wall
+    against the solver wall it reports (the rest is start-up, model load and files)."""
+    args = TARGET_RUN + (["--set", "scenario.t_end_s=0.05"] if quick else [])
+
+    def once():
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "crashdae", "crash", str(MODELS / "eh101.toml"),
+                            *args, "--out", tmp], check=True, capture_output=True)
+            wall = time.perf_counter() - t0
+            solver = json.loads((Path(tmp) / "summary.json").read_text())["solver"]
+            return wall, {"solver_wall_s": solver["wall_s"],
+                          "history_MB": (Path(tmp) / "history.csv").stat().st_size / 1e6}
+    once()                                           # warm: model and library in the cache
+    wall, st = _median(once, max(repeats, 3))
+    say()
+    say("command line: crashdae crash " + " ".join(args) + " --out DIR (warm cache, median)")
+    say(f"  process wall {wall:.3f} s (target <= 1 s), solver wall {st['solver_wall_s']:.3f} s, "
+        f"history.csv {st['history_MB']:.1f} MB;  process / solver: "
+        f"{wall / st['solver_wall_s']:.2f}x")
+
+
+def compile_time(say, quick: bool) -> None:
+    """A new structure's library from nothing (generation included), the generated code cut
+    into parts compiled side by side (codegen/chunks.py) against CasADi's uncut code."""
+    c = _crash(1, "design1", "gas", [], seats="stroking")
+    m = c.model()
+    record = tuple(m.output_names)
+    times = {}
+    for label, cut in (("cut into parts", True),) + ((() if quick else (("uncut", False),))):
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            src = write_sources(m, record, Path(tmp) / "src", cut=cut)
+            generated = time.perf_counter() - t0
+            build_library(src)
+            times[label] = (time.perf_counter() - t0, generated,
+                            sum(f.stat().st_size for f in src.glob("model*.c")) / 1e6)
+    say()
+    say(f"compile: a new structure's native library (crash test 1 design1 gas, stroking seats; "
+        f"{os.cpu_count()} cores)")
+    for label, (wall, generated, mb) in times.items():
+        say(f"  {label:16s} {wall:7.2f} s (C generated in {generated:.2f} s, {mb:.1f} MB)"
+            + ("  (target <= 5 s)" if label == "cut into parts" else ""))
+    if "uncut" in times:
+        say(f"  uncut / cut: {times['uncut'][0] / times['cut into parts'][0]:.2f}x")
 
 
 def _print_rows(say, title, row):

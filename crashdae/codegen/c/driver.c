@@ -388,20 +388,29 @@ static int ida_sens_residual(int ns, realtype t, N_Vector yy, N_Vector yp, N_Vec
     memcpy(r->sens_y, y, ny * sizeof(double));
     memcpy(r->sens_y + ny, ypd, ny * sizeof(double));
   }
+  /* out_j = dF/dp_j + [s_j'; 0] + dF/dy s_j: one pass over dF/dy's compressed columns
+   * for all j (each nonzero read once, not once per parameter) */
+  double *out[ns], *s[ns], sc[ns];
   for (int j = 0; j < ns; j++) {
-    double *out = N_VGetArrayPointer(rS[j]);
-    const double *s = N_VGetArrayPointer(yS[j]), *sp = N_VGetArrayPointer(ypS[j]);
-    memcpy(out, r->b + (long)j * ny, ny * sizeof(double));
-    for (int i = 0; i < cd_nx; i++) out[i] += sp[i];
-    for (int col = 0; col < ny; col++) {          /* + dF/dy s_j, compressed columns */
-      double sc = s[col];
-      if (sc == 0.0) continue;
-      for (sunindextype k = r->jac_colptr[col]; k < r->jac_colptr[col + 1]; k++)
-        out[r->jac_rowval[k]] += r->jac0[k] * sc;
-    }
-    for (int i = 0; i < ny; i++)
-      if (!isfinite(out[i])) return 1;        /* recoverable: IDAS retries a shorter step */
+    out[j] = N_VGetArrayPointer(rS[j]);
+    s[j] = N_VGetArrayPointer(yS[j]);
+    const double *sp = N_VGetArrayPointer(ypS[j]);
+    memcpy(out[j], r->b + (long)j * ny, ny * sizeof(double));
+    for (int i = 0; i < cd_nx; i++) out[j][i] += sp[i];
   }
+  for (int col = 0; col < ny; col++) {
+    int any = 0;
+    for (int j = 0; j < ns; j++) any |= (sc[j] = s[j][col]) != 0.0;
+    if (!any) continue;
+    for (sunindextype k = r->jac_colptr[col]; k < r->jac_colptr[col + 1]; k++) {
+      double v = r->jac0[k];
+      sunindextype row = r->jac_rowval[k];
+      for (int j = 0; j < ns; j++) out[j][row] += v * sc[j];
+    }
+  }
+  for (int j = 0; j < ns; j++)
+    for (int i = 0; i < ny; i++)
+      if (!isfinite(out[j][i])) return 1;      /* recoverable: IDAS retries a shorter step */
   return 0;
 }
 
