@@ -227,6 +227,7 @@ MISUSE = [
     (["study", "paper", "--out", "{dir}", "--jobs", "0"], "--jobs: must be >= 1"),
     (["study", "paper", "--out", "{file}"], "--out: {file}: exists and is not a folder"),
     (["study", "bag", "--out", "{dir}", "--write"], "--write: only the calibration study"),
+    (["study", "bag", "--out", "{dir}", "--solver", "idas"], "--solver: idas: only the paper"),
     (["sweep", DESIGN1, "--param", "foo=1:2:2", "--out", "{dir}/s"], "--param: foo: unknown key"),
     (["sweep", DESIGN1, "--param", "bag.p0_gauge_Pa=1:2:2", "--param", "bag.p0_gauge_Pa=3:4:2",
       "--out", "{dir}/s"], "--param: bag.p0_gauge_Pa: swept twice"),

@@ -73,3 +73,16 @@ def test_landing_study_quick_writes_maps_and_inflation(tmp_path):
     assert row["mass_kg"] == pytest.approx(row["estimate_kg"], rel=1e-3)
     assert row["gauge_Pa"] == pytest.approx(4000.0, abs=1.0) and row["fill"] == pytest.approx(1.0, abs=1e-6)
     assert f"| design1 | 0.1 | {row['mass_kg']:.3f} |" in report
+
+
+def test_the_paper_study_compiles_each_structure_once():
+    """The crash runs' six structures (gear up/down x none/springs/gas bags), one spec of
+    each, so that the pool builds every library once, side by side."""
+    from crashdae import crash
+    from crashdae.app.study import paper
+    specs = [(*s, "native") for s in paper.matrix_specs() + paper.check_specs()]
+    chosen = paper._one_per_structure(specs)
+    key = lambda s: crash.load(paper.AIRCRAFT, s[0][0], s[0][1],
+                               s[0][2] if s[0][2] != "none" else "gas", s[1]).structure_key()
+    assert len(chosen) == 6
+    assert {key(s) for s in chosen} == {key(s) for s in specs}

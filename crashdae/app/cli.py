@@ -156,7 +156,8 @@ def _study_options(args) -> dict:
     """Each study's keyword arguments from the options (--quick, --quiet, --jobs, --write)."""
     common = {"progress": not args.quiet, "jobs": args.jobs, "quick": args.quick}
     return {"bag": {"progress": not args.quiet},
-            "paper": {"progress": not args.quiet, "jobs": args.jobs},
+            "paper": {"progress": not args.quiet, "jobs": args.jobs,
+                      "solver": args.solver or "native"},
             "calibration": {"n_screen": 16 if args.quick else 256,
                             "max_nfev": 3 if args.quick else 40, "write": args.write,
                             "max_rounds": 1 if args.quick else 12,
@@ -166,6 +167,8 @@ def _study_options(args) -> dict:
 def _cmd_study(args) -> int:
     if args.write and args.name != "calibration":
         raise ConfigError("--write", "", "only the calibration study writes the model file")
+    if args.solver and args.name != "paper":
+        raise ConfigError("--solver", args.solver, "only the paper study takes a backend")
     if args.jobs < 1:
         raise ConfigError("--jobs", "", f"must be >= 1 (got {args.jobs})")
     _output_folder(args)
@@ -338,6 +341,9 @@ def _add_study_command(sub) -> None:
                                    "scaling: build and run cost of the EH101 refined 2x and "
                                    "4x (synthetic), table and log-log plot.")
     p.add_argument("name", choices=list(STUDIES), help="which study")
+    p.add_argument("--solver", choices=["native", "idas"], default=None,
+                   help="paper study: the crash runs' backend (default native, the compiled "
+                        "model; idas: CasADi's IDAS, 10-15x slower, peaks within 1.6e-5)")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.add_argument("--jobs", type=int, default=2,

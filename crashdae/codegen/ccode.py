@@ -66,6 +66,10 @@ class LibraryFunction:
         """Evaluate; returns the output buffers (overwritten by the next call)."""
         for buf, value in zip(self.inputs, args):
             buf[:] = value
+        return self.evaluate_in_place()
+
+    def evaluate_in_place(self) -> list[np.ndarray]:
+        """Evaluate on the input buffers as they are (``inputs``): no copies."""
         flag = self._eval(self._arg, self._res, self._iw_p, self._w_p, ctypes.c_int(0))
         if flag:
             raise RuntimeError(f"compiled {self.name} returned {flag}")

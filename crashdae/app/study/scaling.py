@@ -80,12 +80,14 @@ def refined_file(text: str, factor: int) -> str:
 
 
 def _per_call_us(fn: LibraryFunction, args, calls: int = 500) -> float:
-    """Median over 5 batches of one compiled call from Python (ctypes included, ~1 us)."""
+    """Median over 5 batches of one compiled call on inputs set once (the ctypes call
+    itself, about 0.5 us, included)."""
+    fn(*args)
     times = []
     for _ in range(5):
         t0 = time.perf_counter()
         for _ in range(calls):
-            fn(*args)
+            fn.evaluate_in_place()
         times.append((time.perf_counter() - t0) / calls * 1e6)
     return statistics.median(times)
 
