@@ -105,6 +105,24 @@ def test_failures_name_backend_time_and_cause(monkeypatch):
     assert err.value.backend == "fixed" and "Newton" in err.value.cause and err.value.t < 0.03
 
 
+def test_native_writes_into_numpy_buffers_and_refuses_to_overflow_them(monkeypatch):
+    """The driver writes the grid and kept points into the caller's arrays (no copy
+    after the run); buffers one point short make the run fail, never truncate."""
+    case = bag.load_case("models/airbags/design1.toml")
+    run = bag.simulate(case, solver="native")
+    assert run.result.t.base is not None              # a view of the buffer, not a copy
+    grow = native_backend.NativeSolver._output_buffers
+
+    def short(self, opt, t0, t_end):
+        buffers = grow(self, opt, t0, t_end)
+        opt.out_cap = len(run.result.t) - 1
+        return buffers
+    monkeypatch.setattr(native_backend.NativeSolver, "_output_buffers", short)
+    with pytest.raises(SolverError) as err:
+        bag.simulate(case, solver="native")
+    assert "output buffers are too small" in err.value.cause
+
+
 def test_solve_ivp_with_inner_newton_solves_the_same_equations():
     """The bench's scipy baseline reaches the same maximum compression time."""
     from crashdae.workflows.bench import solve_ivp_bag

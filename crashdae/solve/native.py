@@ -45,7 +45,8 @@ class _Options(ctypes.Structure):
     _fields_ = [(n, ctypes.c_double) for n in ("t0", "t_end", "output_step", "rtol", "atol",
                                                  "max_step", "fixed_dt")] + [
         ("keep_every", ctypes.c_int), ("terminal", _ip), ("sens", ctypes.POINTER(_Sensitivity)),
-        ("max_steps", ctypes.c_long)]
+        ("max_steps", ctypes.c_long), ("t_buf", _dp), ("rec_buf", _dp), ("t_keep_buf", _dp),
+        ("y_keep_buf", _dp), ("out_cap", ctypes.c_long), ("keep_cap", ctypes.c_long)]
 
 
 class _Result(ctypes.Structure):
@@ -58,7 +59,8 @@ class _Result(ctypes.Structure):
         (n, ctypes.c_long) for n in ("steps", "residual_evals", "jacobian_evals", "newton_iters",
                                      "error_test_fails", "newton_conv_fails", "redone_chunks")] + [
         ("wall_s", ctypes.c_double), ("status", ctypes.c_int), ("t_fail", ctypes.c_double),
-        ("t_state", ctypes.c_double), ("y_state", _dp), ("message", ctypes.c_char * 512)]
+        ("t_state", ctypes.c_double), ("y_state", _dp), ("message", ctypes.c_char * 512),
+        ("outputs_borrowed", ctypes.c_int)]
 
 
 def build_library(directory: Path) -> None:
@@ -134,6 +136,7 @@ class NativeSolver:
         opt = _Options(t0, t_end, self.output_step_s, self.rtol, self.atol, self.max_step_s,
                        0.0, self.keep_every, term)          # fixed_dt 0: adaptive IDAS
         opt.max_steps = step_budget(t_end - t0, self.output_step_s)
+        buffers = self._output_buffers(opt, t0, t_end)
         names = tuple(sensitivities)
         if names:
             keep_alive = self._sensitivity_options(p, t0, t_end, names)
@@ -147,9 +150,10 @@ class NativeSolver:
                          if res.y_state else {})      # none when the set-up ran out of memory
                 err = SolverError(self.name, res.t_fail, state, res.message.decode(),
                                   t_state=res.t_state)
-                err.partial = self._result(res, p, "solver_failed") if res.n_out > 1 else None
+                err.partial = (self._result(res, p, buffers, "solver_failed") if res.n_out > 1
+                               else None)
                 raise err
-            result = self._result(res, p)
+            result = self._result(res, p, buffers)
             if names:
                 ns, ny = len(names), m.nx + m.nz
                 s = keep_alive[1][:res.n_keep * ns * ny]       # written in place by the driver
@@ -182,13 +186,25 @@ class NativeSolver:
                             ptr(s_keep), cap)
         return sens, s_keep, s0, pbar, dq, lib
 
-    def _result(self, res: _Result, p, end: str | None = None) -> Result:
-        m, ny = self.model, self.model.nx + self.model.nz
-        arr = lambda ptr, shape: np.ctypeslib.as_array(ptr, shape).copy()
-        t = arr(res.t, (res.n_out,))
-        rec = arr(res.rec, (res.n_out, len(self.record))) if self.record else np.zeros((res.n_out, 0))
-        t_keep = arr(res.t_keep, (res.n_keep,))
-        y_keep = arr(res.y_keep, (res.n_keep, ny))
+    def _output_buffers(self, opt: _Options, t0: float, t_end: float) -> dict:
+        """numpy arrays the driver writes the output grid and kept points into (no copy
+        after the run): the grid's points, its end and a terminal event's point at most."""
+        ny = self.model.nx + self.model.nz
+        n_out = int(np.floor((t_end - t0) / self.output_step_s + 1e-9)) + 3
+        n_keep = n_out // self.keep_every + 3
+        buffers = {"t": np.empty(n_out), "rec": np.empty((n_out, max(1, len(self.record)))),
+                   "t_keep": np.empty(n_keep), "y_keep": np.empty((n_keep, ny))}
+        for name, array in buffers.items():
+            setattr(opt, f"{name}_buf", array.ctypes.data_as(_dp))
+        opt.out_cap, opt.keep_cap = n_out, n_keep
+        return buffers
+
+    def _result(self, res: _Result, p, buffers: dict, end: str | None = None) -> Result:
+        m = self.model
+        t = buffers["t"][:res.n_out]
+        rec = buffers["rec"][:res.n_out, :len(self.record)]
+        t_keep = buffers["t_keep"][:res.n_keep]
+        y_keep = buffers["y_keep"][:res.n_keep]
         hits = [EventHit(m.events[res.hit_event[i]].name, float(res.hit_t[i]),
                          bool(res.hit_terminal[i]), m.events[res.hit_event[i]].doc)
                 for i in range(res.n_hits)]

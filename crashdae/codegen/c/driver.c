@@ -125,17 +125,20 @@ static double *derived_parameters(const double *p) {
 }
 
 /* ---- growing arrays ------------------------------------------------------ */
-typedef struct { double *v; long n, cap; int borrowed; } dbuf;
+typedef struct { double *v; long n, cap; int borrowed, overflow; } dbuf;
 
 static void dbuf_push(dbuf *b, const double *x, long m) {
   if (b->n + m > b->cap) {
-    if (b->borrowed) return;             /* the caller's buffer is full: checked after the run */
+    if (b->borrowed) { b->overflow = 1; return; }    /* the caller's: checked after the run */
     b->cap = 2 * (b->n + m) + 1024;
     b->v = need(realloc(b->v, b->cap * sizeof(double)), "memory allocation");
   }
   memcpy(b->v + b->n, x, m * sizeof(double));
   b->n += m;
 }
+
+/* a buffer of the caller's: written in place, never grown or freed */
+static dbuf borrowed(double *v, long cap) { dbuf b = {v, 0, cap, 1, 0}; return b; }
 
 static double now_s(void) {
   struct timespec ts;
@@ -868,6 +871,12 @@ int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
   setup_jump = &jump;
   r.p = p; r.q = derived_parameters(p); r.opt = opt; r.res = res; r.ny = cd_nx + cd_nz;
   r.sens = opt->sens && opt->sens->ns > 0 ? opt->sens : NULL;
+  if (opt->out_cap > 0) {
+    r.t = borrowed(opt->t_buf, opt->out_cap);
+    r.rec = borrowed(opt->rec_buf, opt->out_cap * cd_nrec);
+    r.t_keep = borrowed(opt->t_keep_buf, opt->keep_cap);
+    r.y_keep = borrowed(opt->y_keep_buf, opt->keep_cap * r.ny);
+  }
   res->end_event = -1;
   res->y_state = alloc(r.ny, sizeof(double));
   r.armed = alloc(cd_nev, sizeof(int)); r.seen = alloc(cd_nev, sizeof(int));
@@ -892,14 +901,22 @@ int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
   }
   if (!status)
     status = opt->fixed_dt > 0 ? solve_fixed(&r, ctx, y0, yp0) : solve_ida(&r, ctx, y0, yp0);
-  if (!status && r.sens && r.s_keep.n != r.t_keep.n * (long)r.sens->ns * r.ny) {
+  if (!status && r.sens && (r.s_keep.overflow ||
+                            r.s_keep.n != r.t_keep.n * (long)r.sens->ns * r.ny)) {
     fail(&r, "the caller's sensitivity buffer is too small for the kept points", opt->t0,
          opt->t0, y0);                    /* never half a result: s_keep_cap is a bound */
     status = 3;
   }
+  if (!status && (r.t.overflow || r.rec.overflow || r.t_keep.overflow || r.y_keep.overflow)) {
+    fail(&r, "the caller's output buffers are too small for the output grid", opt->t0,
+         opt->t0, y0);                    /* never half a result: out_cap is a bound */
+    status = 3;
+  }
   res->status = status;
-  res->n_out = r.t.n; res->t = r.t.v; res->rec = r.rec.v;
+  res->n_out = r.t.n; res->rec = r.rec.v;
   res->n_keep = r.t_keep.n; res->t_keep = r.t_keep.v; res->y_keep = r.y_keep.v;
+  res->t = r.t.v;
+  res->outputs_borrowed = opt->out_cap > 0;
   res->s_keep = r.s_keep.borrowed ? NULL : r.s_keep.v;
   res->sens_residual_evals = r.sens_residual_evals;
   res->n_hits = r.n_hits; res->hit_event = r.hit_event; res->hit_t = r.hit_t;
@@ -916,7 +933,10 @@ int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
 }
 
 void cd_free(cd_result *res) {
-  free(res->t); free(res->rec); free(res->t_keep); free(res->y_keep); free(res->s_keep);
+  if (!res->outputs_borrowed) {
+    free(res->t); free(res->rec); free(res->t_keep); free(res->y_keep);
+  }
+  free(res->s_keep);
   free(res->hit_event); free(res->hit_t); free(res->hit_terminal); free(res->y_state);
   memset(res, 0, sizeof *res);
 }

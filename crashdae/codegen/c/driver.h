@@ -35,6 +35,13 @@ typedef struct {
   const int *terminal;      /* per event (cd_nev entries): 1 = ends the run, 0 = recorded only */
   const cd_sensitivity *sens; /* NULL: no sensitivities (IDAS only, not the fixed step) */
   long max_steps;           /* IDA: the step budget (cd_step_budget) */
+  /* optional: the caller's buffers for the output grid (out_cap points: t_buf, and
+   * rec_buf with cd_nrec values each) and the kept points (keep_cap points: t_keep_buf,
+   * y_keep_buf with nx + nz values each); the result then points into them, cd_free
+   * leaves them, and a run that would overflow them fails instead (out_cap 0: the
+   * driver allocates) */
+  double *t_buf, *rec_buf, *t_keep_buf, *y_keep_buf;
+  long out_cap, keep_cap;
 } cd_options;
 
 /* the step budget of a run, as crashdae/core/plan.py: step_budget */
@@ -62,6 +69,7 @@ typedef struct {
   double wall_s;
   /* failure: status 0 ok, 3 solver failure; where and why */
   int status; double t_fail, t_state; double *y_state; char message[512];
+  int outputs_borrowed;     /* t, rec, t_keep, y_keep are the caller's (cd_options) */
 } cd_result;
 
 /* Integrate from consistent initial values; res is filled (free it with cd_free). */
