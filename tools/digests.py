@@ -172,23 +172,28 @@ def _changed(old, new, where=""):
     return ([] if old == new else [where or "."]), []
 
 
-def contains(folder: Path, got: dict[str, dict[str, bytes]]) -> int:
-    """Every kept file's values unchanged in ``got`` (JSON: new keys allowed)."""
-    bad, runs = 0, 0
+def _kept_pairs(folder: Path, got: dict[str, dict[str, bytes]]):
+    """(run, file name, kept bytes, new bytes) of every file that ``folder`` kept."""
     for run, files in got.items():
         for name, data in files.items():
             kept = folder / run / name
-            if not kept.exists():
-                continue
-            runs += 1
-            if name.endswith(".json") or name == "stdout":
-                changed, added = _changed(json.loads(kept.read_bytes()), json.loads(data))
-            else:
-                changed, added = ([] if kept.read_bytes() == data else ["(bytes)"]), []
-            bad += bool(changed)
-            print(f"{'CHANGED' if changed else 'same'}: {run}: {name}"
-                  + (f": {', '.join(changed[:5])}" if changed else "")
-                  + (f" (new: {', '.join(sorted(set(a.split('.')[1] for a in added)))})" if added else ""))
+            if kept.exists():
+                yield run, name, kept.read_bytes(), data
+
+
+def contains(folder: Path, got: dict[str, dict[str, bytes]]) -> int:
+    """Every kept file's values unchanged in ``got`` (JSON: new keys allowed)."""
+    bad, runs = 0, 0
+    for run, name, old, data in _kept_pairs(folder, got):
+        runs += 1
+        if name.endswith(".json") or name == "stdout":
+            changed, added = _changed(json.loads(old), json.loads(data))
+        else:
+            changed, added = ([] if old == data else ["(bytes)"]), []
+        bad += bool(changed)
+        print(f"{'CHANGED' if changed else 'same'}: {run}: {name}"
+              + (f": {', '.join(changed[:5])}" if changed else "")
+              + (f" (new: {', '.join(sorted(set(a.split('.')[1] for a in added)))})" if added else ""))
     print(f"{runs - bad} of {runs} files keep every value")
     return 1 if bad else 0
 
@@ -236,18 +241,14 @@ def _relative_changes(name: str, old: bytes, new: bytes) -> dict[str, float]:
 def within(folder: Path, got: dict[str, dict[str, bytes]], rtol: float) -> int:
     """Every kept number within ``rtol`` relative in ``got``; the largest change of each file."""
     bad, runs = 0, 0
-    for run, files in got.items():
-        for name, data in files.items():
-            kept = folder / run / name
-            if not kept.exists():
-                continue
-            runs += 1
-            changes = _relative_changes(name, kept.read_bytes(), data)
-            worst = max(changes, key=changes.get) if changes else "-"
-            value = changes.get(worst, 0.0)
-            bad += value > rtol
-            print(f"{'OUTSIDE' if value > rtol else 'within'}: {run}: {name}: largest relative "
-                  f"change {value:.2e} ({worst})")
+    for run, name, old, data in _kept_pairs(folder, got):
+        runs += 1
+        changes = _relative_changes(name, old, data)
+        worst = max(changes, key=changes.get) if changes else "-"
+        value = changes.get(worst, 0.0)
+        bad += value > rtol
+        print(f"{'OUTSIDE' if value > rtol else 'within'}: {run}: {name}: largest relative "
+              f"change {value:.2e} ({worst})")
     print(f"{runs - bad} of {runs} files within {rtol:g}")
     return 1 if bad else 0
 
