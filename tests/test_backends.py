@@ -55,11 +55,29 @@ def test_crash_backends_agree_on_the_first_peak():
     assert runs["ida"]["t_rebound_s"] == pytest.approx(runs["idas"]["t_rebound_s"], abs=1e-5)
 
 
+def _fixed_in_c(case, dt=1e-5):
+    """The fixed-step BDF2 of the compiled driver (the exported program's --fixed)."""
+    m = case.model()
+    pl = case.plan(m)
+    solver = native_backend.NativeSolver(m, output_step_s=pl.output_step_s, fixed_dt=dt,
+                                         record=pl.recorded(m))
+    return solver.solve(case.parameters(m), pl.t_end_s, pl.terminal)
+
+
 def test_adaptive_needs_10x_fewer_residual_evals_over_a_crash_run():
-    """The issue's cost bound on a full 0.25 s crash run (test 1, no airbags)."""
+    """The issue's cost bound on a full 0.25 s crash run (test 1, no airbags).  The fixed
+    step's count comes from the compiled driver's BDF2, which counts exactly as the Python
+    fixed step (checked here on 2 ms; tests/test_export.py holds their histories within
+    1e-6): the Python run took 114 s of the suite."""
+    short = crash.load("models/eh101.toml", 1, overrides=["scenario.t_end_s=0.002"])
+    python = crash.simulate(short, solver="fixed").result.stats
+    compiled = _fixed_in_c(short).stats
+    for key in ("steps", "residual_evals", "newton_iters", "jacobian_evals"):
+        assert compiled[key] == python[key], key
     case = crash.load("models/eh101.toml", 1)
     evals = {s: crash.simulate(case, solver=s).result.stats["residual_evals"]
-             for s in ("idas", "ida", "fixed")}
+             for s in ("idas", "ida")}
+    evals["fixed"] = _fixed_in_c(case).stats["residual_evals"]
     assert evals["fixed"] >= 10 * evals["idas"], evals
     assert evals["fixed"] >= 10 * evals["ida"], evals
 

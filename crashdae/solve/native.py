@@ -116,9 +116,12 @@ class NativeSolver:
 
     def __init__(self, model: Model, rtol: float = 1e-8, atol: float = 1e-8,
                  max_step_s: float | None = None, output_step_s: float = 1e-4,
-                 record: tuple[str, ...] | None = None, keep_every: int = 1):
+                 record: tuple[str, ...] | None = None, keep_every: int = 1,
+                 fixed_dt: float = 0.0):
+        """``fixed_dt`` > 0: the driver's fixed-step BDF2 (the exported program's
+        ``--fixed``, the same scheme and counts as the ``fixed`` backend) instead of IDAS."""
         check_tolerances(rtol, atol)
-        self.model, self.rtol, self.atol = model, rtol, atol
+        self.model, self.rtol, self.atol, self.fixed_dt = model, rtol, atol, float(fixed_dt)
         self.max_step_s, self.output_step_s = max_step_s or 0.0, output_step_s
         self.record = tuple(model.output_names if record is None else record)
         self.keep_every = keep_every
@@ -134,7 +137,7 @@ class NativeSolver:
         terminal = terminal_events(m, terminal)
         term = (ctypes.c_int * max(1, len(m.events)))(*[int(e.name in terminal) for e in m.events])
         opt = _Options(t0, t_end, self.output_step_s, self.rtol, self.atol, self.max_step_s,
-                       0.0, self.keep_every, term)          # fixed_dt 0: adaptive IDAS
+                       self.fixed_dt, self.keep_every, term)   # fixed_dt 0: adaptive IDAS
         opt.max_steps = step_budget(t_end - t0, self.output_step_s)
         buffers = self._output_buffers(opt, t0, t_end)
         names = tuple(sensitivities)
@@ -190,7 +193,8 @@ class NativeSolver:
         """numpy arrays the driver writes the output grid and kept points into (no copy
         after the run): the grid's points, its end and a terminal event's point at most."""
         ny = self.model.nx + self.model.nz
-        n_out = int(np.floor((t_end - t0) / self.output_step_s + 1e-9)) + 3
+        step = min(self.output_step_s, self.fixed_dt or np.inf)   # the fixed step records each step
+        n_out = int(np.ceil((t_end - t0) / step - 1e-9)) + 3
         n_keep = n_out // self.keep_every + 3
         buffers = {"t": np.empty(n_out), "rec": np.empty((n_out, max(1, len(self.record)))),
                    "t_keep": np.empty(n_keep), "y_keep": np.empty((n_keep, ny))}
