@@ -222,8 +222,8 @@ def write_sources(model: Model, record: tuple[str, ...], directory, plan: RunPla
     functions = model_functions(model, record)
     # cd_derived, called by no other Function and once per run, in a file of its own
     # (compiled without optimisation: the Makefile); the others cut into parts
-    _generate(out, "model_derived.c", functions[:1])
-    _generate(out, "model.c", functions[1:], cut=cut)
+    generate_c(out, "model_derived.c", functions[:1])
+    generate_c(out, "model.c", functions[1:], cut=cut)
     if not cut:
         for name in PART_FILES:
             (out / name).write_text("/* crashdae: generated uncut, nothing in this part */\n")
@@ -233,14 +233,14 @@ def write_sources(model: Model, record: tuple[str, ...], directory, plan: RunPla
     if plan is not None:
         p = model.parameter_vector() if p is None else p
         (out / "model_run.c").write_text(model_run_c(model, plan, p, record))
-        _generate(out, "model_margins.c", [checks.margins])
+        generate_c(out, "model_margins.c", [checks.margins])
         (out / "model_checks.c").write_text(checks_c(model, plan, checks))
         (out / "parameters.txt").write_text(parameter_file(model, plan, p, origin))
         (out / "README.md").write_text(readme(model, plan, origin))
     return out
 
 
-def _generate(out: Path, name: str, functions, cut: bool = False) -> None:
+def generate_c(out: Path, name: str, functions, cut: bool = False) -> None:
     """CasADi's C for ``functions`` in out/name (one CodeGenerator: shared code once);
     with ``cut``, intermediates in the work vector and long functions cut into parts
     in <stem>_part<k>.c (codegen/chunks.py)."""

@@ -40,7 +40,7 @@ import numpy as np
 
 from crashdae.core.dae import Model
 from crashdae.codegen.ccode import LibraryFunction
-from crashdae.codegen.generate import model_functions
+from crashdae.codegen.generate import generate_c, model_functions
 from crashdae.core.cache import CACHE_DIR
 from crashdae.codegen.library import cached_library
 
@@ -160,17 +160,15 @@ class NativeSensitivity:
         self.system, m = system, model
 
         def write(src: Path) -> bytes:
-            cg = ca.CodeGenerator("sens.c", {"with_header": False, "casadi_real": "double",
-                                             "casadi_int": "long long int"})
-            for fn in _sensitivity_functions(model, record, system):
-                cg.add(fn)
-            cg.generate(str(src) + "/")
-            return (src / "sens.c").read_bytes()
+            generate_c(src, "sens.c", _sensitivity_functions(model, record, system), cut=True)
+            return b"".join(f.name.encode() + b"\0" + f.read_bytes()
+                            for f in sorted(src.glob("sens*.c")))
         digest = getattr(m, "structure_digest", None)
         key = None if digest is None else hashlib.sha1(
             f"{digest}\0{record!r}\0{names!r}".encode()).hexdigest()[:16]
         target = cached_library("sens", LIBRARY, write,
-                                lambda src: _compile_shared(src / "sens.c", src / LIBRARY),
+                                lambda src: _compile_shared(sorted(src.glob("sens*.c")),
+                                                            src / LIBRARY),
                                 key, cache_dir)
         self.dll = ctypes.CDLL(str(target / LIBRARY))
         self.b = ctypes.cast(self.dll.cd_sens_b, ctypes.c_void_p).value
@@ -213,13 +211,21 @@ def _sensitivity_functions(m: Model, record, system) -> list[ca.Function]:
     return [b_fn, dq_fn, dx0_fn]
 
 
-def _compile_shared(source: Path, library: Path) -> None:
+def _compile_shared(sources: list[Path], library: Path) -> None:
+    """Each source (the file and its parts, codegen/chunks.py) compiled side by side, then
+    linked into ``library``."""
     if shutil.which("cc") is None:
         raise RuntimeError("the native backend needs a C compiler (apt-get install gcc)")
-    out = subprocess.run(["cc", "-O1", "-fPIC", "-shared", "-o", str(library), str(source), "-lm"],
-                         capture_output=True, text=True)
-    if out.returncode:
-        raise RuntimeError(f"building the sensitivity library failed: {out.stderr.strip()[-800:]}")
+    jobs = [subprocess.Popen(["cc", "-O1", "-fPIC", "-c", "-o", str(s.with_suffix(".o")), str(s)],
+                             stderr=subprocess.PIPE, text=True) for s in sources]
+    errors = [err for job in jobs for err in [job.communicate()[1]] if job.returncode]
+    if not errors:
+        out = subprocess.run(["cc", "-shared", "-o", str(library),
+                              *[str(s.with_suffix(".o")) for s in sources], "-lm"],
+                             capture_output=True, text=True)
+        errors = [out.stderr] if out.returncode else []
+    if errors:
+        raise RuntimeError(f"building the sensitivity library failed: {errors[0].strip()[-800:]}")
 
 
 @lru_cache(maxsize=32)
