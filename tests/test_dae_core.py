@@ -93,3 +93,17 @@ def test_event_crossing_is_timed_by_the_cubic_through_the_grid():
     assert abs(t_cubic - t_root) < 1e-10
     t_lin = ts[k - 1] + h * values[k - 1] / (values[k - 1] - values[k])
     assert abs(t_lin - t_root) > 1e-9                # the test can tell them apart
+
+
+def test_the_energy_total_output_is_the_sum_of_the_terms_in_order():
+    """DAE.build's energy_total_J (core/dae.py), read by the energy audit, is the terms'
+    sum in declaration order: bitwise what adding the recorded terms gives."""
+    from crashdae import bag
+    from crashdae.core.dae import ENERGY_TOTAL
+    run = bag.simulate(bag.load_case("models/airbags/design1.toml"), solver="idas")
+    names = run.model.energy_names
+    total = np.zeros(len(run.result.t))
+    for name in names:
+        total += run.result[name]
+    assert len(names) > 3 and ENERGY_TOTAL in run.model.output_names
+    np.testing.assert_array_equal(run.result[ENERGY_TOTAL], total)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from crashdae.core.dae import ENERGY_TOTAL
 from crashdae.core.result import Result
 
 
@@ -35,9 +36,12 @@ def energy_audit(result: Result, energy_names: list[str], reference: str | float
     """Sum the energy terms; ``reference`` is a signal name (its value at t0)
     or a number in J, e.g. the initial kinetic energy."""
     terms = {name: result[name] for name in energy_names}
-    total = np.zeros_like(next(iter(terms.values()), np.zeros(len(result.t))), dtype=float)
-    for values in terms.values():          # in order, as np.sum over axis 0, without
-        total += values                     # stacking the terms into one array first
+    try:                                    # recorded with the outputs (core/dae.py)
+        total = np.asarray(result[ENERGY_TOTAL], dtype=float)
+    except KeyError:                        # a model or result without it: the same sum
+        total = np.zeros(len(result.t))
+        for values in terms.values():
+            total += values
     ref = float(result[reference][0]) if isinstance(reference, str) else float(reference)
     if ref <= 0:
         raise ValueError(f"reference energy must be positive (got {ref})")

@@ -24,6 +24,9 @@ import casadi as ca
 import numpy as np
 from crashdae.core.result import SolverError
 
+#: the output holding the sum of a model's energy terms (analysis/energy.py)
+ENERGY_TOTAL = "energy_total_J"
+
 
 @dataclass(frozen=True)
 class Parameter:
@@ -136,6 +139,15 @@ class DAE:
 
     # -- freezing -------------------------------------------------------------
     def build(self) -> "Model":
+        if self._energy and ENERGY_TOTAL not in self._outputs:
+            # the conserved total as one output, summed in declaration order (as the
+            # energy audit sums the terms): computed with the other outputs, on every
+            # output point, instead of from each term's column afterwards
+            terms = list(self._energy.values())
+            total = terms[0]
+            for term in terms[1:]:
+                total = total + term
+            self.output(ENERGY_TOTAL, total)
         missing = [v.name for v in self._states if v.name not in self._rhs]
         if missing:
             raise ValueError(f"{self.name}: states without a derivative: {missing}")

@@ -13,7 +13,7 @@ import numpy as np
 from crashdae.analysis.energy import EnergyAudit, energy_audit
 from crashdae.analysis.filters import cfc_filter
 from crashdae.analysis.peaks import SETTLED_WINDOW_S, negative_peak, still_rising, window
-from crashdae.core.dae import Model
+from crashdae.core.dae import ENERGY_TOTAL, Model
 from crashdae.core.plan import AT_EVENT, AT_MAX_OF, EVENT_TIME, MAX, MIN_REFINED, NULL, RunPlan, SummaryRule
 from crashdae.analysis.criteria import DRI_LIMIT, DURATION_LEVELS_G, LUMBAR_LIMIT_N, PEAK_LIMIT_G
 from crashdae.analysis.summary import read_rules
@@ -53,7 +53,8 @@ def plan(case: "CrashCase", model: Model, rtol: float | None = None,
     bottoming = bottoming_rules(model)
     return RunPlan(t_end_s=sc["scenario.t_end_s"], rtol=rtol or sc["scenario.rtol"],
                    atol=atol or sc["scenario.atol"], output_step_s=sc["scenario.output_step_s"],
-                   record=history + tuple(r.signal for r in bottoming if r.signal),
+                   record=history + tuple(r.signal for r in bottoming if r.signal)
+                   + (ENERGY_TOTAL,),
                    keep_every=KEEP_EVERY, chunk_points=CHUNK_POINTS,
                    setting_keys=SETTING_KEYS, history={n: n for n in history},
                    rules=summary_rules(case) + bottoming)
