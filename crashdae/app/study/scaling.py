@@ -3,8 +3,9 @@
 The refined aircraft are synthetic scaling cases, not new aircraft: every beam
 that does not end at an occupant or the engine is cut into 2 (4) beams of the
 same section by 1 (3) new mass points on it, and half of each end point's mass
-is spread over the new points of its beams (total mass, centre of gravity of
-each beam's share and every belly, gear, seat and airbag element unchanged).
+is spread evenly over the new points of its beams (total mass and every belly,
+gear, seat and airbag element unchanged; the mass distribution, and so the
+centre of gravity, moves a little).
 For each size, test 1 with design-1 gas bags: unknowns, iteration-matrix
 nonzeros, generated C, the library's build from nothing (wall time and the
 compiler's peak memory), one residual and one iteration-matrix evaluation,
