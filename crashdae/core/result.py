@@ -149,7 +149,8 @@ class Result:
         with atomic_open(path, "w", newline="") as fh:
             csv.writer(fh).writerow(["t_s", *columns])
             # one %-format per row (the same digits as f"{v:.10g}" per value, the csv
-            # module's \r\n line ends): 25,001 rows of a crash in a fraction of a second
+            # module's \r\n line ends): a crash's 25,001 rows in about 1 s (5 s value by
+            # value); formatting the 4.6 million numbers is what is left
             np.savetxt(fh, data, fmt="%.10g", delimiter=",", newline="\r\n")
 
     def summary(self) -> dict:

@@ -132,6 +132,7 @@ def run(quick: bool = False, out=sys.stdout) -> None:
     compiled_model(say, repeats, quick)
     command_line(say, repeats, quick)
     compile_time(say, quick)
+    run_overhead(say, repeats, quick)
     sensitivity_cost(say, repeats, quick)
     sweep_throughput(say, quick)
 
@@ -254,6 +255,26 @@ def _print_rows(say, title, row):
             say(f"  solve_ivp {method} + inner Newton / idas: wall {row[method][0] / ref[0]:.1f}x")
 
 
+def run_overhead(say, repeats: int, quick: bool) -> None:
+    """What a sweep pays per run beyond the solver, the model loaded: one native run and
+    its summary against the solver wall the driver measures (median of 5 or more)."""
+    c = _crash(1, "design1", "gas", ["scenario.t_end_s=0.05"] if quick else [])
+    simulate(c, solver="native").summary()
+
+    def once():
+        t0 = time.perf_counter()
+        run = simulate(c, solver="native")
+        run.summary()
+        wall = time.perf_counter() - t0
+        return wall / run.result.stats["solver_wall_s"], {"wall": wall, **run.result.stats}
+    ratio, st = _median(once, max(repeats, 5))
+    say()
+    say("per run in a sweep: crash test 1 design1 (gas), native run + summary, model loaded"
+        + (" (to 0.05 s)" if quick else ""))
+    say(f"  run + summary / solver wall: {ratio:.2f}x, median (target <= 1.2x); last run "
+        f"{st['wall']:.4f} s against {st['solver_wall_s']:.4f} s")
+
+
 def sensitivity_cost(say, repeats: int, quick: bool) -> None:
     """All default bag-parameter sensitivities of one gas-bag crash run against one
     plain run and against the 2 x n plain runs of the central differences they replace."""
@@ -308,4 +329,6 @@ def sweep_throughput(say, quick: bool) -> None:
                     raise RuntimeError(f"bench sweep: {counts['failed']} runs failed")
                 rates[label] = len(spec.rows) / (time.perf_counter() - t0)
             say(f"  {label:30s} {rates[label]:8.2f} runs/s")
-        say(f"  2 processes / 1 process: {rates['2 processes'] / rates['1 process']:.2f}x")
+        say(f"  2 processes / 1 process: {rates['2 processes'] / rates['1 process']:.2f}x;  "
+            f"Dask / 2 processes: {rates['Dask LocalCluster, 2 workers'] / rates['2 processes']:.2f}x "
+            f"(target >= 0.9x)")

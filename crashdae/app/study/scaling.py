@@ -93,21 +93,23 @@ def _per_call_us(fn: LibraryFunction, args, calls: int = 500) -> float:
     return statistics.median(times)
 
 
-def _build(model, record) -> tuple[NativeLibrary, float, float]:
-    """The library from an empty cache: (library, wall s, compiler's peak memory MB so far)."""
-    tmp = tempfile.mkdtemp(prefix="crashdae-scaling-")
-    t0 = time.perf_counter()
-    lib = NativeLibrary(model, record, Path(tmp))
-    wall = time.perf_counter() - t0
+def _build(model, record) -> tuple[NativeLibrary, float, float, float]:
+    """The library from an empty cache, removed afterwards (the loaded library stays
+    mapped): (library, wall s, generated C in MB, compiler's peak memory MB so far)."""
+    with tempfile.TemporaryDirectory(prefix="crashdae-scaling-") as tmp:
+        t0 = time.perf_counter()
+        lib = NativeLibrary(model, record, Path(tmp))
+        wall = time.perf_counter() - t0
+        generated_mb = sum(f.stat().st_size for f in lib.directory.glob("model*.c")) / 1e6
     peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    return lib, wall, peak_mb
+    return lib, wall, generated_mb, peak_mb
 
 
 def measure(path: Path, factor: int, repeats: int) -> dict:
     case = cases.load(path, OPTIONS)
     m = case.model()
     record = tuple(m.output_names)
-    lib, build_s, peak_mb = _build(m, record)
+    lib, build_s, generated_mb, peak_mb = _build(m, record)
     residual, jacobian = (LibraryFunction(lib.dll, n) for n in ("cd_residual", "cd_jacobian"))
     derived = LibraryFunction(lib.dll, "cd_derived")
     p = case.parameters(m)
@@ -119,7 +121,7 @@ def measure(path: Path, factor: int, repeats: int) -> dict:
     return {"factor": factor, "nodes": len(case.node_names()),
             "beams": len(case.aircraft["structure.beams"]), "unknowns": m.nx + m.nz,
             "jacobian_nnz": int(jacobian.outputs[0].size),
-            "generated_MB": sum(f.stat().st_size for f in lib.directory.glob("model*.c")) / 1e6,
+            "generated_MB": generated_mb,
             "build_s": build_s, "compiler_peak_MB": peak_mb,
             "residual_us": _per_call_us(residual, (0.0, y, yp, p, q)),
             "jacobian_us": _per_call_us(jacobian, (0.0, y, yp, p, 0.0, q)),

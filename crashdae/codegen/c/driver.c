@@ -913,9 +913,8 @@ int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
     status = 3;
   }
   res->status = status;
-  res->n_out = r.t.n; res->rec = r.rec.v;
+  res->n_out = r.t.n; res->t = r.t.v; res->rec = r.rec.v;
   res->n_keep = r.t_keep.n; res->t_keep = r.t_keep.v; res->y_keep = r.y_keep.v;
-  res->t = r.t.v;
   res->outputs_borrowed = opt->out_cap > 0;
   res->s_keep = r.s_keep.borrowed ? NULL : r.s_keep.v;
   res->sens_residual_evals = r.sens_residual_evals;
