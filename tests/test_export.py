@@ -267,6 +267,26 @@ def test_export_refuses_bad_requests_and_touches_nothing(tmp_path):
     assert done.returncode == 2 and "no cc found" in done.stderr and not (tmp_path / "y").exists()
 
 
+def test_edited_or_foreign_export_folder_is_refused_without_force(tmp_path):
+    """A re-export overwrites only an unedited earlier export (export.sha256)."""
+    out = tmp_path / "x"
+    export = ("export", "models/airbags/design2.toml", "--out", str(out))
+    assert cli(*export).returncode == 0
+    assert cli(*export).returncode == 0                      # unchanged: written again
+    edited = (out / "parameters.txt").read_text() + "bag.p0_gauge_Pa 9000\n"
+    (out / "parameters.txt").write_text(edited)
+    done = cli(*export)
+    assert done.returncode == 2 and done.stderr == (
+        f"error: --out: {out}: parameters.txt was edited since it was exported (export.sha256); "
+        "keep it elsewhere, or --force to overwrite it\n")
+    assert (out / "parameters.txt").read_text() == edited
+    (out / "export.sha256").unlink()                         # not ours any more
+    done = cli(*export)
+    assert done.returncode == 2 and "was not written by crashdae export" in done.stderr
+    assert cli(*export, "--force").returncode == 0
+    assert (out / "parameters.txt").read_text() != edited and cli(*export).returncode == 0
+
+
 def test_missing_sundials_headers_are_named(tmp_path, monkeypatch):
     from crashdae.core.schema import ConfigError
     from crashdae.workflows import export as case

@@ -103,7 +103,7 @@ def test_another_request_in_the_same_folder_is_refused(optimised):
     assert run.returncode == 2
     assert run.stderr.strip().splitlines() == [
         f"error: --out: {out}: holds the results of a different optimisation (spec or options "
-        "changed): give another folder"]
+        "changed) (request.json differs): give another folder"]
 
 
 def test_measure_gradients_match_central_differences_of_full_runs(optimised, tmp_path):

@@ -9,12 +9,12 @@ import sys
 import warnings
 
 from crashdae import cases
-from crashdae.core.files import make_output_folder
+from crashdae.core.files import claim_folder, make_output_folder
 from crashdae.core.result import SolverError
 from crashdae.core.schema import ConfigError
 from crashdae.core.terminal import library_output_captured, summary_line, warning_lines
 from crashdae.solve.idas import MIN_ATOL, MIN_RTOL
-from crashdae.workflows import bench, sweep
+from crashdae.workflows import bench, keys, sweep
 from crashdae.workflows.export import export_case
 from crashdae.workflows.optimize.workflow import connect, optimize
 from crashdae.workflows.run import simulate
@@ -172,14 +172,16 @@ def _cmd_study(args) -> int:
     if args.jobs < 1:
         raise ConfigError("--jobs", "", f"must be >= 1 (got {args.jobs})")
     _output_folder(args)
+    options = _study_options(args)
+    claim_folder(args.out, "study.json", {"study": args.name, **options}, "study")
     study = importlib.import_module(f"crashdae.app.study.{STUDIES[args.name]}")
-    print(f"wrote {study.run(args.out, **_study_options(args))}")
+    print(f"wrote {study.run(args.out, **options)}")
     return 0
 
 
 def _cmd_export(args) -> int:
     out = export_case(args.source, args.out, _case_options(args), args.overrides,
-                      build=args.build)
+                      build=args.build, force=args.force)
     print(f"wrote {out}/ (model.c, driver, parameters.txt, Makefile, README.md); "
           + (f"built {out}/simulate" if args.build else f"build with: make -C {out}"))
     return 0
@@ -258,12 +260,23 @@ def _cmd_sweep(args) -> int:
     _output_folder(args)
     counts = sweep.run(spec, args.out, workers=args.workers, scheduler=args.scheduler,
                        progress=not args.quiet)
-    print(f"{counts['finished']} of {counts['rows']} runs in {counts['runs_csv']}, "
-          f"{counts['failed']} failed")
+    print(sweep.results_table(args.out, spec))
+    print(f"{counts['finished']} of {counts['rows']} runs in {counts['runs_csv']} (sorted by "
+          f"row when complete), {counts['failed']} failed")
     if counts["failed"]:
         print(f"error: sweep: {counts['failed']} of {counts['rows']} runs failed "
               f"(status and reason in {counts['runs_csv']})", file=sys.stderr)
         return EXIT_SOLVER_FAILED
+    return 0
+
+
+def _cmd_keys(args) -> int:
+    rows = keys.key_rows(_load_source(args))
+    if args.json:
+        print(json.dumps(rows, indent=2))
+    else:
+        print(keys.format_rows(rows))
+        print(f"{len(rows)} keys; give any as --set KEY=VALUE (values as in TOML)")
     return 0
 
 
@@ -370,8 +383,11 @@ def _add_export_command(sub) -> None:
                                    "`make -C DIR` builds DIR/simulate.")
     _add_source(p)
     _add_set(p)
-    p.add_argument("--out", metavar="DIR", required=True, help="folder to write (new or empty)")
+    p.add_argument("--out", metavar="DIR", required=True,
+                   help="folder to write: new, empty, or an earlier export not edited since")
     p.add_argument("--build", action="store_true", help="also run make in DIR")
+    p.add_argument("--force", action="store_true",
+                   help="overwrite the export's files in DIR even if edited or not ours")
     p.set_defaults(func=_cmd_export)
 
 
@@ -470,6 +486,20 @@ def _cmd_optimize(args) -> int:
     return 0
 
 
+def _add_keys_command(sub) -> None:
+    p = sub.add_parser("keys", help="list every key --set accepts, with value, unit, range "
+                                    "and meaning",
+                       description="Every key of the case (its files' and the defaults'), as "
+                                   "--set takes it: the value now, its unit, the range the "
+                                   "input checks accept, and what it means.",
+                       epilog="example: crashdae keys models/eh101.toml --airbags design1 "
+                              "| grep airbag.bag")
+    _add_source(p)
+    _add_set(p)
+    p.add_argument("--json", action="store_true", help="print the keys as a JSON list")
+    p.set_defaults(func=_cmd_keys)
+
+
 def _add_bench_command(sub) -> None:
     p = sub.add_parser("bench", help="time the backends side by side and print ratios",
                        description="IDAS, IDA and the 1e-5 s fixed step on the same cases, "
@@ -486,7 +516,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     for add_command in (_add_bag_command, _add_springs_command, _add_crash_command, _add_study_command,
                         _add_export_command, _add_sens_command, _add_sweep_command, _add_optimize_command,
-                        _add_bench_command):
+                        _add_keys_command, _add_bench_command):
         add_command(sub)
     return parser
 

@@ -49,7 +49,11 @@ class Case(Protocol):
         """Every numeric ``--set`` key (list entries as key[i]) and its value."""
 
     def schema(self) -> dict[str, Field]:
-        """Every key's Field (bounds and meaning), for the exported program's checks."""
+        """Every key's Field (bounds and meaning): the keys ``--set`` accepts, and the
+        exported program's checks."""
+
+    def settings(self) -> dict:
+        """Every key of ``schema()`` with its loaded value (numbers, text, lists)."""
 
     def relations(self) -> list:
         """The conditions between keys (core/relations.py)."""

@@ -1,6 +1,7 @@
 """Writing result files so that a reader never sees a half-written one."""
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from contextlib import contextmanager
@@ -53,3 +54,20 @@ def atomic_open(path, mode: str = "w", **kwargs):
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def claim_folder(out, name: str, request: dict, what: str) -> None:
+    """``out`` holds the results of one request, stored as ``out/name`` (JSON): a
+    different request is refused (naming ``what`` it holds) rather than mixed with, or
+    written over, the earlier results; the same request may run again (resume)."""
+    path = Path(out) / name
+    if path.exists():
+        try:
+            earlier = json.loads(path.read_text())
+        except ValueError:
+            earlier = None
+        if earlier != request:
+            raise ConfigError("--out", str(out), f"holds the results of a different {what} "
+                              f"({name} differs): give another folder")
+        return
+    atomic_write_text(path, json.dumps(request, indent=2) + "\n")

@@ -6,7 +6,10 @@ reason, and is raised as :class:`ConfigError`; the CLI prints it as one line
 """
 from __future__ import annotations
 
+import difflib
+import json
 import math
+import numbers
 import tomllib
 import warnings
 from dataclasses import dataclass
@@ -189,8 +192,19 @@ def bounds_of(field: "Field") -> tuple[tuple[Bounds, ...], tuple[Bounds, ...]]:
     return parts(field.check), parts(field.warn)
 
 
+@dataclass(frozen=True)
+class OneOf:
+    """A value among ``choices`` (readable as data: ``crashdae keys`` lists them)."""
+
+    choices: tuple
+
+    def __call__(self, v):
+        return None if v in self.choices else (
+            f"must be one of {', '.join(map(repr, self.choices))} (got {v!r})")
+
+
 def one_of(*choices):
-    return lambda v: None if v in choices else f"must be one of {', '.join(map(repr, choices))} (got {v!r})"
+    return OneOf(choices)
 
 
 def _typed(kind: str, value: Any) -> str | None:
@@ -256,6 +270,22 @@ def read_toml(path: str | Path) -> dict:
         raise ConfigError(str(path), "", "not a UTF-8 text file") from None
 
 
+def toml_value(v) -> str:
+    """``v`` (a number, text, boolean or list of them) as a TOML value: what
+    parse_override reads back as ``v``."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, numbers.Integral):
+        return str(int(v))
+    if isinstance(v, numbers.Real):
+        return repr(float(v))
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} as TOML")
+
+
 def parse_override(text: str) -> tuple[str, Any]:
     """'a.b=VALUE' -> ('a.b', value typed as TOML; bare words are strings)."""
     if "=" not in text:
@@ -268,6 +298,20 @@ def parse_override(text: str) -> tuple[str, Any]:
     except tomllib.TOMLDecodeError:
         value = raw
     return key, value
+
+
+def unknown_key(key: str, known, hints: dict[str, str] | None = None) -> str:
+    """The reason for an unknown ``key``: "unknown key", with the closest ``known`` keys
+    ("did you mean ..."), or ``hints[key]`` (a key of another namespace, such as a bag
+    file's key given to a crash without its ``airbag.`` prefix) first."""
+    hint = (hints or {}).get(key)
+    if hint:
+        return f"unknown key; did you mean {hint}?"
+    close = difflib.get_close_matches(key, list(known), n=3, cutoff=0.75)
+    close += [k for k in known if k.endswith("." + key) and k not in close][:3 - len(close)]
+    if not close:
+        return "unknown key (crashdae keys SOURCE lists them)"
+    return f"unknown key; did you mean {' or '.join(close)}?"
 
 
 def validate(schema: dict[str, Field], flat: dict[str, Any], origins: dict[str, str],
@@ -283,7 +327,7 @@ def validate(schema: dict[str, Field], flat: dict[str, Any], origins: dict[str, 
             out[key] = value
             continue
         if key not in schema:
-            raise ConfigError(origins.get(key, "?"), key, "unknown key")
+            raise ConfigError(origins.get(key, "?"), key, unknown_key(key, schema))
         fld = schema[key]
         reason = _typed(fld.kind, value) or (fld.check(value) if fld.check else None)
         if reason:
@@ -303,8 +347,10 @@ def validate(schema: dict[str, Field], flat: dict[str, Any], origins: dict[str, 
 
 
 def load(path: str | Path, schema: dict[str, Field], overrides: list[str] | None = None,
-         optional_prefixes: tuple[str, ...] = ("description",)) -> dict[str, Any]:
-    """Read, override and validate a model file -> flat dict of dotted keys."""
+         optional_prefixes: tuple[str, ...] = ("description",),
+         hints: dict[str, str] | None = None) -> dict[str, Any]:
+    """Read, override and validate a model file -> flat dict of dotted keys (``hints``:
+    unknown_key's)."""
     origin = str(path)
     flat = flatten(read_toml(path))
     origins = {key: origin for key in flat}
@@ -313,7 +359,7 @@ def load(path: str | Path, schema: dict[str, Field], overrides: list[str] | None
     for text in overrides or []:
         key, value = parse_override(text)
         if key not in schema:
-            raise ConfigError("--set", key, "unknown key")
+            raise ConfigError("--set", key, unknown_key(key, schema, hints))
         flat[key] = value
         origins[key] = "--set"
     return validate(schema, flat, origins, optional_prefixes)

@@ -5,11 +5,14 @@
 
 Everything is checked before the folder is touched: the case (as for
 ``crashdae crash`` / ``crashdae bag``), the folder (new, empty, or an earlier
-export), and what building needs (a C compiler, make, the SUNDIALS and KLU
-headers).  A failure removes what this call wrote.
+export whose files are as it wrote them: ``export.sha256`` holds their digests),
+and what building needs (a C compiler, make, the SUNDIALS and KLU headers).
+``force`` overwrites an edited or foreign folder's files of these names.  A
+failure removes what this call wrote.
 """
 from __future__ import annotations
 
+import hashlib
 import os
 import shutil
 import subprocess
@@ -17,6 +20,7 @@ from pathlib import Path
 
 from crashdae import cases
 from crashdae.core import relations as validity
+from crashdae.core.files import atomic_write_text
 from crashdae.core.schema import ConfigError
 from crashdae.codegen.generate import DRIVER_FILES, PART_FILES, write_sources
 
@@ -24,6 +28,8 @@ from crashdae.codegen.generate import DRIVER_FILES, PART_FILES, write_sources
 EXPORT_FILES = set(DRIVER_FILES) | set(PART_FILES) | {
     "model.c", "model_derived.c", "model_info.c", "model_run.c", "model_checks.c",
     "model_margins.c", "parameters.txt", "README.md"}
+#: the digests of an export's files, as ``sha256sum`` writes them (``sha256sum -c`` checks)
+MANIFEST = "export.sha256"
 BUILD_FILES = {"simulate", "libcrashdae_model.so", "history.csv", "summary.json"}
 HEADERS = {"SUNDIALS IDAS": "/usr/include/idas/idas.h",
            "SUNDIALS KLU linear solver": "/usr/include/sunlinsol/sunlinsol_klu.h",
@@ -41,20 +47,50 @@ def check_build_tools() -> None:
                               "apt-get install libsundials-dev")
 
 
-def check_folder(out: Path) -> None:
+def check_folder(out: Path, force: bool = False) -> None:
+    """``out`` is new, empty, or an earlier export unchanged since (its manifest); with
+    ``force`` any folder."""
     if out.exists() and not out.is_dir():
         raise ConfigError("--out", str(out), "exists and is not a folder")
-    if out.is_dir():
-        other = sorted(p.name for p in out.iterdir()
-                       if p.name not in EXPORT_FILES | BUILD_FILES and p.suffix != ".o")
-        if other:
-            raise ConfigError("--out", str(out), f"exists and holds other files "
-                              f"({', '.join(other[:3])}{', ...' if len(other) > 3 else ''}); "
-                              "choose a new or empty folder")
+    if not out.is_dir() or force:
+        return
+    other = sorted(p.name for p in out.iterdir()
+                   if p.name not in EXPORT_FILES | BUILD_FILES | {MANIFEST} and p.suffix != ".o")
+    if other:
+        raise ConfigError("--out", str(out), f"exists and holds other files "
+                          f"({', '.join(other[:3])}{', ...' if len(other) > 3 else ''}); "
+                          "choose a new or empty folder, or --force")
+    ours = sorted(p.name for p in out.iterdir() if p.name in EXPORT_FILES)
+    if ours and not (out / MANIFEST).is_file():
+        raise ConfigError("--out", str(out), f"holds {ours[0]} but was not written by crashdae "
+                          f"export (no {MANIFEST}); choose a new folder, or --force")
+    edited = [name for name, digest in _manifest(out).items()
+              if (out / name).is_file() and _sha256(out / name) != digest]
+    if edited:
+        raise ConfigError("--out", str(out), f"{edited[0]} was edited since it was exported "
+                          f"({MANIFEST}); keep it elsewhere, or --force to overwrite it")
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _manifest(out: Path) -> dict[str, str]:
+    """file name -> sha256 of an earlier export (empty if none)."""
+    path = out / MANIFEST
+    if not path.is_file():
+        return {}
+    pairs = (line.split(maxsplit=1) for line in path.read_text().splitlines() if line.strip())
+    return {name.strip(): digest for digest, name in pairs}
+
+
+def write_manifest(out: Path) -> None:
+    names = sorted(p.name for p in out.iterdir() if p.name in EXPORT_FILES)
+    atomic_write_text(out / MANIFEST, "".join(f"{_sha256(out / n)}  {n}\n" for n in names))
 
 
 def export_case(source, out_dir, options: dict | None = None, overrides=None,
-                build: bool = False) -> Path:
+                build: bool = False, force: bool = False) -> Path:
     """Write ``out_dir`` (see the module doc) for the case ``source`` with ``options``
     (cases/base.py); with ``build`` also run make in it."""
     overrides = list(overrides or [])
@@ -63,12 +99,13 @@ def export_case(source, out_dir, options: dict | None = None, overrides=None,
     plan, p = case.plan(model), case.parameters(model)
     origin = case.command("export") + "".join(f" --set {o}" for o in overrides)
     out = Path(out_dir)
-    check_folder(out)
+    check_folder(out, force)
     check_build_tools()
     created = not out.exists()
     try:
         checks = validity.export_checks(model, case.schema(), case.values(), case.relations())
         write_sources(model, plan.recorded(model), out, plan, p, origin, checks)
+        write_manifest(out)
         if build:
             _make(out)
     except BaseException:

@@ -27,6 +27,7 @@ import numpy as np
 from tqdm import tqdm
 
 from crashdae import cases
+from crashdae.core.files import atomic_write_text, claim_folder
 from crashdae.core.result import SolverError
 from crashdae.core.schema import ConfigError
 from crashdae.core.terminal import warning_lines
@@ -141,7 +142,8 @@ def check_keys(spec: SweepSpec, origin: str) -> None:
         try:
             spec.case(list(spec.overrides) + [f"{key}={spec.rows[0][i]}"])
         except ConfigError as exc:
-            if exc.key.endswith(key) and exc.reason in ("unknown key", "no airbags in this case"):
+            if exc.key.endswith(key) and (exc.reason.startswith("unknown key")
+                                       or exc.reason == "no airbags in this case"):
                 raise ConfigError(origin, key, exc.reason) from None
 
 
@@ -184,25 +186,13 @@ def finished_rows(out: Path, spec: SweepSpec) -> set[int]:
     return done
 
 
-def _check_spec(out: Path, spec: SweepSpec) -> None:
-    """A folder holds one sweep: resuming needs the same request."""
-    path = out / SPEC_FILE
-    doc = asdict(spec)
-    if path.exists():
-        if json.loads(path.read_text()) != doc:
-            raise ConfigError(str(path), "", "this folder holds a different sweep "
-                                             "(resume needs the same request, or a new --out)")
-        return
-    path.write_text(json.dumps(doc, indent=1) + "\n")
-
-
 def run(spec: SweepSpec, out_dir, workers: int = 1, scheduler: str | None = None,
         progress: bool = True, connect_timeout_s: float = 20.0) -> dict:
     """Run every row not yet in DIR/runs.csv; returns counts of the whole sweep."""
     client = dask_client(scheduler, connect_timeout_s) if scheduler else None  # before any file
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    _check_spec(out, spec)
+    claim_folder(out, SPEC_FILE, asdict(spec), "sweep (resume needs the same request)")
     done = finished_rows(out, spec)
     todo = [i for i in range(len(spec.rows)) if i not in done]
     bar = tqdm(total=len(spec.rows), initial=len(done), unit="run", disable=not progress,
@@ -222,7 +212,17 @@ def run(spec: SweepSpec, out_dir, workers: int = 1, scheduler: str | None = None
         else:
             _run_local(spec, todo, workers, record)
     bar.close()
+    sort_when_finished(out, spec)
     return summarise(out, spec)
+
+
+def sort_when_finished(out: Path, spec: SweepSpec) -> None:
+    """runs.csv in row order once every row is in it (appended in completion order)."""
+    path = out / RUNS_FILE
+    lines = path.read_text().splitlines(keepends=True)
+    body = sorted(lines[1:], key=lambda line: int(line.split(",", 1)[0]))
+    if len(body) == len(spec.rows) and body != lines[1:]:
+        atomic_write_text(path, "".join(lines[:1] + body))
 
 
 def warm(spec: SweepSpec) -> None:
@@ -274,6 +274,33 @@ def summarise(out: Path, spec: SweepSpec) -> dict:
     failed = [r for r in rows if r["status"] != "ok"]
     return {"rows": len(spec.rows), "finished": len(rows), "failed": len(failed),
             "runs_csv": str(out / RUNS_FILE)}
+
+
+def results_table(out_dir, spec: SweepSpec, most: int = 20, results: int = 4) -> str:
+    """The finished runs as a small table: swept keys, status and the first ``results``
+    result columns; past ``most`` rows, the lowest and highest by the first result."""
+    rows = read_runs(out_dir)
+    shown = list(spec.results)[:results]
+    title = "every run"
+    ok = [r for r in rows if r["status"] == "ok" and r[shown[0]] != ""]
+    if len(rows) > most and ok:
+        ranked = sorted(ok, key=lambda r: float(r[shown[0]]))
+        half = most // 2
+        rows = ranked[:half] + ranked[-half:] if len(ranked) > most else ranked
+        title = f"lowest and highest {half} by {shown[0]}, of {len(ok)} finished"
+    columns = ["row", *spec.keys, "status", *shown]
+    width = {c: max(len(c), *(len(_short(r[c])) for r in rows)) for c in columns}
+    lines = [f"{title}:", "  ".join(f"{c:>{width[c]}s}" for c in columns)]
+    lines += ["  ".join(f"{_short(r[c]):>{width[c]}s}" for c in columns) for r in rows]
+    return "\n".join(lines)
+
+
+def _short(text: str) -> str:
+    """A cell as printed: numbers to 5 significant digits."""
+    try:
+        return f"{float(text):.5g}"
+    except ValueError:
+        return text
 
 
 def read_runs(out_dir) -> list[dict]:

@@ -26,6 +26,7 @@ import numpy as np
 from crashdae import cases
 from crashdae.codegen.ccode import LibraryFunction
 from crashdae.core.files import MODELS_DIR
+from crashdae.core.schema import toml_value
 from crashdae.solve.native import NativeLibrary
 from crashdae.workflows.run import simulate
 
@@ -61,17 +62,13 @@ def refined_nodes_and_beams(aircraft: dict, factor: int) -> tuple[dict, list]:
     return nodes, out
 
 
-def _toml_value(v) -> str:
-    return f'"{v}"' if isinstance(v, str) else repr(float(v)) if isinstance(v, float) else str(v)
-
-
 def refined_file(text: str, factor: int) -> str:
     """The aircraft file with its [nodes] table and ``beams`` list replaced."""
     nodes, beams = refined_nodes_and_beams(tomllib.loads(text), factor)
     lines = text.split("\n")
     start = lines.index("[nodes]")
     end = next(i for i in range(start + 1, len(lines)) if lines[i].startswith("["))
-    node_lines = [f"{n} = {{ " + ", ".join(f"{k} = {_toml_value(v)}" for k, v in d.items()) + " }"
+    node_lines = [f"{n} = {{ " + ", ".join(f"{k} = {toml_value(v)}" for k, v in d.items()) + " }"
                   for n, d in nodes.items()]
     lines[start + 1:end] = node_lines + [""]
     b0 = next(i for i, s in enumerate(lines) if s.startswith("beams = ["))

@@ -98,7 +98,7 @@ def _occupant_peak(row) -> float:
     """The larger magnitude of the pilot and passenger peaks (g), NaN if the run failed."""
     if row["status"] != "ok":
         return float("nan")
-    return max(abs(float(row["peak_pilot_g"])), abs(float(row["peak_passenger_g"])))
+    return max(abs(float(row["peaks_g.pilot"])), abs(float(row["peaks_g.passenger"])))
 
 
 def height_pressure(out: Path, workers: int, heights, pressures, progress=True) -> dict:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+import warnings
 from functools import lru_cache
 from pathlib import Path
 
@@ -165,7 +166,8 @@ def _unpack_valve_pairs(values, where):
 
 
 def load_case(path: str | Path, overrides: list[str] | None = None) -> "BagCase":
-    values = cfg.load(path, SCHEMA, overrides)
+    hints = {f"airbag.{k}": k for k in SCHEMA}          # a crash's name of the key
+    values = cfg.load(path, SCHEMA, overrides, hints=hints)
     where = cfg.origin_of(overrides, path)
     _unpack_valve_pairs(values, where)
     _check_vent(values, where)
@@ -288,16 +290,23 @@ def _inflator_gas(values, origin):
 
 
 def _check_vent(values, origin):
+    """A key of the other vent law is refused, unless ``bag.vent.model`` was switched by
+    ``--set`` and the key comes from the file: it is then dropped, with a warning."""
     model = values["bag.vent.model"]
-    if model == "constant_rate":
-        for key in ORIFICE_ONLY:
-            if values[key] != SCHEMA[key].default:
-                raise cfg.ConfigError(origin(key), key,
-                                      "only used by vent model 'orifice' (model is 'constant_rate')")
-    elif values["bag.vent.rate_Pa_per_s"] > 0:
-        raise cfg.ConfigError(origin("bag.vent.rate_Pa_per_s"), "bag.vent.rate_Pa_per_s",
-                              "only used by vent model 'constant_rate' (model is 'orifice')")
-    else:
+    other = ORIFICE_ONLY if model == "constant_rate" else ("bag.vent.rate_Pa_per_s",)
+    owner = "orifice" if model == "constant_rate" else "constant_rate"
+    for key in other:
+        if values[key] == SCHEMA[key].default:
+            continue
+        if origin("bag.vent.model") == "--set" and origin(key) != "--set":
+            warnings.warn(cfg.RangeWarning(
+                f"{origin(key)}: {key}: dropped (the file's vent model '{owner}' is switched "
+                f"to '{model}' by --set)"), stacklevel=2)
+            values[key] = SCHEMA[key].default
+            continue
+        raise cfg.ConfigError(origin(key), key, f"only used by vent model '{owner}' (model is "
+                              f"'{model}'; --set bag.vent.model={owner} or leave this key out)")
+    if model == "orifice":
         _check_valve(values, origin)
 
 
@@ -446,6 +455,9 @@ class BagCase:
     def values(self) -> dict[str, float]:
         """All numeric keys (lists expanded to key[i]) -> value."""
         return cfg.numeric_values(self.values_by_key.items())
+
+    def settings(self) -> dict:
+        return dict(self.values_by_key)
 
     def schema(self) -> dict[str, Field]:
         return SCHEMA

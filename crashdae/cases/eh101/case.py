@@ -129,6 +129,12 @@ class CrashCase:
             items += [(f"{prefix}.{k}", v) for k, v in design.values_by_key.items()]
         return cfg.numeric_values(items)
 
+    def settings(self) -> dict:
+        out = {**self.aircraft, **self.scenario}
+        for prefix, design in self.bag_designs():
+            out.update({f"{prefix}.{k}": v for k, v in design.settings().items()})
+        return out
+
     def parameters(self, model: Model) -> np.ndarray:
         vals = self.values()
         return model.parameter_vector({k: vals[k] for k in model.param_names})

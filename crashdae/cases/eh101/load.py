@@ -93,7 +93,28 @@ def airbag_design_path(airbags: str, models_dir: Path = MODELS_DIR) -> Path:
 def load_case(aircraft_path, test, airbags: str = "none", airbag_model: str = "gas",
               overrides=None, models_dir: Path = MODELS_DIR, seats: str = "rigid") -> CrashCase:
     """``test``: 1, 2, 3 or a scenario file; ``airbags``: none, designN or a file;
-    ``seats``: rigid (the paper's) or stroking (the aircraft file's [seats.<occupant>])."""
+    ``seats``: rigid (the paper's) or stroking (the aircraft file's [seats.<occupant>]).
+    An unknown ``--set`` key is refused with the closest keys of the whole case."""
+    try:
+        return _load_case(aircraft_path, test, airbags, airbag_model, overrides, models_dir, seats)
+    except ConfigError as exc:
+        if exc.origin != "--set" or not exc.reason.startswith("unknown key"):
+            raise
+        known = case_keys(aircraft_path, airbags != "none")
+        needs = "" if airbags != "none" else " (with --airbags)"
+        hints = {k: f"airbag.{k}{needs}" for k in bagcase.SCHEMA}
+        raise ConfigError("--set", exc.key, cfg.unknown_key(exc.key, known, hints)) from None
+
+
+def case_keys(aircraft_path, with_airbags: bool) -> list[str]:
+    """Every key of a crash case: the aircraft file's, the scenario's and, with airbags,
+    the design's (``airbag.`` prefixed)."""
+    keys = list(_aircraft_schema(cfg.read_toml(aircraft_path), str(aircraft_path)))
+    keys += list(SCENARIO_SCHEMA)
+    return keys + ([f"airbag.{k}" for k in bagcase.SCHEMA] if with_airbags else [])
+
+
+def _load_case(aircraft_path, test, airbags, airbag_model, overrides, models_dir, seats) -> CrashCase:
     cfg.check_repeated(overrides)
     if seats not in SEAT_MODELS:
         raise ConfigError("--seats", str(seats), f"must be one of {', '.join(SEAT_MODELS)}")

@@ -34,14 +34,11 @@ CUT_SHIFT_S = 2e-3
 
 
 #: a sweep's result columns -> their place in the summary
-SWEEP_COLUMNS = {
-    **{f"peak_{role}_g": f"peaks_g.{role}" for role in ROLES},
-    **{key: key for key in ("t_rebound_s", "oleo_peak_N", "cabin_airbag_peak_N",
-                            "cabin_airbag_peak_pressure_Pa")},
-    **{f"dri_{occ}": f"occupants.{occ}.dri" for occ in OCCUPANTS},
-    **{f"lumbar_{occ}_N": f"occupants.{occ}.lumbar_load_N" for occ in OCCUPANTS},
-    **{f"seat_stroke_{occ}_m": f"occupants.{occ}.stroke_used_m" for occ in OCCUPANTS},
-}
+SWEEP_COLUMNS = {path: path for path in (
+    "peaks_g.pilot", "peaks_g.passenger", "occupants.pilot.dri", "occupants.passenger.dri",
+    *(f"peaks_g.{role}" for role in ROLES if role not in OCCUPANTS),
+    "t_rebound_s", "oleo_peak_N", "cabin_airbag_peak_N", "cabin_airbag_peak_pressure_Pa",
+    *(f"occupants.{occ}.{key}" for occ in OCCUPANTS for key in ("lumbar_load_N", "stroke_used_m")))}
 SETTING_KEYS = ("scenario.t_end_s", "scenario.output_step_s", "scenario.rtol", "scenario.atol", "")
 
 

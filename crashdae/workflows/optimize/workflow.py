@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from crashdae.cases.eh101.load import airbag_design_path
-from crashdae.core.files import atomic_write_text, make_output_folder
-from crashdae.core.schema import ConfigError, parse_override, read_toml
+from crashdae.core.files import atomic_write_text, claim_folder, make_output_folder
+from crashdae.core.schema import ConfigError, parse_override, read_toml, toml_value
 from crashdae.workflows.optimize import report
 from crashdae.workflows.sweep import dask_client
 from crashdae.workflows.optimize.front import epsilon_front
@@ -96,14 +96,7 @@ def _claim(out: Path, spec_path, spec: OptimisationSpec, front: int, start) -> N
                "starts": spec.optimizer["starts"], "front": front}
     if start:
         request["start"] = {k: float(v) for k, v in start.items()}
-    path = out / REQUEST
-    if path.exists():
-        earlier = json.loads(path.read_text())
-        if earlier != request:
-            raise ConfigError("--out", str(out), "holds the results of a different "
-                              "optimisation (spec or options changed): give another folder")
-    else:
-        atomic_write_text(path, json.dumps(request, indent=2) + "\n")
+    claim_folder(out, REQUEST, request, "optimisation (spec or options changed)")
 
 
 def _document(problem: Problem, chosen: StartResult, results, checked: dict, evaluator,
@@ -163,7 +156,7 @@ def _set_nested(table: dict, parts: list[str], value) -> None:
 
 def toml_text(table: dict, prefix: str = "") -> str:
     """A TOML document of nested tables of numbers, text, booleans and lists."""
-    lines = [f"{k} = {_toml_value(v)}" for k, v in table.items() if not isinstance(v, dict)]
+    lines = [f"{k} = {toml_value(v)}" for k, v in table.items() if not isinstance(v, dict)]
     text = "\n".join(lines) + ("\n" if lines else "")
     for k, v in table.items():
         if isinstance(v, dict):
@@ -172,13 +165,3 @@ def toml_text(table: dict, prefix: str = "") -> str:
     return text
 
 
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float, np.floating)):
-        return repr(float(v)) if isinstance(v, (float, np.floating)) else str(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"cannot write {v!r} as TOML")
