@@ -6,9 +6,14 @@ The same rule table drives this reading, the exported program's summary
 """
 from __future__ import annotations
 
+import json
+
 import numpy as np
 
-from crashdae.analysis.peaks import negative_peak, window
+from crashdae.analysis.filters import cfc_filter
+from crashdae.analysis.peaks import negative_peak, still_rising, window
+from crashdae.analysis.tolerance import time_above
+from crashdae.core import plan as kinds
 from crashdae.core.plan import AT_EVENT, AT_MAX_OF, EVENT_TIME, MAX, MIN_REFINED, NEG_MIN, NULL, SummaryRule
 
 
@@ -53,6 +58,60 @@ def rule_value(result, rule: SummaryRule) -> tuple[float | None, float | None]:
     raise ValueError(f"unknown summary rule kind {rule.kind}")
 
 
+def reading_value(result, rule: SummaryRule, settings, found: dict):
+    """The value of one reading (RunPlan.readings; kinds in core/plan.py): ``settings``
+    the run's, ``found`` the values read so far by dotted path."""
+    k, x = rule.kind, (result[rule.signal] if rule.signal and rule.kind != kinds.PARAMETER
+                       else None)
+    t_cut = result.event_time(rule.before) if rule.before else None
+    if k == kinds.FILTERED_MIN:
+        return negative_peak(*cfc_filter(result.t, x, rule.level), t_cut)[0]
+    if k in (kinds.AT_START, kinds.AT_END):
+        return float(x[0 if k == kinds.AT_START else -1])
+    if k == kinds.MAX_DRIFT:
+        return float(np.max(np.abs(x - x[0])) / result[rule.of][0])
+    if k == kinds.TIME_OF_MAX:
+        return float(result.t[int(np.argmax(x))])
+    if k in (kinds.TIME_BEYOND, kinds.LONGEST_BEYOND):
+        return time_above(result.t, x, rule.level)[0 if k == kinds.TIME_BEYOND else 1]
+    if k in (kinds.AT_MOST, kinds.AT_LEAST, kinds.BELOW):
+        v = found[rule.of]
+        return None if v is None else bool(v <= rule.level if k == kinds.AT_MOST else
+                                           v >= rule.level if k == kinds.AT_LEAST else
+                                           v < rule.level)
+    if k in (kinds.ON_CUT, kinds.OWN_PEAK, kinds.OWN_PEAK_TIME):
+        return _cut_reading(result, x, t_cut, k) if t_cut is not None else None
+    if k == kinds.STILL_RISING:
+        return still_rising(result.t, x)
+    return {kinds.CONSTANT: lambda: rule.level, kinds.TEXT: lambda: json.loads(rule.text),
+            kinds.PARAMETER: lambda: result.parameters[rule.signal],
+            kinds.SETTING: lambda: float(settings[int(rule.level)]),
+            kinds.OVERRIDES: lambda: json.loads(rule.text),
+            kinds.PARAMETERS_FILE: lambda: None}[k]()
+
+
+def _cut_reading(result, x, t_cut, kind):
+    """Whether the minimum before the cut is its last sample (the signal still falling
+    there), and then the first local minimum after the cut (value or time)."""
+    sel = np.flatnonzero(window(result.t, t_cut))
+    last = sel[-1]
+    on_cut = bool(sel[np.argmin(x[sel])] == last)
+    if kind == kinds.ON_CUT:
+        return on_cut
+    after = np.flatnonzero((x[last + 1:-1] <= x[last:-2]) & (x[last + 1:-1] <= x[last + 2:]))
+    if not on_cut or not len(after):
+        return None
+    k = last + 1 + int(after[0])
+    return float(x[k] if kind == kinds.OWN_PEAK else result.t[k])
+
+
+def _shifted_peak(result, rule: SummaryRule):
+    """A MIN_REFINED rule with its cut moved by ``level``: null without the event."""
+    t_cut = result.event_time(rule.before)
+    return (None, None) if t_cut is None else negative_peak(
+        result.t, result[rule.signal], t_cut + rule.level)
+
+
 def place(out: dict, group: str) -> dict:
     """The nested dict of a dotted group ("occupants.pilot"), made where missing."""
     for part in filter(None, group.split(".")):
@@ -60,12 +119,44 @@ def place(out: dict, group: str) -> dict:
     return out
 
 
-def read_rules(result, rules) -> dict:
-    """Every rule's value at its group and key, and its time under ``time_group``."""
+def read_rules(result, rules, settings=()) -> dict:
+    """Every rule's value at its group and key, and its time under ``time_group``; a
+    STILL_RISING rule's key is listed in its group if its signal still rises."""
     out: dict = {}
+    found: dict = {}
     for rule in rules:
-        value, t = rule_value(result, rule)
+        if rule.kind == MIN_REFINED and rule.level:
+            value, t = _shifted_peak(result, rule)
+        elif rule.kind <= AT_EVENT:
+            value, t = rule_value(result, rule)
+        else:
+            value, t = reading_value(result, rule, settings, found), None
+        path = f"{rule.group}.{rule.key}" if rule.group else rule.key
+        found[path] = value
+        if rule.kind == kinds.STILL_RISING:
+            listed = out.setdefault(rule.group, [])
+            listed += [rule.key] if value else []
+            continue
         place(out, rule.group)[rule.key] = value
         if rule.time_group:
             place(out, rule.time_group)[rule.key] = t
     return out
+
+
+def window_readings(rules) -> tuple[SummaryRule, ...]:
+    """``windows`` of the summary: the window of each group of peaks (or of a value),
+    "before <event>" or "whole run"."""
+    peaks = (MIN_REFINED, MAX, NEG_MIN, AT_MAX_OF, kinds.FILTERED_MIN)
+    by_place: dict = {}
+    for r in rules:
+        if r.kind in peaks and not r.level:
+            path = f"{r.group}.{r.key}" if r.group else r.key
+            by_place.setdefault(r.group or path, set()).add((path, r.before))
+    out = []
+    for group, entries in by_place.items():
+        befores = {b for _, b in entries}
+        named = [(group, befores.pop())] if len(befores) == 1 else sorted(entries)
+        out += [SummaryRule("windows", path, kinds.TEXT,
+                            text=json.dumps(f"before {b}" if b else "whole run"))
+                for path, b in named]
+    return tuple(out)

@@ -80,11 +80,14 @@ class Run:
     result: Result
 
     def summary(self) -> dict:
-        """The plan's summary rules' values, the end time and the solver statistics (a
-        case kind adds its own readings by overriding this)."""
-        r = self.result
-        return {**read_rules(r, self.case.plan(self.model).rules), "end_time_s": r.t_end,
-                "solver": {"name": r.backend, **r.stats}}
+        """summary.json: the plan's rules and readings (core/plan.py; the exported
+        program writes the same from the same table), the model, how and when the run
+        ended, its events and the solver's statistics."""
+        r, plan = self.result, self.case.plan(self.model)
+        return {"model": r.model, **read_rules(r, plan.summary_rules(), plan.settings),
+                "end_reason": r.end_reason, "end_time_s": r.t_end,
+                "events": [{"name": e.name, "t_s": e.t, "terminal": e.terminal} for e in r.events],
+                "solver": {"name": r.backend, "rtol": plan.rtol, "atol": plan.atol, **r.stats}}
 
     def history_columns(self) -> dict[str, str]:
         """history.csv column -> signal (the case's plan)."""
@@ -155,7 +158,10 @@ def load(source, options: dict | None = None, overrides=None, kind: str | None =
         if name not in found.options:
             raise ConfigError("--" + name.replace("_", "-"), "",
                               f"is for {_takers(name)}, not the {found.name} case {source}")
-    return found.load(source, given, list(overrides or []))
+    case = found.load(source, given, list(overrides or []))
+    if hasattr(case, "overrides"):            # recorded in its summary
+        case.overrides = tuple(overrides or ())
+    return case
 
 
 def _takers(option: str) -> str:

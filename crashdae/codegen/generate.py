@@ -30,11 +30,13 @@ from crashdae.core import schema as cfg
 from crashdae.core.dae import Model
 from crashdae.codegen import chunks
 from crashdae.codegen.bdf2 import bdf2_pair
-from crashdae.core.plan import RunPlan
+from crashdae.analysis.peaks import SETTLED_REL, SETTLED_WINDOW_S
+from crashdae.core.plan import AT_LEAST, AT_MOST, BELOW, PARAMETER, RunPlan
 from crashdae.core.relations import keys_of
 
 C_DIR = Path(__file__).with_name("c")
-DRIVER_FILES = ("crashdae_model.h", "driver.h", "driver.c", "main.c", "Makefile")
+DRIVER_FILES = ("crashdae_model.h", "driver.h", "driver.c", "main.c", "summary.h", "summary.c",
+                "Makefile")
 #: the generated model's parts, compiled side by side (codegen/chunks.py)
 PART_FILES = tuple(f"model_part{k}.c" for k in range(chunks.PART_FILES))
 #: files whose content decides a native library (values are not among them)
@@ -127,11 +129,8 @@ def model_run_c(model: Model, plan: RunPlan, p, record: tuple[str, ...]) -> str:
     for col, sig in plan.history.items():
         if sig not in index:
             raise ValueError(f"history column {col!r}: signal {sig!r} is not recorded")
-    rules = []
-    for r in plan.rules:
-        rules.append("{%s, %s, %d, %d, %d, %d, %s}" % (
-            _c_string(r.group), _c_string(r.key), r.kind, index.get(r.signal, -1),
-            index.get(r.of, -1), ev_index.get(r.before, -1), _c_string(r.time_group)))
+    rules = [_rule_c(r, plan.summary_rules(), index, ev_index, m.param_names)
+             for r in plan.summary_rules()]
     return "\n".join([
         f"/* {m.name}: values and reporting of one run (written by crashdae export) */",
         "#include <math.h>", '#include "crashdae_model.h"', "",
@@ -144,12 +143,30 @@ def model_run_c(model: Model, plan: RunPlan, p, record: tuple[str, ...]) -> str:
         _c_array("const char *", "cd_history_names", [_c_string(c) for c in plan.history]),
         _c_array("const int", "cd_history_signals", [str(index[s]) for s in plan.history.values()]),
         _c_array("const cd_rule", "cd_rules", rules) if rules else
-        'const cd_rule cd_rules[] = {{"", "", CD_NULL, -1, -1, -1, ""}};\n',
+        'const cd_rule cd_rules[] = {{"", "", CD_NULL, -1, -1, -1, "", 0, ""}};\n',
+        f"const double cd_settled_window_s = {_num(SETTLED_WINDOW_S)}, "
+        f"cd_settled_rel = {_num(SETTLED_REL)};",
         "const char *cd_setting_keys[CD_NSETTINGS] = {%s};" % ", ".join(
             _c_string(k) for k in plan.setting_keys),
         "const double cd_setting_defaults[CD_NSETTINGS] = {%s};" % ", ".join(
             _num(v) for v in plan.settings),
         f"const int cd_keep_every = {plan.keep_every};", ""])
+
+
+def _rule_c(r, rules, index: dict, ev_index: dict, param_names) -> str:
+    """One summary rule as a cd_rule: signals by record index (a PARAMETER's by parameter
+    index), ``of`` a signal, or for AT_MOST/AT_LEAST/BELOW the index of the rule at that
+    dotted path (it comes earlier)."""
+    if r.kind in (AT_MOST, AT_LEAST, BELOW):
+        paths = [f"{q.group}.{q.key}" if q.group else q.key for q in rules]
+        of = paths.index(r.of)
+    else:
+        of = index.get(r.of, -1)
+    signal = (list(param_names).index(r.signal) if r.kind == PARAMETER
+              else index.get(r.signal, -1))
+    return "{%s, %s, %d, %d, %d, %d, %s, %s, %s}" % (
+        _c_string(r.group), _c_string(r.key), r.kind, signal, of, ev_index.get(r.before, -1),
+        _c_string(r.time_group), _num(r.level), _c_string(r.text))
 
 
 def checks_c(model: Model, plan: RunPlan, checks) -> str:

@@ -9,8 +9,27 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-#: summary rule kinds (the same numbers in crashdae/codegen/c/crashdae_model.h)
+#: summary rule kinds (the same numbers in crashdae/codegen/c/crashdae_model.h); the
+#: first seven are a run's results (RunPlan.rules: differentiated by ``crashdae sens``),
+#: the others its further readings (RunPlan.readings), ``level`` their number
 MIN_REFINED, MAX, NEG_MIN, AT_MAX_OF, EVENT_TIME, NULL, AT_EVENT = range(7)
+(FILTERED_MIN,      # MIN_REFINED of the signal filtered with CFC `level` (analysis/filters.py)
+ AT_START, AT_END,  # the signal at the first / last output point
+ MAX_DRIFT,         # max |x - x[0]| / of[0] (an energy balance's drift, analysis/energy.py)
+ TIME_OF_MAX,       # the time of the signal's maximum
+ TIME_BEYOND,       # total time with |x| > level (analysis/tolerance.py)
+ LONGEST_BEYOND,    # longest continuous time with |x| > level
+ AT_MOST, AT_LEAST, BELOW,  # the value of the rule at dotted path `of` <= / >= / < level
+ CONSTANT,          # the number `level`
+ ON_CUT,            # whether the minimum before event `before` is the window's last sample
+ OWN_PEAK, OWN_PEAK_TIME,   # a minimum ON_CUT: the first local minimum after the cut
+ STILL_RISING,      # the key is listed in the group if the signal still rises at the end
+ TEXT,              # the text `text`
+ PARAMETER,         # the run's value of parameter `signal`
+ SETTING,           # the run's setting number `level` (RunPlan.settings)
+ OVERRIDES,         # the --set overrides: `text` (JSON list), then the command line's
+ PARAMETERS_FILE,   # the exported program's parameter file (null in Python)
+ ) = range(7, 27)
 
 #: an adaptive run's step budget: this many internal steps per output interval of its
 #: span, at least MIN_STEP_BUDGET (the same numbers in crashdae/codegen/c/driver.h).
@@ -34,7 +53,10 @@ class SummaryRule:
     ``group``/``key``: where it goes (``group`` "" = top level); ``before``:
     event bounding the window (t <= t_event), or whose time AT_EVENT reads the
     signal at (linear between output points; null if it did not occur);
-    ``time_group``: where the time of the value goes ("" = not reported).
+    ``time_group``: where the time of the value goes ("" = not reported); ``level``
+    and ``text``: the number or text of the readings' kinds.  A MIN_REFINED rule
+    with a ``level`` reads the window with its cut moved by ``level`` s (null without
+    the event).
     """
 
     group: str
@@ -44,6 +66,8 @@ class SummaryRule:
     of: str = ""
     before: str = ""
     time_group: str = ""
+    level: float = 0.0
+    text: str = ""
 
 
 @dataclass(frozen=True)
@@ -64,6 +88,14 @@ class RunPlan:
     #: history.csv column -> signal
     history: dict = field(default_factory=dict)
     rules: tuple[SummaryRule, ...] = ()
+    #: the summary's further readings (kinds from FILTERED_MIN on), after the rules
+    readings: tuple[SummaryRule, ...] = ()
+
+    def summary_rules(self) -> tuple[SummaryRule, ...]:
+        """Every rule of summary.json in its order: the case block, the results, the
+        other readings (Python and the exported program write the same)."""
+        first = tuple(r for r in self.readings if r.group.split(".")[0] == "case")
+        return first + self.rules + tuple(r for r in self.readings if r not in first)
 
     @property
     def settings(self) -> tuple[float, float, float, float, float]:

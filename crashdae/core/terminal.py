@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import sys
 import tempfile
+import time
 from contextlib import contextmanager
 from crashdae.core.schema import RangeWarning
 
@@ -81,3 +82,27 @@ def summary_line(text: str) -> str | None:
         return None
     more = f" (and {len(lines) - 1} more lines)" if len(lines) > 1 else ""
     return f"warning: solver library: {lines[0][:160]}{more}"
+
+
+def progress_shown() -> bool:
+    """Progress lines go to a terminal: on when stderr is one, or as ``CRASHDAE_PROGRESS``
+    (1 or 0) says (a script's or a test's stderr stays free of them by default)."""
+    forced = os.environ.get("CRASHDAE_PROGRESS", "")
+    if forced in ("0", "1"):
+        return forced == "1"
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+@contextmanager
+def waiting(what: str):
+    """One line before a long wait (``what``) and its elapsed time after, on stderr."""
+    shown = progress_shown()
+    t0 = time.perf_counter()
+    if shown:
+        print(f"{what} ...", file=sys.stderr, flush=True)
+    yield
+    if shown:
+        print(f"  done in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)

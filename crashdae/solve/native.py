@@ -218,7 +218,7 @@ class NativeSolver:
                                   same_grid=self.keep_every == 1 and len(t_keep) == len(t))
         stats = {k: int(getattr(res, k)) for k in ("steps", "residual_evals", "jacobian_evals",
                                                      "newton_iters", "error_test_fails",
-                                                     "newton_conv_fails")}
+                                                     "newton_conv_fails", "redone_chunks")}
         stats["solver_wall_s"] = float(res.wall_s)
         return Result(m.name, self.name, t, signals, sorted(hits, key=lambda h: h.t), end, stats,
                       dict(zip(m.param_names, map(float, p))), states)

@@ -49,7 +49,8 @@ def run_program(folder: Path, *args: str, out: Path | None = None) -> ProgramRun
     out = Path(out or Path(folder) / "run")
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    done = subprocess.run([str(Path(folder) / "simulate"), "--out", str(out), *args],
+    done = subprocess.run([str(Path(folder) / "simulate"), "--out", str(out), "--output-step", "0",
+                           *args],
                           capture_output=True, text=True)
     process = time.perf_counter() - t0
     if done.returncode:

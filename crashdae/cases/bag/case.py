@@ -7,6 +7,7 @@ summary.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import json
 import math
 import warnings
 from functools import lru_cache
@@ -25,8 +26,9 @@ from crashdae.components.ellipsoid import AREA_MODELS
 from crashdae.components.impactor import add_impactor, start_before_contact
 from crashdae.components.inflator import INFLATORS
 from crashdae.components.vent import NEVER_S, VENT_MODELS
-from crashdae.core.plan import AT_EVENT, AT_MAX_OF, EVENT_TIME, MAX, NEG_MIN, RunPlan, SummaryRule
-from crashdae.analysis.summary import read_rules
+from crashdae.core.plan import (AT_EVENT, AT_MAX_OF, EVENT_TIME, MAX, NEG_MIN, OVERRIDES,
+                                PARAMETERS_FILE, TEXT, RunPlan, SummaryRule)
+from crashdae.analysis.summary import read_rules, window_readings
 from crashdae.cases.base import Run
 
 G0 = 9.80665  # m/s^2, standard gravity for accelerations in g
@@ -391,7 +393,16 @@ def plan(case: "BagCase", rtol: float | None = None, atol: float | None = None) 
                    setting_keys=SETTING_KEYS,
                    terminal_keys={"max_compression": "simulation.stop_at_max_compression"},
                    history=dict(HISTORY_COLUMNS),
-                   rules=summary_rules(case))
+                   rules=summary_rules(case),
+                   readings=case_readings(case) + window_readings(summary_rules(case)))
+
+
+def case_readings(case: "BagCase") -> tuple:
+    """``case``: the file, every ``--set`` override, the exported program's parameter
+    file (null in Python)."""
+    return (SummaryRule("case", "source", TEXT, text=json.dumps(case.source)),
+            SummaryRule("case", "overrides", OVERRIDES, text=json.dumps(list(case.overrides))),
+            SummaryRule("case", "parameters_file", PARAMETERS_FILE))
 
 
 def summary_rules(case: "BagCase") -> tuple:
@@ -414,6 +425,8 @@ class BagCase:
 
     source: str
     values_by_key: dict
+    #: the --set overrides it was loaded with (recorded in its summary)
+    overrides: tuple = ()
     kind = "bag"
 
     @property
@@ -505,13 +518,6 @@ SWEEP_RESULTS = ("peak_force_N", "max_displacement_m", "peak_deceleration_g",
 @dataclass
 class BagRun(Run):
     """A solved bag case; its summary is its rules' values (SUMMARY_RULES)."""
-
-    def summary(self) -> dict:
-        r = self.result
-        return {"case": self.case.source, **read_rules(r, summary_rules(self.case)),
-                "end_reason": r.end_reason, "end_time_s": r.t_end,
-                "events": [{"name": e.name, "t_s": e.t} for e in r.events],
-                "solver": {"name": r.backend, **r.stats}}
 
     def history_columns(self) -> dict[str, str]:
         return dict(HISTORY_COLUMNS)

@@ -30,6 +30,8 @@ class CrashCase:
     airbags: str = "none"   # as given: none, a shipped design, a design file or positions
     #: --airbags positions: the aircraft file's other designs, (group, design, its nodes)
     airbag_groups: tuple = ()
+    #: the --set overrides it was loaded with (recorded in its summary)
+    overrides: tuple = ()
     kind = "eh101"
 
     # -- bag designs by position -------------------------------------------------------

@@ -10,27 +10,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from crashdae.analysis.energy import EnergyAudit, energy_audit
-from crashdae.analysis.filters import cfc_filter
-from crashdae.analysis.peaks import SETTLED_WINDOW_S, negative_peak, still_rising, window
+from crashdae.analysis.peaks import SETTLED_WINDOW_S, negative_peak
 from crashdae.core.dae import ENERGY_TOTAL, Model
 from crashdae.core.plan import AT_EVENT, AT_MAX_OF, EVENT_TIME, MAX, MIN_REFINED, NULL, RunPlan, SummaryRule
-from crashdae.analysis.criteria import DRI_LIMIT, DURATION_LEVELS_G, LUMBAR_LIMIT_N, PEAK_LIMIT_G
-from crashdae.analysis.summary import read_rules
-from crashdae.analysis.tolerance import durations_above
+from crashdae.analysis.criteria import DRI_LIMIT, LUMBAR_LIMIT_N, PEAK_LIMIT_G
+from crashdae.analysis.summary import read_rules, window_readings
 from crashdae.cases.base import Run
-from crashdae.cases.eh101.schema import OCCUPANTS
-
-ROLES = ("pilot", "passenger", "engine")
+from crashdae.cases.eh101 import readings as crash_readings
+from crashdae.cases.eh101.readings import CUT_SHIFT_S, FILTER_CLASSES, OCCUPANTS, ROLES, TO_REBOUND
 
 #: IDAS restarts (order 1, small first step) at every chunk: 0.05 s chunks of
 #: 5000 output points cost 27% fewer residual evaluations than 5 ms ones
 CHUNK_POINTS = 5000
 #: full state stored on every 10th output point (1e-4 s by default)
 KEEP_EVERY = 10
-FILTER_CLASSES = (60, 180)
-#: the before-rebound cut moved by this much either way (how a peak depends on it)
-CUT_SHIFT_S = 2e-3
 
 
 #: a sweep's result columns -> their place in the summary
@@ -48,13 +41,16 @@ def plan(case: "CrashCase", model: Model, rtol: float | None = None,
     sc = case.scenario
     history = recorded_outputs(model)
     bottoming = bottoming_rules(model)
+    rules = summary_rules(case) + bottoming
+    readings = crash_readings.readings(case, model)
     return RunPlan(t_end_s=sc["scenario.t_end_s"], rtol=rtol or sc["scenario.rtol"],
                    atol=atol or sc["scenario.atol"], output_step_s=sc["scenario.output_step_s"],
                    record=history + tuple(r.signal for r in bottoming if r.signal)
                    + (ENERGY_TOTAL,),
                    keep_every=KEEP_EVERY, chunk_points=CHUNK_POINTS,
                    setting_keys=SETTING_KEYS, history={n: n for n in history},
-                   rules=summary_rules(case) + bottoming)
+                   rules=rules,
+                   readings=readings + window_readings(rules + readings))
 
 
 def summary_rules(case: "CrashCase") -> tuple[SummaryRule, ...]:
@@ -85,11 +81,6 @@ def bottoming_rules(model: Model) -> tuple[SummaryRule, ...]:
         SummaryRule(f"airbags.{b}", "bottomed_t_s", EVENT_TIME, before=f"{b}.bottomed_out"),
         SummaryRule(f"airbags.{b}", "closing_speed_mps", AT_EVENT, f"{b}.compression_rate_mps",
                     before=f"{b}.bottomed_out")))
-
-
-#: an occupant criterion's key -> its key up to rebound
-TO_REBOUND = {"dri": "dri_to_rebound", "lumbar_load_N": "lumbar_load_to_rebound_N",
-              "peak_g": "peak_to_rebound_g"}
 
 
 def occupant_rules(case: "CrashCase", occupant: str) -> list[SummaryRule]:
@@ -149,101 +140,10 @@ class CrashRun(Run):
         r = self.result
         return {role: negative_peak(r.t, self.signal(role), self.t_rebound) for role in ROLES}
 
-    def cut_dependence(self, shift_s: float = CUT_SHIFT_S) -> dict[str, dict]:
-        """Per role: is the peak an interior extremum of the signal, or the last sample
-        before the rebound cut (the signal still rising in magnitude there), and the
-        peak with the cut moved by -shift_s and +shift_s.  A value on the cut belongs
-        to the cut, not to the structure (docs/theory.md, peaks)."""
-        r, t_reb = self.result, self.t_rebound
-        out = {}
-        for role in ROLES:
-            x = self.signal(role)
-            if t_reb is None:
-                out[role] = {"on_cut": None, "minus_shift_g": None, "plus_shift_g": None}
-                continue
-            sel = np.flatnonzero(window(r.t, t_reb))
-            last = sel[-1]
-            on_cut = bool(sel[np.argmin(x[sel])] == last)
-            entry = {"on_cut": on_cut,
-                     "minus_shift_g": negative_peak(r.t, x, t_reb - shift_s)[0],
-                     "plus_shift_g": negative_peak(r.t, x, t_reb + shift_s)[0],
-                     "own_peak_g": None, "own_peak_t_s": None}
-            if on_cut:
-                # where the still-rising signal turns: its first minimum after the cut
-                after = np.flatnonzero((x[last + 1:-1] <= x[last:-2]) & (x[last + 1:-1] <= x[last + 2:]))
-                if len(after):
-                    k = last + 1 + int(after[0])
-                    entry.update(own_peak_g=float(x[k]), own_peak_t_s=float(r.t[k]))
-            out[role] = entry
-        return out
-
-    def filtered_peaks(self, cfc: float) -> dict[str, float]:
-        out = {}
-        for role in ROLES:
-            tf, xf = cfc_filter(self.result.t, self.signal(role), cfc)
-            out[role] = negative_peak(tf, xf, self.t_rebound)[0]
-        return out
-
-    def energy(self) -> EnergyAudit:
-        return energy_audit(self.result, self.model.energy_names, "kinetic_energy_J")
-
-    def summary(self) -> dict:
-        r = self.result
-        rules = read_rules(r, self.case.plan(self.model).rules)
-        audit = self.energy()
-        top = {k: v for k, v in rules.items() if k != "occupants"}
-        return {
-            "case": {"aircraft": self.case.aircraft_file,
-                     "scenario": {k.split(".", 1)[1]: v for k, v in self.case.scenario.items()
-                                  if k.startswith("scenario.")},
-                     "airbags": self.case.design, "airbag_model": self.case.airbag_model,
-                     **({"airbag_positions": self.case.positions()} if self.case.airbag_groups else {}),
-                     "seats": self.case.seats},
-            **top,
-            "peak_cut": {"shift_s": CUT_SHIFT_S, **self.cut_dependence()},
-            "filtered_peaks_g": {f"CFC{c}": self.filtered_peaks(c) for c in FILTER_CLASSES},
-            "occupants": {occ: self.occupant(occ, rules["occupants"][occ]) for occ in OCCUPANTS},
-            "still_changing_at_end": self.still_changing(),
-            "energy": {"initial_kinetic_J": audit.reference_J, "max_drift_rel": audit.max_drift,
-                       "final_J": {k: float(v[-1]) for k, v in audit.terms.items()}},
-            "solver": {"name": r.backend, **r.stats},
-            "end_time_s": r.t_end,
-        }
-
-    def occupant(self, occupant: str, criteria: dict) -> dict:
-        """One occupant's summary: the values of ``occupant_rules`` (``criteria``) with
-        their limits, the time the seat pan spends beyond each level and beyond the
-        25 g tolerance, whether the seat bottomed."""
-        r = self.result
-        beyond = durations_above(r.t, r[f"{occupant}_seat_accel_g"],
-                                 (*DURATION_LEVELS_G, PEAK_LIMIT_G))
-        out = {"seat": self.case.seats, **criteria,
-               "t_dri_s": float(r.t[int(np.argmax(r[f"{occupant}_dri"]))]),
-               "time_beyond_25g_s": beyond[PEAK_LIMIT_G]["total_s"],
-               "longest_beyond_25g_s": beyond[PEAK_LIMIT_G]["longest_s"],
-               "time_beyond_s": {f"{level:g}g": beyond[level]["total_s"]
-                                 for level in DURATION_LEVELS_G},
-               "bottomed": None,
-               "passes": _passes(criteria["dri"], criteria["lumbar_load_N"], criteria["peak_g"]),
-               "passes_to_rebound": _passes(*(criteria[TO_REBOUND[k]] for k in
-                                              ("dri", "lumbar_load_N", "peak_g")))}
-        if self.case.seats == "stroking":
-            out["bottomed"] = criteria["stroke_margin_m"] < 0
-            used = r[f"{occupant}_seat.stroke_used_m"]
-            out["stroke_to_rebound_m"] = float(np.max(used[window(r.t, self.t_rebound)]))
-        return out
-
-    def still_changing(self) -> list[str]:
-        """The occupant criteria (summary keys) still rising in the run's last
-        SETTLED_WINDOW_S (analysis/peaks.py): the run ended before they settled."""
-        r, out = self.result, []
-        signals = {"dri": "{}_dri", "lumbar_load_N": "{}_lumbar_load_N"}
-        if self.case.seats == "stroking":
-            signals["stroke_used_m"] = "{}_seat.stroke_used_m"
-        for occ in OCCUPANTS:
-            out += [f"occupants.{occ}.{key}" for key, signal in signals.items()
-                    if still_rising(r.t, r[signal.format(occ)])]
-        return out
+    def cut_dependence(self) -> dict[str, dict]:
+        """Per role: is the peak the last sample before the rebound cut, and the peak
+        with the cut moved CUT_SHIFT_S either way (the summary's ``peak_cut``)."""
+        return read_rules(self.result, crash_readings.peak_readings())["peak_cut"]
 
     def history_columns(self) -> dict[str, str]:
         return {name: name for name in recorded_outputs(self.model)}
@@ -289,7 +189,7 @@ def _passes(dri, lumbar, peak) -> dict:
 def format_occupants(occupants: dict) -> str:
     """One line per occupant: each criterion against its limit (analysis/criteria.py)."""
     mark = lambda ok: "pass" if ok else "FAIL"
-    lines = [f"  occupants ({next(iter(occupants.values()))['seat']} seats): DRI (limit "
+    lines = [f"  occupants ({next(iter(occupants.values()))['seat']} seats), over the whole run: DRI (limit "
              f"{DRI_LIMIT:g}), lumbar load (limit {LUMBAR_LIMIT_N / 1e3:.2f} kN), seat pan peak "
              f"(limit {PEAK_LIMIT_G:g} g)"]
     for occ, o in occupants.items():

@@ -21,7 +21,7 @@ LDLIBS       = -lsundials_idas -lsundials_sunlinsolklu -lsundials_sunmatrixspars
 all: simulate
 
 # longest first, so that make -j keeps every core busy to the end
-simulate: model_derived.o $(PARTS) driver.o model.o main.o model_info.o model_run.o \
+simulate: model_derived.o $(PARTS) driver.o model.o main.o summary.o model_info.o model_run.o \
           model_checks.o model_margins.o
 	$(CC) $(LDFLAGS) -o $@ $^ $(LDLIBS)
 
@@ -34,7 +34,7 @@ model.o $(PARTS): %.o: %.c
 model_derived.o: model_derived.c
 	$(CC) $(CPPFLAGS) $(DERIVED_CFLAGS) -fPIC -c -o $@ $<
 
-%.o: %.c crashdae_model.h driver.h
+%.o: %.c crashdae_model.h driver.h summary.h
 	$(CC) $(CPPFLAGS) $(CFLAGS) -fPIC -c -o $@ $<
 
 clean:

@@ -42,8 +42,13 @@ enum cd_rule_kind {
   CD_AT_MAX_OF = 3,     /* this signal at the sample where signal `of` is largest */
   CD_EVENT_TIME = 4,    /* time of event `before` (null if it did not occur) */
   CD_NULL = 5,          /* not defined for this model: null */
-  CD_AT_EVENT = 6       /* this signal at the time of event `before`, linear between
+  CD_AT_EVENT = 6,      /* this signal at the time of event `before`, linear between
                            output points (null if the event did not occur) */
+  /* the further readings (crashdae/core/plan.py, which says what each reads) */
+  CD_FILTERED_MIN = 7, CD_AT_START, CD_AT_END, CD_MAX_DRIFT, CD_TIME_OF_MAX, CD_TIME_BEYOND,
+  CD_LONGEST_BEYOND, CD_AT_MOST, CD_AT_LEAST, CD_BELOW, CD_CONSTANT, CD_ON_CUT, CD_OWN_PEAK,
+  CD_OWN_PEAK_TIME, CD_STILL_RISING, CD_TEXT, CD_PARAMETER, CD_SETTING, CD_OVERRIDES,
+  CD_PARAMETERS_FILE
 };
 
 typedef struct {
@@ -54,6 +59,8 @@ typedef struct {
   int of;                  /* CD_AT_MAX_OF: the signal whose maximum picks the sample */
   int before;              /* event index bounding the window (t <= t_event), or -1 */
   const char *time_group;  /* JSON object for the time of the value, or "" */
+  double level;            /* the kind's number (CFC class, level, limit, cut shift) */
+  const char *text;        /* CD_TEXT, CD_OVERRIDES: JSON text */
 } cd_rule;
 
 /* model_info.c: the model's structure (what the driver needs) */
@@ -74,6 +81,8 @@ extern const int cd_nhist, cd_nrules;
 extern const char *cd_history_names[];       /* history.csv columns after t_s */
 extern const int cd_history_signals[];
 extern const cd_rule cd_rules[];
+/* a criterion still rising in a run's last window (crashdae/analysis/peaks.py) */
+extern const double cd_settled_window_s, cd_settled_rel;
 /* run settings, by their --set key: t_end, output step, rtol, atol, max step */
 enum { CD_T_END = 0, CD_OUTPUT_STEP = 1, CD_RTOL = 2, CD_ATOL = 3, CD_MAX_STEP = 4, CD_NSETTINGS = 5 };
 extern const char *cd_setting_keys[CD_NSETTINGS];   /* "" where the case has no such key */

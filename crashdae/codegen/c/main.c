@@ -15,20 +15,31 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "crashdae_model.h"
 #include "driver.h"
+#include "summary.h"
 
+/* the default history.csv holds at most this many numbers (about 4 MB) */
+#define HISTORY_NUMBERS 250000L
 #define EXIT_BAD_INPUT 2
 #define EXIT_SOLVER_FAILED 3
 
 static void usage(FILE *f) {
-  fprintf(f, "usage: simulate [--params FILE] [--out DIR] [--fixed DT] [KEY=VALUE ...]\n"
+  fprintf(f, "usage: simulate [--params FILE] [--out DIR] [--fixed DT] [--output-step DT] "
+             "[KEY=VALUE ...]\n"
              "  model: %s\n"
              "  --params FILE  parameter file (default: parameters.txt beside this program)\n"
              "  --out DIR      folder for history.csv and summary.json (default: .)\n"
              "  --fixed DT     fixed-step BDF2 with step DT (s) instead of adaptive IDAS + KLU\n"
-             "  KEY=VALUE      override one parameter or run setting of the file\n", cd_model_name);
+             "  --output-step DT  history.csv every DT s, a multiple of the output grid's step\n"
+             "                 (0: every grid point; default: the grid thinned 1, 2, 5, 10, 20, ...\n"
+             "                 times to at most %ld numbers, a few MB); the summary reads the\n"
+             "                 whole grid either way\n"
+             "  KEY=VALUE      override one parameter or run setting of the file\n"
+             "example: simulate --out run13 scenario.velocity_mps=13\n", cd_model_name,
+          HISTORY_NUMBERS);
 }
 
 static void bad_input(const char *fmt, const char *a, const char *b) {
@@ -180,7 +191,8 @@ static size_t history_row(char *line, const cd_result *r, long k) {
   return n;
 }
 
-static void write_history(const char *dir, const cd_result *r) {
+/* every stride-th output point, and the last */
+static void write_history(const char *dir, const cd_result *r, long stride) {
   char tmp[4096], final[4096];
   FILE *f = open_tmp(dir, "history.csv", tmp, final);
   setvbuf(f, NULL, _IOFBF, 1 << 20);                 /* rows go out in 1 MiB blocks */
@@ -188,151 +200,37 @@ static void write_history(const char *dir, const cd_result *r) {
   for (int j = 0; j < cd_nhist; j++) fprintf(f, ",%s", cd_history_names[j]);
   fprintf(f, "\r\n");
   char *line = alloc((size_t)(cd_nhist + 1) * 32 + 2, 1);
-  for (long k = 0; k < r->n_out; k++) fwrite(line, 1, history_row(line, r, k), f);
+  for (long k = 0; k < r->n_out; k += stride) fwrite(line, 1, history_row(line, r, k), f);
+  if ((r->n_out - 1) % stride) fwrite(line, 1, history_row(line, r, r->n_out - 1), f);
   free(line);
   commit(f, tmp, final);
 }
 
-static void json_number(FILE *f, double v) {
-  if (isfinite(v)) fprintf(f, "%.17g", v); else fprintf(f, "null");
-}
-
-/* recorded signal sig at time t, linear between output points (numpy's interp) */
-/* the signal as the event at t is reached: inside the run linear through the last two
-   output points at or before t, in the run's last interval linear between its two points
-   (crashdae/analysis/summary.py: value_reaching) */
-static int at_time(const cd_result *r, int sig, double t, double *value, double *time) {
-  long n = r->n_out;
-  if (n == 0) return 0;
-  long k = 0;
-  while (k < n - 1 && r->t[k + 1] <= t) k++;
-  double xk = r->rec[k * cd_nrec + sig];
-  if (k == n - 1 || r->t[k] == t || t < r->t[0]) *value = xk;
-  else {
-    long j = (k == n - 2 || k == 0) ? k + 1 : k - 1;
-    double xj = r->rec[j * cd_nrec + sig];
-    *value = xk + (xj - xk) / (r->t[j] - r->t[k]) * (t - r->t[k]);
-  }
-  *time = t;
-  return 1;
-}
-
-/* value (and time) of one summary rule; returns 0 where the value is null */
-static int rule_value(const cd_rule *q, const cd_result *r, double *value, double *time) {
-  double t_cut = INFINITY;
-  if (q->before >= 0) {
-    int found = 0;
-    for (int h = 0; h < r->n_hits; h++)
-      if (r->hit_event[h] == q->before) { t_cut = r->hit_t[h]; found = 1; break; }
-    if (q->kind == CD_EVENT_TIME) { *value = t_cut; *time = NAN; return found; }
-    if (q->kind == CD_AT_EVENT) return found && at_time(r, q->signal, t_cut, value, time);
-  }
-  if (q->kind == CD_NULL || q->kind == CD_EVENT_TIME || q->kind == CD_AT_EVENT) return 0;
-  long n = 0;
-  while (n < r->n_out && r->t[n] <= t_cut + 1e-15) n++;
-  if (n == 0) return 0;
-  int sig = q->kind == CD_AT_MAX_OF ? q->of : q->signal;
-  long best = 0;
-  for (long k = 1; k < n; k++) {
-    double v = r->rec[k * cd_nrec + sig], b = r->rec[best * cd_nrec + sig];
-    if (q->kind == CD_MIN_REFINED || q->kind == CD_NEG_MIN ? v < b : v > b) best = k;
-  }
-  double x = r->rec[best * cd_nrec + q->signal];
-  *value = x; *time = r->t[best];
-  if (q->kind == CD_NEG_MIN) *value = -x;
-  if (q->kind == CD_MIN_REFINED && best > 0 && best < n - 1) {
-    /* the parabola through the three samples (crashdae/analysis/peaks.py) */
-    double t0 = r->t[best - 1] - r->t[best], t2 = r->t[best + 1] - r->t[best];
-    double x0 = r->rec[(best - 1) * cd_nrec + q->signal], x2 = r->rec[(best + 1) * cd_nrec + q->signal];
-    double d0 = (x0 - x) / t0, d2 = (x2 - x) / t2;
-    double c2 = (d2 - d0) / (t2 - t0), c1 = d0 - c2 * t0;
-    if (c2 > 0) {
-      double tv = -c1 / (2 * c2);
-      if (fabs(tv) <= fmax(-t0, t2)) { *value = x + c1 * tv + c2 * tv * tv; *time = r->t[best] + tv; }
+/* the history's stride on the output grid: --output-step (a whole multiple of the grid's
+   step; 0 every point), or the default thinning */
+static long history_stride(double history_step, double grid_step, double t_end) {
+  if (history_step == 0) return 1;
+  if (history_step > 0) {
+    double k = history_step / grid_step;
+    if (!(k >= 1 - 1e-9) || fabs(k - floor(k + 0.5)) > 1e-9 * k) {
+      char got[160];
+      snprintf(got, sizeof got, "%g s is not a whole multiple of the grid step %g s", history_step, grid_step);
+      bad_input("--output-step: %s%s", got, "");
     }
+    return (long)floor(k + 0.5);
   }
-  return 1;
+  double numbers = (t_end / grid_step + 1) * (cd_nhist + 1);
+  long stride = 1;
+  for (int decade = 0; numbers / stride > HISTORY_NUMBERS; decade++)
+    for (int m = 0; m < 3 && numbers / stride > HISTORY_NUMBERS; m++)
+      stride = (long)((m == 0 ? 2 : m == 1 ? 5 : 10) * pow(10, decade) + 0.5);
+  return stride;
 }
 
-static void write_group(FILE *f, const cd_result *r, const char *group, int times,
-                        const char *indent) {
-  int first = 1;
-  for (int i = 0; i < cd_nrules; i++) {
-    const cd_rule *q = cd_rules + i;
-    if (strcmp(times ? q->time_group : q->group, group)) continue;
-    double v, t;
-    int ok = rule_value(q, r, &v, &t);
-    fprintf(f, "%s\n%s  \"%s\": ", first ? "" : ",", indent, q->key);
-    if (ok) json_number(f, times ? t : v); else fprintf(f, "null");
-    first = 0;
-  }
-}
-
-/* the rules' groups in the order they name them; "a.b" is group b inside group a */
-static void write_groups(FILE *f, const cd_result *r) {
-  char done[64][128];
-  int n_done = 0;
-  for (int pass = 0; pass < 2; pass++)
-    for (int i = 0; i < cd_nrules; i++) {
-      const char *g = pass ? cd_rules[i].time_group : cd_rules[i].group;
-      size_t len = strcspn(g, ".");
-      int seen = !g[0] || len >= sizeof done[0];
-      for (int k = 0; k < n_done && !seen; k++) seen = strlen(done[k]) == len && !strncmp(done[k], g, len);
-      if (seen || n_done == 64) continue;
-      memcpy(done[n_done], g, len);
-      done[n_done++][len] = 0;
-      fprintf(f, "  \"%.*s\": {", (int)len, g);
-      if (!g[len]) write_group(f, r, g, pass, "  ");
-      else {                                      /* its subgroups, in the rules' order */
-        int n_sub = 0;
-        for (int j = 0; j < cd_nrules; j++) {
-          const char *h = pass ? cd_rules[j].time_group : cd_rules[j].group;
-          if (strncmp(h, g, len) || h[len] != '.') continue;
-          int first_of_h = 1;
-          for (int k = 0; k < j && first_of_h; k++)
-            first_of_h = strcmp(pass ? cd_rules[k].time_group : cd_rules[k].group, h) != 0;
-          if (!first_of_h) continue;
-          fprintf(f, "%s\n    \"%s\": {", n_sub++ ? "," : "", h + len + 1);
-          write_group(f, r, h, pass, "    ");
-          fprintf(f, "\n    }");
-        }
-      }
-      fprintf(f, "\n  },\n");
-    }
-}
-
-static void write_summary(const char *dir, const cd_result *r, const cd_options *o,
-                          const char *params_file) {
+static void write_summary(const char *dir, const cd_result *r, const cd_run_info *run) {
   char tmp[4096], final[4096];
   FILE *f = open_tmp(dir, "summary.json", tmp, final);
-  fprintf(f, "{\n  \"model\": \"%s\",\n", cd_model_name);
-  fprintf(f, "  \"parameters_file\": \"%s\",\n", params_file);
-  fprintf(f, "  \"end_reason\": \"%s\",\n", r->end_event >= 0 ? cd_event_names[r->end_event] : "t_end");
-  fprintf(f, "  \"end_time_s\": "); json_number(f, r->t[r->n_out - 1]);
-  fprintf(f, ",\n  \"events\": [");
-  for (int h = 0; h < r->n_hits; h++) {
-    fprintf(f, "%s\n    {\"name\": \"%s\", \"t_s\": ", h ? "," : "", cd_event_names[r->hit_event[h]]);
-    json_number(f, r->hit_t[h]);
-    fprintf(f, ", \"terminal\": %s}", r->hit_terminal[h] ? "true" : "false");
-  }
-  fprintf(f, "%s],\n", r->n_hits ? "\n  " : "");
-  /* groups in the order the rules name them, then top-level values */
-  write_groups(f, r);
-  for (int i = 0; i < cd_nrules; i++) {
-    if (cd_rules[i].group[0]) continue;
-    double v, t;
-    fprintf(f, "  \"%s\": ", cd_rules[i].key);
-    if (rule_value(cd_rules + i, r, &v, &t)) json_number(f, v); else fprintf(f, "null");
-    fprintf(f, ",\n");
-  }
-  fprintf(f, "  \"solver\": {\n    \"name\": \"%s\",\n", o->fixed_dt > 0 ? "fixed" : "idas-klu");
-  if (o->fixed_dt > 0) { fprintf(f, "    \"dt_s\": "); json_number(f, o->fixed_dt); fprintf(f, ",\n"); }
-  else fprintf(f, "    \"rtol\": %.17g,\n    \"atol\": %.17g,\n", o->rtol, o->atol);
-  fprintf(f, "    \"steps\": %ld,\n    \"residual_evals\": %ld,\n    \"jacobian_evals\": %ld,\n"
-             "    \"newton_iters\": %ld,\n    \"error_test_fails\": %ld,\n    \"newton_conv_fails\": %ld,\n"
-             "    \"redone_chunks\": %ld,\n    \"wall_s\": %.6f\n  }\n}\n",
-          r->steps, r->residual_evals, r->jacobian_evals, r->newton_iters, r->error_test_fails,
-          r->newton_conv_fails, r->redone_chunks, r->wall_s);
+  cd_write_summary(f, r, run);
   commit(f, tmp, final);
 }
 
@@ -410,6 +308,11 @@ static void check_values(const inputs *in) {
   check_bounds(in, 1);
 }
 
+static int is_option(const char *a) {
+  return !strcmp(a, "--params") || !strcmp(a, "--out") || !strcmp(a, "--fixed") ||
+         !strcmp(a, "--output-step");
+}
+
 static const char *default_params(const char *argv0, char *buf, size_t n) {
   const char *slash = strrchr(argv0, '/');
   if (!slash) snprintf(buf, n, "parameters.txt");
@@ -417,10 +320,18 @@ static const char *default_params(const char *argv0, char *buf, size_t n) {
   return buf;
 }
 
+static double seconds_since(const struct timespec *t0) {
+  struct timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return (double)(t.tv_sec - t0->tv_sec) + 1e-9 * (double)(t.tv_nsec - t0->tv_nsec);
+}
+
 int main(int argc, char **argv) {
+  struct timespec started;
+  clock_gettime(CLOCK_MONOTONIC, &started);
   char pbuf[4096];
   const char *params_file = default_params(argv[0], pbuf, sizeof pbuf), *out_dir = ".";
-  double fixed_dt = 0;
+  double fixed_dt = 0, history_step = -1;
   inputs in;
   in.params = alloc(cd_np, sizeof(double));
   in.terminal = alloc(cd_nev, sizeof(int));
@@ -433,12 +344,17 @@ int main(int argc, char **argv) {
   for (int i = 1; i < argc; i++) {
     const char *a = argv[i];
     if (!strcmp(a, "-h") || !strcmp(a, "--help")) { usage(stdout); return 0; }
-    if (!strcmp(a, "--params") || !strcmp(a, "--out") || !strcmp(a, "--fixed")) {
+    if (is_option(a)) {
       if (i + 1 >= argc) bad_input("%s: %s", a, "needs a value");
       const char *v = argv[++i];
       if (!strcmp(a, "--params")) params_file = v;
       else if (!strcmp(a, "--out")) out_dir = v;
-      else {
+      else if (!strcmp(a, "--output-step")) {
+        char *end;
+        history_step = strtod(v, &end);
+        if (end == v || *end || !isfinite(history_step) || history_step < 0)
+          bad_input("--output-step: %s: %s", v, "expected a step >= 0 (s)");
+      } else {
         char *end;
         fixed_dt = strtod(v, &end);
         if (end == v || *end || !isfinite(fixed_dt) || fixed_dt <= 0)
@@ -453,11 +369,14 @@ int main(int argc, char **argv) {
     }
   }
   read_parameters(&in, params_file);
+  char **overrides = alloc(argc + 1, sizeof(char *));
+  int n_overrides = 0;
   for (int i = first_override; i < argc; i++) {
-    if (!strcmp(argv[i], "--params") || !strcmp(argv[i], "--out") || !strcmp(argv[i], "--fixed")) { i++; continue; }
+    if (is_option(argv[i])) { i++; continue; }
     char buf[4096];
     snprintf(buf, sizeof buf, "%s", argv[i]);
     assign(&in, buf, "command line");
+    overrides[n_overrides++] = argv[i];
   }
   check_settings(&in, fixed_dt);
   check_values(&in);
@@ -484,12 +403,17 @@ int main(int argc, char **argv) {
     cd_free(&r);
     return EXIT_SOLVER_FAILED;
   }
-  write_history(out_dir, &r);
-  write_summary(out_dir, &r, &o, params_file);
-  printf("%s: %s at t = %.6g s, %ld steps, %.3f s; wrote %s/history.csv and %s/summary.json\n",
-         cd_model_name, r.end_event >= 0 ? cd_event_names[r.end_event] : "t_end",
-         r.t[r.n_out - 1], r.steps, r.wall_s, out_dir, out_dir);
+  long stride = history_stride(history_step, o.output_step, o.t_end);
+  write_history(out_dir, &r, stride);
+  cd_run_info run = {in.params, in.settings, params_file, n_overrides, overrides,
+                     fixed_dt > 0 ? "fixed" : "idas-klu", o.rtol, o.atol, fixed_dt,
+                     seconds_since(&started)};
+  write_summary(out_dir, &r, &run);
+  printf("%s: %s at t = %.6g s, %ld steps, %.3f s; wrote %s/history.csv (every %g s) and "
+         "%s/summary.json\n", cd_model_name, r.end_event >= 0 ? cd_event_names[r.end_event] : "t_end",
+         r.t[r.n_out - 1], r.steps, r.wall_s, out_dir, stride * o.output_step, out_dir);
   cd_free(&r);
+  free(overrides);
   free(in.params);
   free(in.terminal);
   return 0;
