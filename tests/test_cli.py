@@ -294,3 +294,28 @@ def test_outside_a_checked_range_runs_with_one_warning_line_per_key(capfd):
     warned = sorted(ln.split(", the range")[0] for ln in err if ln.startswith("warning: "))
     assert warned == ["warning: --set: bag.p0_gauge_Pa: outside [0, 100000] Pa",
                       "warning: --set: bag.semi_axis_y_m: outside [0.1, 2] m"]
+
+
+def test_first_compile_says_what_it_waits_for(tmp_path):
+    """A first native run of a structure compiles it: one line before, the time after
+    (shown on a terminal, or with CRASHDAE_PROGRESS=1; off in scripts by default)."""
+    env = {**__import__("os").environ, "CRASHDAE_CACHE": str(tmp_path / "cache")}
+    shown = subprocess.run([sys.executable, "-m", "crashdae", "bag", DESIGN1, "--solver", "native"],
+                           capture_output=True, text=True, cwd=ROOT, env={**env, "CRASHDAE_PROGRESS": "1"})
+    assert shown.returncode == 0, shown.stderr
+    lines = shown.stderr.splitlines()
+    assert lines[0] == (f"compiling the model for this structure (first use; cached in "
+                        f"{tmp_path / 'cache'}) ...") and lines[1].startswith("  done in ")
+    quiet = subprocess.run([sys.executable, "-m", "crashdae", "bag", DESIGN1, "--solver", "native"],
+                           capture_output=True, text=True, cwd=ROOT, env={**env, "CRASHDAE_PROGRESS": "1"})
+    assert quiet.returncode == 0 and quiet.stderr == ""             # warm: nothing to wait for
+
+
+def test_a_study_refuses_a_folder_of_another_study(tmp_path):
+    out = tmp_path / "s"
+    out.mkdir()
+    (out / "study.json").write_text('{"study": "paper"}\n')
+    done = crashdae("study", "bag", "--out", str(out))
+    assert done.returncode == 2 and done.stderr == (
+        f"error: --out: {out}: holds the results of a different study (study.json differs): "
+        "give another folder\n")

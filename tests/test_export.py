@@ -11,6 +11,7 @@ Bounds (issue 8):
   BDF2 rule; only the linear solver differs, KLU against CSparse);
 * the native backend's peaks within 1e-9 of the program's (the same code).
 """
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -249,6 +250,51 @@ def test_crash_native_matches_the_program(crash_exports, which, test):
     assert_close(crash_peaks(run.summary(), run), crash_peaks(summary, run), NATIVE_TOL)
     assert run.result.stats["steps"] == summary["solver"]["steps"]
     assert len(run.result.t) == len(table)
+
+
+def _paths(doc: dict, prefix: str = "") -> dict:
+    """summary.json as {dotted path: value}."""
+    out = {}
+    for key, value in doc.items():
+        if isinstance(value, dict):
+            out.update(_paths(value, f"{prefix}{key}."))
+        else:
+            out[prefix + key] = value
+    return out
+
+
+def test_the_programs_summary_has_crash_natives_keys_and_records_its_overrides(crash_exports,
+                                                                               tmp_path):
+    """One schema: the same dotted keys as `crash --solver native` on the same case, the
+    command line's overrides in `case`, every value as native's (the same compiled code;
+    CFC peaks: the C filter runs the same recursion sample by sample, 1.1e-11 measured),
+    and a history of at most 250,000 numbers by default."""
+    folder, _ = crash_exports["gas"]
+    given = ["scenario.velocity_mps=13.0", "airbag.bag.p0_gauge_Pa=5000.0"]
+    done = subprocess.run([str(folder / "simulate"), "--out", str(tmp_path), *given],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    program = json.loads((tmp_path / "summary.json").read_text())
+    python = crash.simulate(crash.load("models/eh101.toml", 3, "design1", "gas", given,
+                                       seats="stroking"), solver="native").summary()
+    p, q = _paths(program), _paths(python)
+    assert sorted(p) == sorted(q)
+    assert program["case"]["overrides"] == python["case"]["overrides"] == given
+    assert program["case"]["scenario"]["velocity_mps"] == 13.0
+    assert program["case"]["parameters_file"].endswith("parameters.txt")
+    assert python["case"]["parameters_file"] is None
+    assert [(e["name"], e["terminal"]) for e in program["events"]] == \
+           [(e["name"], e["terminal"]) for e in python["events"]]
+    for key, value in q.items():
+        if key.startswith(("solver.", "case.parameters_file")) or key == "events":
+            continue
+        if isinstance(value, float) and not isinstance(p[key], bool):
+            assert p[key] == pytest.approx(value, rel=NATIVE_TOL, abs=NATIVE_TOL), key
+        else:
+            assert p[key] == value, key
+    rows = (tmp_path / "history.csv").read_text().count("\n") - 1
+    columns = (tmp_path / "history.csv").read_text().split("\n", 1)[0].count(",") + 1
+    assert rows * columns <= 250_000 and rows == 1251            # every 2e-4 s, and t_end
 
 
 # -- bad requests ----------------------------------------------------------------

@@ -108,3 +108,33 @@ def test_unreachable_scheduler_is_refused_before_any_file(tmp_path):
         sweep.run(spec, out, scheduler="tcp://127.0.0.1:9", progress=False,
                   connect_timeout_s=1)
     assert not out.exists()
+
+
+def _at(doc, path):
+    for part in path.split("."):
+        doc = doc[part]
+    return doc
+
+
+def test_crash_sweep_columns_are_the_summary_names_sorted_by_row(tmp_path, capsys):
+    """runs.csv's result columns are summary.json's dotted paths with the same values;
+    its rows are in grid order once complete; the terminal shows them as a table."""
+    from crashdae import crash
+    short = ["scenario.t_end_s=0.03"]
+    out = tmp_path / "s"
+    assert main(["sweep", "models/eh101.toml", "--airbags", "design1", "--param",
+                 "airbag.bag.p0_gauge_Pa=3000:5000:3", "--set", short[0], "--out", str(out),
+                 "--workers", "2", "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "row  airbag.bag.p0_gauge_Pa  status  peaks_g.pilot" in printed
+    lines = (out / "runs.csv").read_text().splitlines()
+    assert [line.split(",")[0] for line in lines[1:]] == ["0", "1", "2"]
+    row = sweep.read_runs(out)[2]
+    summary = crash.simulate(crash.load("models/eh101.toml", 1, "design1", overrides=[
+        *short, "airbag.bag.p0_gauge_Pa=5000.0"]), solver="native").summary()
+    columns = [c for c in lines[0].split(",") if c not in
+               ("row", "airbag.bag.p0_gauge_Pa", "status", "error", "wall_s")]
+    assert "occupants.pilot.dri" in columns and "peaks_g.passenger" in columns
+    for column in columns:
+        want = _at(summary, column)
+        assert (row[column] == "") if want is None else float(row[column]) == want, column

@@ -158,10 +158,7 @@ def load(source, options: dict | None = None, overrides=None, kind: str | None =
         if name not in found.options:
             raise ConfigError("--" + name.replace("_", "-"), "",
                               f"is for {_takers(name)}, not the {found.name} case {source}")
-    case = found.load(source, given, list(overrides or []))
-    if hasattr(case, "overrides"):            # recorded in its summary
-        case.overrides = tuple(overrides or ())
-    return case
+    return found.load(source, given, list(overrides or []))
 
 
 def _takers(option: str) -> str:

@@ -21,8 +21,11 @@ from typing import Callable
 
 from crashdae.core.cache import CACHE_DIR
 from crashdae.core.files import atomic_write_text
+from crashdae.core.terminal import waiting
 
 MANIFEST = "library.sha1"
+#: what a build compiles, by its folder's prefix (the line shown while it compiles)
+WHAT = {"native": "the model", "sens": "the model's sensitivity equations"}
 
 
 def _sha1(path: Path) -> str:
@@ -69,7 +72,9 @@ def cached_library(prefix: str, library: str, write: Callable[[Path], bytes],
 
 
 def _build_into(src: Path, target: Path, library: str, build) -> None:
-    build(src)
+    what = WHAT.get(target.name.split("-")[0], "a library")
+    with waiting(f"compiling {what} for this structure (first use; cached in {target.parent})"):
+        build(src)
     (src / MANIFEST).write_text(_sha1(src / library) + "\n")
     shutil.rmtree(target, ignore_errors=True)        # an invalid entry, if any
     try:

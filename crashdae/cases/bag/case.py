@@ -179,7 +179,7 @@ def load_case(path: str | Path, overrides: list[str] | None = None) -> "BagCase"
     validity.check(relations(values), values, where)
     _check_krash_spring(values, path)
     cfg.check_output_grid(values, "simulation.t_end_s", "simulation.output_step_s", where)
-    return BagCase(str(path), values)
+    return BagCase(str(path), values, tuple(overrides or ()))
 
 
 def load(source, options: dict, overrides: list[str]) -> "BagCase":

@@ -133,7 +133,7 @@ def _load_case(aircraft_path, test, airbags, airbag_model, overrides, models_dir
             key = ("airbag." + bag_o[0] if bag_o else f"airbag[{next(iter(group_o))}].").split("=")[0]
             raise ConfigError("--set", key.strip(), "no airbags in this case")
         return CrashCase(str(aircraft_path), aircraft, scenario, None, "none", "none", seats,
-                         str(test), "none")
+                         str(test), "none", overrides=tuple(overrides or ()))
     if airbag_model not in AIRBAG_MODELS:
         raise ConfigError("--airbag-model", "", f"must be one of {', '.join(AIRBAG_MODELS)}")
     positions = airbags == "positions"
@@ -151,7 +151,7 @@ def _load_case(aircraft_path, test, airbags, airbag_model, overrides, models_dir
                      tuple(aircraft[f"airbag_positions.{g}.nodes"])) for g in groups) if positions else ()
     return CrashCase(str(aircraft_path), aircraft, scenario, design, airbag_model,
                      "positions" if positions else Path(airbag_design_path(airbags, models_dir)).stem,
-                     seats, str(test), str(airbags), designs)
+                     seats, str(test), str(airbags), designs, tuple(overrides or ()))
 
 
 def _load_design(name, prefix, overrides, airbag_model, models_dir) -> "bagcase.BagCase":
