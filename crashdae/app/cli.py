@@ -38,13 +38,15 @@ def _add_source(p):
     """An aircraft with its case options, or a single-bag case file (see _load_source)."""
     p.add_argument("source", help="aircraft file (models/eh101.toml) or single-bag case file "
                                   "(models/airbags/design1.toml)")
-    p.add_argument("--test", default=None, help="crash: paper Table 5 test 1, 2, 3 or a scenario file")
-    p.add_argument("--airbags", default=None, help="crash: none, design1-3 or an airbag design file")
+    p.add_argument("--test", default=None, help="crash: paper Table 5 test 1, 2, 3 or a scenario "
+                                                "file (default: 1)")
+    p.add_argument("--airbags", default=None, help="crash: none, design1-3, positions or an airbag "
+                                                   "design file (default: none)")
     p.add_argument("--airbag-model", default=None, choices=["spring", "gas"],
-                   help="crash: KRASH springs or gas-dynamic bags (default gas)")
+                   help="crash: KRASH springs or gas-dynamic bags (default: gas)")
     p.add_argument("--seats", default=None, choices=["rigid", "stroking"],
-                   help="crash: the paper's rigid seats (default) or the aircraft file's "
-                        "stroking seats")
+                   help="crash: the paper's rigid seats or the aircraft file's stroking "
+                        "seats (default: rigid)")
 
 
 def _add_run_outputs(p):
@@ -285,15 +287,33 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+class _Help(argparse.RawDescriptionHelpFormatter):
+    """Help with each option's default stated (where it has one worth stating) and the
+    command's example kept as written."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        default = action.default
+        if ("default" in text or default in (None, False, [], argparse.SUPPRESS)
+                or not action.option_strings):
+            return text
+        return f"{text} (default: {default})"
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse with our one-line error (its usage text is one --help away)."""
+    """argparse with our one-line error (its usage text is one --help away), stated
+    defaults and examples."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _Help)
+        super().__init__(*args, **kwargs)
 
     def error(self, message):
         self.exit(EXIT_BAD_INPUT, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
 
 
 def _add_bag_command(sub) -> None:
-    p = sub.add_parser("bag", help="one airbag under an impactor (AIRBAGSIM, paper Figs 1-5)",
+    p = sub.add_parser("bag", epilog="example: crashdae bag models/airbags/design1.toml --set bag.p0_gauge_Pa=8000 --out out/d1", help="one airbag under an impactor (AIRBAGSIM, paper Figs 1-5)",
                        description="Simulate one airbag under a falling impactor until "
                                    "maximum compression or a Fig 3 criterion.")
     p.add_argument("case", help="model file, e.g. models/airbags/design1.toml")
@@ -304,7 +324,7 @@ def _add_bag_command(sub) -> None:
 
 
 def _add_springs_command(sub) -> None:
-    p = sub.add_parser("springs", help="fit the paper's KRASH three-region spring to a bag",
+    p = sub.add_parser("springs", epilog="example: crashdae springs models/airbags/design2.toml --springs-per-bag 3", help="fit the paper's KRASH three-region spring to a bag",
                        description="Fit S1, S3, F1, F2, Kx (paper Figs 9-10) to the bag's "
                                    "force-displacement curve and compare with Tables 2-4.")
     p.add_argument("case", help="airbag design file, e.g. models/airbags/design1.toml")
@@ -316,7 +336,7 @@ def _add_springs_command(sub) -> None:
 
 
 def _add_crash_command(sub) -> None:
-    p = sub.add_parser("crash", help="EH101 crash with or without airbags (paper Tables 5-7)",
+    p = sub.add_parser("crash", epilog="example: crashdae crash models/eh101.toml --test 3 --airbags design1 --seats stroking --solver native", help="EH101 crash with or without airbags (paper Tables 5-7)",
                        description="Simulate the KRASH-style EH101 model in one of the paper's "
                                    "crash tests and report peak accelerations before rebound.")
     p.add_argument("aircraft", help="aircraft model file, e.g. models/eh101.toml")
@@ -336,7 +356,7 @@ def _add_crash_command(sub) -> None:
 
 
 def _add_study_command(sub) -> None:
-    p = sub.add_parser("study", help="run a study and write report.md with figures",
+    p = sub.add_parser("study", epilog="example: crashdae study paper --out out/paper", help="run a study and write report.md with figures",
                        description="bag: Nieboer validation (Figs 4-5), spring fits "
                                    "(Tables 2-4, Fig 10), energy audit. paper: everything "
                                    "the paper shows, bag and crash, with report.md. steps: "
@@ -376,7 +396,7 @@ def _add_study_command(sub) -> None:
 
 
 def _add_export_command(sub) -> None:
-    p = sub.add_parser("export", help="the model as C: a standalone simulator on SUNDIALS IDAS + KLU",
+    p = sub.add_parser("export", epilog="example: crashdae export models/eh101.toml --test 3 --airbags design1 --out out/t3 --build", help="the model as C: a standalone simulator on SUNDIALS IDAS + KLU",
                        description="Write the case's symbolic model as CasADi-generated C with "
                                    "a driver (SUNDIALS IDAS + KLU, or fixed-step BDF2), a "
                                    "parameter file, a Makefile and a README into DIR; "
@@ -392,7 +412,7 @@ def _add_export_command(sub) -> None:
 
 
 def _add_sens_command(sub) -> None:
-    p = sub.add_parser("sens", help="local sensitivities of a run's results (IDAS forward "
+    p = sub.add_parser("sens", epilog="example: crashdae sens models/eh101.toml --test 1 --airbags design2 --out out/sens", help="local sensitivities of a run's results (IDAS forward "
                                     "sensitivities)",
                        description="Derivatives of every scalar result of a run (peaks, their "
                                    "times, rebound time, peak loads; for a bag its peak force, "
@@ -414,7 +434,7 @@ def _add_sens_command(sub) -> None:
 
 
 def _add_sweep_command(sub) -> None:
-    p = sub.add_parser("sweep", help="run a case over a grid or sample of parameter values",
+    p = sub.add_parser("sweep", epilog="example: crashdae sweep models/eh101.toml --airbags design1 --param airbag.bag.semi_axis_y_m=0.4:0.7:7 --out out/sweep", help="run a case over a grid or sample of parameter values",
                        description="A full factorial grid (--param KEY=start:stop:n, repeated) "
                                    "or the rows of a CSV (--samples) in parallel; every finished "
                                    "run is appended to DIR/runs.csv, so an interrupted sweep "
@@ -436,13 +456,11 @@ def _add_sweep_command(sub) -> None:
 
 
 def _add_optimize_command(sub) -> None:
-    p = sub.add_parser("optimize", help="the bag design that best meets a specification "
+    p = sub.add_parser("optimize", epilog="example: crashdae optimize models/optimisation/test1_vent.toml --out out/opt", help="the bag design that best meets a specification "
                                         "(gradients from forward sensitivities)",
                        description="Minimise a specification's objective (worst occupant DRI, "
                                    "bag volume, gas mass) under its limits over its load cases, "
-                                   "by SLSQP with exact gradients; verified by full runs. "
-                                   "Example: crashdae optimize models/optimisation/test1_vent.toml "
-                                   "--out out/opt")
+                                   "by SLSQP with exact gradients; verified by full runs.")
     p.add_argument("spec", help="specification file (models/optimisation/*.toml, docs/optimisation.md)")
     p.add_argument("--out", metavar="DIR", required=True,
                    help="folder of evaluations.jsonl, history.csv, optimum.toml, report.md; "
@@ -501,7 +519,7 @@ def _add_keys_command(sub) -> None:
 
 
 def _add_bench_command(sub) -> None:
-    p = sub.add_parser("bench", help="time the backends side by side and print ratios",
+    p = sub.add_parser("bench", epilog="example: crashdae bench --quick", help="time the backends side by side and print ratios",
                        description="IDAS, IDA and the 1e-5 s fixed step on the same cases, "
                                    "plus scipy solve_ivp with an inner Newton iteration; "
                                    "medians of repeated runs, ratios printed.")
@@ -512,7 +530,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="crashdae",
         description="Rotorcraft crash and external-airbag simulation as symbolic CasADi DAEs "
-                    "solved with adaptive SUNDIALS IDAS.")
+                    "solved with adaptive SUNDIALS IDAS.",
+        epilog="example: crashdae crash models/eh101.toml --test 1 --airbags design2\n"
+               "each command's options and an example: crashdae COMMAND --help")
     sub = parser.add_subparsers(dest="command", required=True)
     for add_command in (_add_bag_command, _add_springs_command, _add_crash_command, _add_study_command,
                         _add_export_command, _add_sens_command, _add_sweep_command, _add_optimize_command,
