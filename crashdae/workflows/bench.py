@@ -102,11 +102,23 @@ def solve_ivp_bag(case, method: str):
 
 
 def run(quick: bool = False, out=sys.stdout) -> None:
+    """Every section in turn, each with its wall time (--quick: one repeat, short runs)."""
     repeats = 1 if quick else 3
     say = lambda s="": print(s, file=out, flush=True)
     say(f"crashdae bench ({'quick' if quick else 'full'}; median of {repeats})")
     say(f"machine: {platform.machine()}, {platform.system()} {platform.release()}, "
         f"{os.cpu_count()} cores; {_versions()}")
+    t_start = time.perf_counter()
+    for section in (backends, compiled_model, command_line, compile_time, run_overhead,
+                    sensitivity_cost, sweep_throughput):
+        t0 = time.perf_counter()
+        section(say, repeats, quick)
+        say(f"  [{section.__name__.replace('_', ' ')}: {time.perf_counter() - t0:.0f} s]")
+    say(f"bench: {time.perf_counter() - t_start:.0f} s")
+
+
+def backends(say, repeats: int, quick: bool) -> None:
+    """IDAS, IDA and the fixed step (and scipy for a bag) on the same cases."""
     designs = ("design1",) if quick else ("design1", "design2", "design3")
     for design in designs:
         case = cases.load(MODELS / "airbags" / f"{design}.toml")
@@ -129,12 +141,6 @@ def run(quick: bool = False, out=sys.stdout) -> None:
                 return r.stats["wall_s"], r.stats
             row[solver] = _median(once, repeats)
         _print_rows(say, f"crash test {test} {design}{' (to 0.05 s)' if quick else ''}", row)
-    compiled_model(say, repeats, quick)
-    command_line(say, repeats, quick)
-    compile_time(say, quick)
-    run_overhead(say, repeats, quick)
-    sensitivity_cost(say, repeats, quick)
-    sweep_throughput(say, quick)
 
 
 #: the compiled-model comparison (issue 8): no airbags, design-1 springs, design-1 gas bags
@@ -213,7 +219,7 @@ def command_line(say, repeats: int, quick: bool) -> None:
         f"{wall / st['solver_wall_s']:.2f}x")
 
 
-def compile_time(say, quick: bool) -> None:
+def compile_time(say, repeats: int, quick: bool) -> None:
     """A new structure's library from nothing (generation included), the generated code cut
     into parts compiled side by side (codegen/chunks.py) against CasADi's uncut code."""
     c = _crash(1, "design1", "gas", [], seats="stroking")
@@ -297,7 +303,7 @@ def sensitivity_cost(say, repeats: int, quick: bool) -> None:
             f"differences ({2 * n} plain runs) / sensitivities: {2 * n * plain[0] / sens[0]:.2f}x")
 
 
-def sweep_throughput(say, quick: bool) -> None:
+def sweep_throughput(say, repeats: int, quick: bool) -> None:
     """Runs per second of a sweep on 1 and 2 local processes and on a Dask LocalCluster
     (2 workers), for the single bag and a crash case; worker start-up included."""
     bag_rows = [[repr(float(y))] for y in np.linspace(0.45, 0.6, 8 if quick else 40)]
