@@ -319,3 +319,24 @@ def test_a_study_refuses_a_folder_of_another_study(tmp_path):
     assert done.returncode == 2 and done.stderr == (
         f"error: --out: {out}: holds the results of a different study (study.json differs): "
         "give another folder\n")
+
+
+def test_history_output_step(tmp_path):
+    """history.csv every --output-step (0: every grid point); by default the grid thinned
+    to at most 250,000 numbers; the summary reads the whole grid either way."""
+    short = ["crash", EH101, "--airbags", "design1", "--set", "scenario.t_end_s=0.02", "--solver", "native"]
+    rows = {}
+    for step in (None, "0", "5e-05"):
+        out = tmp_path / str(step)
+        done = crashdae(*short, "--out", str(out), *(["--output-step", step] if step else []))
+        assert done.returncode == 0, done.stderr
+        table = np.loadtxt(out / "history.csv", delimiter=",", skiprows=1)
+        rows[step] = (len(table), table.size, table[-1, 0],
+                      json.loads((out / "summary.json").read_text())["peaks_g"])
+    assert rows["0"][0] == 2001 and rows["5e-05"][0] == 401      # every 1e-5 s, every 5e-5 s
+    assert rows[None][1] <= 250_000 < rows["0"][1] and rows[None][0] == 1001   # every 2e-5 s
+    assert rows[None][2] == rows["0"][2] == rows["5e-05"][2] == pytest.approx(0.02)
+    assert rows[None][3] == rows["0"][3] == rows["5e-05"][3]
+    bad = crashdae(*short, "--out", str(tmp_path / "bad"), "--output-step", "1.5e-5")
+    assert bad.returncode == 2 and bad.stderr == (
+        "error: --output-step: 1.5e-05 s is not a whole multiple of the output step 1e-05 s\n")

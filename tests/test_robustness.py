@@ -299,7 +299,7 @@ def test_interrupt_and_disk_errors_are_one_line(tmp_path, capfd, monkeypatch):
     assert len(err) == 1 and err[0].startswith("error: interrupted"), err
     monkeypatch.undo()
 
-    def disk_full(self, out_dir):
+    def disk_full(self, out_dir, history_step_s=None):
         raise OSError(28, "No space left on device", str(tmp_path / "b" / "history.csv"))
     monkeypatch.setattr(bag.BagRun, "write", disk_full)
     assert main(["bag", D1, "--out", str(tmp_path / "b")]) == 2

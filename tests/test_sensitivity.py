@@ -144,8 +144,8 @@ def test_cli_sens_json_and_plot(tmp_path, capsys):
     doc = json.loads(capsys.readouterr().out)
     entry = doc["sensitivities"]["bag.semi_axis_y_m"]
     assert entry["value"] == 0.5
-    assert entry["d_peak_force_N"] < 0 and entry["d_max_compression_m"] > 0
-    assert set(entry["elasticity"]) >= {"peak_force_N", "max_compression_m"}
+    assert entry["d_peak_force_N"] < 0 and entry["d_max_displacement_m"] > 0
+    assert set(entry["elasticity"]) >= {"peak_force_N", "max_displacement_m"}     # summary.json's names
     assert (tmp_path / "tornado.png").stat().st_size > 1000
     saved = json.loads((tmp_path / "sensitivities.json").read_text())
     assert saved["sensitivities"].keys() == doc["sensitivities"].keys()

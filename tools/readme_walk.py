@@ -79,6 +79,7 @@ def main(argv=None) -> int:
         for command, comment in commands:
             if any(command.endswith(word) for word in args.skip):
                 rows[command][label] = "not run"
+                write_table(args.results, commands, rows)
                 continue
             status, wall = run_once(args.checkout, command, cache, args.timeout)
             rows[command][label] = f"{wall:.1f} s" + ("" if status == "ok" else f" ({status})")

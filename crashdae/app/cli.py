@@ -10,6 +10,7 @@ import warnings
 
 from crashdae import cases
 from crashdae.core.files import claim_folder, make_output_folder
+from crashdae.core.plan import history_stride
 from crashdae.core.result import SolverError
 from crashdae.core.schema import ConfigError
 from crashdae.core.terminal import library_output_captured, summary_line, warning_lines
@@ -52,6 +53,10 @@ def _add_source(p):
 def _add_run_outputs(p):
     """--out and --json of a command that runs one case (bag, crash)."""
     p.add_argument("--out", metavar="DIR", help="write DIR/history.csv and DIR/summary.json")
+    p.add_argument("--output-step", type=float, metavar="DT",
+                   help="history.csv every DT s, a whole multiple of the output grid's step (0: "
+                        "every grid point; default: the grid thinned 1, 2, 5, 10, 20, ... times "
+                        "to at most 250,000 numbers, a few MB); the summary reads the whole grid")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
@@ -107,16 +112,17 @@ def _cmd_bag(args) -> int:
 def _simulate_and_print(args, case, dt) -> int:
     """One run: --out made first, then solved, written, printed (--json or the case's text)."""
     _output_folder(args)
+    _history_step(args, case)
     try:
         run = simulate(case, solver=args.solver, dt=dt)
     except SolverError as err:      # the files up to the failure, then the one error line
         if args.out and err.run is not None:
-            err.run.write(args.out)
+            err.run.write(args.out, args.output_step)
             print(f"wrote {args.out}/history.csv and {args.out}/summary.json up to the failure "
                   f"at t = {err.t:.6g} s")
         raise
     if args.out:
-        run.write(args.out)
+        run.write(args.out, args.output_step)
     if args.json:
         print(json.dumps(run.summary(), indent=2))
         return 0
@@ -124,6 +130,21 @@ def _simulate_and_print(args, case, dt) -> int:
     if args.out:
         print(f"wrote {args.out}/history.csv and {args.out}/summary.json")
     return 0
+
+
+def _history_step(args, case) -> None:
+    """--output-step is checked against the case's output grid before the run."""
+    step = args.output_step
+    if step is None:
+        return
+    if not args.out:
+        raise ConfigError("--output-step", "", "is for the history that --out writes")
+    if step < 0:
+        raise ConfigError("--output-step", "", f"must be >= 0 (got {step:g})")
+    try:
+        history_stride(2, 1, step, case.plan(case.model()).output_step_s)
+    except ValueError as exc:
+        raise ConfigError("--output-step", "", str(exc)) from None
 
 
 def _cmd_springs(args) -> int:

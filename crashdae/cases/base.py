@@ -22,7 +22,7 @@ import numpy as np
 from crashdae.analysis.summary import read_rules
 from crashdae.core.dae import Model
 from crashdae.core.files import atomic_write_text
-from crashdae.core.plan import RunPlan
+from crashdae.core.plan import RunPlan, history_stride
 from crashdae.core.result import Result
 from crashdae.core.schema import ConfigError, Field, read_toml
 
@@ -97,10 +97,15 @@ class Run:
         """What ``crashdae <verb>`` prints for the run (the case kind's own text)."""
         return json.dumps(self.summary(), indent=2)
 
-    def write(self, out_dir) -> None:
+    def write(self, out_dir, history_step_s: float | None = None) -> None:
+        """history.csv every ``history_step_s`` (0: every output point; None: the grid
+        thinned to at most HISTORY_NUMBERS numbers, core/plan.py) and summary.json."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        self.result.to_csv(out / "history.csv", self.history_columns())
+        plan, columns = self.case.plan(self.model), self.history_columns()
+        stride = history_stride(plan.t_end_s / plan.output_step_s + 1, len(columns) + 1,
+                                history_step_s, plan.output_step_s)
+        self.result.to_csv(out / "history.csv", columns, stride)
         summary = self.summary() if self.result.failure is None else self.failed_summary()
         atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
 

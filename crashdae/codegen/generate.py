@@ -31,7 +31,7 @@ from crashdae.core.dae import Model
 from crashdae.codegen import chunks
 from crashdae.codegen.bdf2 import bdf2_pair
 from crashdae.analysis.peaks import SETTLED_REL, SETTLED_WINDOW_S
-from crashdae.core.plan import AT_LEAST, AT_MOST, BELOW, PARAMETER, RunPlan
+from crashdae.core.plan import AT_LEAST, AT_MOST, BELOW, HISTORY_NUMBERS, PARAMETER, RunPlan
 from crashdae.core.relations import keys_of
 
 C_DIR = Path(__file__).with_name("c")
@@ -146,6 +146,7 @@ def model_run_c(model: Model, plan: RunPlan, p, record: tuple[str, ...]) -> str:
         'const cd_rule cd_rules[] = {{"", "", CD_NULL, -1, -1, -1, "", 0, ""}};\n',
         f"const double cd_settled_window_s = {_num(SETTLED_WINDOW_S)}, "
         f"cd_settled_rel = {_num(SETTLED_REL)};",
+        f"const long cd_history_numbers = {HISTORY_NUMBERS};",
         "const char *cd_setting_keys[CD_NSETTINGS] = {%s};" % ", ".join(
             _c_string(k) for k in plan.setting_keys),
         "const double cd_setting_defaults[CD_NSETTINGS] = {%s};" % ", ".join(

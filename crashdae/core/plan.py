@@ -40,6 +40,35 @@ STEPS_PER_OUTPUT_INTERVAL = 2
 MIN_STEP_BUDGET = 20_000
 
 
+#: history.csv by default holds at most this many numbers (about 4 MB): the output grid
+#: thinned 1, 2, 5, 10, 20, ... times (the same number in the exported program)
+HISTORY_NUMBERS = 250_000
+
+
+def history_stride(points: float, columns: int, history_step_s: float | None,
+                   output_step_s: float) -> int:
+    """Every how many output points history.csv writes a row: ``history_step_s`` (a
+    whole multiple of the output step; 0: every point) or the default thinning."""
+    if history_step_s is not None:
+        if history_step_s == 0:
+            return 1
+        k = history_step_s / output_step_s
+        if not k >= 1 - 1e-9 or abs(k - round(k)) > 1e-9 * k:
+            raise ValueError(f"{history_step_s:g} s is not a whole multiple of the output "
+                             f"step {output_step_s:g} s")
+        return int(round(k))
+    stride, numbers = 1, points * columns
+    factors = (2, 5, 10)
+    decade = 0
+    while numbers / stride > HISTORY_NUMBERS:
+        for f in factors:
+            stride = f * 10 ** decade
+            if numbers / stride <= HISTORY_NUMBERS:
+                break
+        decade += 1
+    return stride
+
+
 def step_budget(t_span_s: float, output_step_s: float) -> int:
     """The most internal steps an adaptive backend takes over ``t_span_s``."""
     intervals = int(t_span_s / output_step_s + 0.5) if output_step_s > 0 else 0

@@ -137,15 +137,20 @@ class Result:
                 return hit.t
         return None
 
-    def to_csv(self, path, columns: dict[str, str] | None = None) -> None:
-        """Write one header row (units in names) and one row per time point.
+    def to_csv(self, path, columns: dict[str, str] | None = None, stride: int = 1) -> None:
+        """Write one header row (units in names) and a row for every ``stride``-th time
+        point and the last.
 
         ``columns`` maps CSV column names to signal names; default: all signals.
         """
         columns = columns or {name: name for name in self.signals}
         if hasattr(self.signals, "fetch"):
             self.signals.fetch(columns.values())
-        data = np.column_stack([self.t] + [np.asarray(self[sig], float) for sig in columns.values()])
+        rows = np.arange(0, len(self.t), stride)
+        if len(self.t) and rows[-1] != len(self.t) - 1:
+            rows = np.append(rows, len(self.t) - 1)
+        data = np.column_stack([self.t[rows]] + [np.asarray(self[sig], float)[rows]
+                                                 for sig in columns.values()])
         with atomic_open(path, "w", newline="") as fh:
             csv.writer(fh).writerow(["t_s", *columns])
             # one %-format per row (the same digits as f"{v:.10g}" per value, the csv

@@ -27,8 +27,6 @@ from crashdae.solve import plan_solver
 from crashdae.solve.forward import sensitivity_system
 
 SOLVERS = ("native", "idas")
-#: the bag's summary key max_displacement_m is reported as the bag's maximum compression
-RENAMED = {"max_displacement_m": "max_compression_m"}
 
 
 def default_parameters(case, model) -> list[str]:
@@ -104,8 +102,8 @@ class Sensitivities:
 
 
 def _key(rule) -> str:
-    key = RENAMED.get(rule.key, rule.key)
-    return f"{rule.group}.{key}" if rule.group else key
+    """A result's name: its dotted place in summary.json."""
+    return f"{rule.group}.{rule.key}" if rule.group else rule.key
 
 
 def _grouped(flat: dict, rules) -> dict:
@@ -115,7 +113,7 @@ def _grouped(flat: dict, rules) -> dict:
         place = out
         for part in filter(None, r.group.split(".")):
             place = place.setdefault(part, {})
-        place[RENAMED.get(r.key, r.key)] = flat[_key(r)]
+        place[r.key] = flat[_key(r)]
     return out
 
 

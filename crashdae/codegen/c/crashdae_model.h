@@ -83,6 +83,8 @@ extern const int cd_history_signals[];
 extern const cd_rule cd_rules[];
 /* a criterion still rising in a run's last window (crashdae/analysis/peaks.py) */
 extern const double cd_settled_window_s, cd_settled_rel;
+/* the default history.csv's most numbers (crashdae/core/plan.py: HISTORY_NUMBERS) */
+extern const long cd_history_numbers;
 /* run settings, by their --set key: t_end, output step, rtol, atol, max step */
 enum { CD_T_END = 0, CD_OUTPUT_STEP = 1, CD_RTOL = 2, CD_ATOL = 3, CD_MAX_STEP = 4, CD_NSETTINGS = 5 };
 extern const char *cd_setting_keys[CD_NSETTINGS];   /* "" where the case has no such key */

@@ -21,8 +21,8 @@
 #include "driver.h"
 #include "summary.h"
 
-/* the default history.csv holds at most this many numbers (about 4 MB) */
-#define HISTORY_NUMBERS 250000L
+/* the default history.csv holds at most cd_history_numbers numbers (about 4 MB) */
+#define HISTORY_NUMBERS cd_history_numbers
 #define EXIT_BAD_INPUT 2
 #define EXIT_SOLVER_FAILED 3
 
