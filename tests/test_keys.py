@@ -88,3 +88,12 @@ def test_other_vent_laws_key_on_the_command_line_says_what_to_do():
         cases.load(DESIGN1, {}, ["bag.vent.area_m2=0.05"])
     with pytest.raises(ConfigError, match="only used by vent model 'constant_rate'"):
         cases.load(DESIGN1, {}, ["bag.vent.model=orifice", "bag.vent.rate_Pa_per_s=1e5"])
+
+
+def test_a_crash_warning_names_the_key_as_given():
+    """A range warning of a bag key set on a crash names it with its airbag. prefix."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        cases.load(EH101, {"airbags": "design1"}, ["airbag.bag.stretch_m2_per_N=1e-4"])
+    texts = [str(w.message) for w in caught if w.category is RangeWarning]
+    assert len(texts) == 1 and texts[0].startswith("--set: airbag.bag.stretch_m2_per_N: outside")

@@ -16,6 +16,7 @@ model's structure, and models are cached per structure.
 """
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 from crashdae.cases import bag as bagcase
@@ -158,11 +159,18 @@ def _load_design(name, prefix, overrides, airbag_model, models_dir) -> "bagcase.
     """One airbag design (a shipped name or a file) for the parameters ``prefix``."""
     bag_path = airbag_design_path(name, models_dir)
     try:
-        design = bagcase.load_case(bag_path, overrides)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            design = bagcase.load_case(bag_path, overrides)
     except ConfigError as exc:
         if exc.origin == "--set":
             raise ConfigError("--set", f"{prefix}.{exc.key}", exc.reason) from None
         raise
+    for w in caught:                # a --set key's warning names it as the user gave it
+        text = str(w.message)
+        if issubclass(w.category, cfg.RangeWarning) and text.startswith("--set: "):
+            text = f"--set: {prefix}.{text[len('--set: '):]}"
+        warnings.warn(w.category(text), stacklevel=2)
     if design.structure.inflating:
         raise ConfigError("--set" if any(o.startswith("bag.inflator.") for o in overrides) else str(bag_path),
                           f"{prefix}.bag.inflator.kind", "the crash starts at first contact: an inflator "
