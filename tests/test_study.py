@@ -86,3 +86,13 @@ def test_the_paper_study_compiles_each_structure_once():
                                s[0][2] if s[0][2] != "none" else "gas", s[1]).structure_key()
     assert len(chosen) == 6
     assert {key(s) for s in chosen} == {key(s) for s in specs}
+
+
+def test_export_study_quick_plans_the_fixed_step_for_the_bags_only():
+    """The export study's plan (its runs take 12 min: `crashdae study export`): every
+    case loads, and --quick keeps the fixed-step comparison for the single bags only."""
+    from crashdae.app.study import export
+    kinds = [case.kind for case in export.CASES]
+    assert kinds == ["bag"] * 3 + ["eh101"] * 9
+    assert [fixed for _, fixed in export.plan(quick=True)] == [True] * 3 + [False] * 9
+    assert all(fixed for _, fixed in export.plan(quick=False))

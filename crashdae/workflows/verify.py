@@ -111,6 +111,11 @@ class Case:
     def load(self, overrides=()):
         return cases.load(self.source, dict(self.options), list(overrides))
 
+    @property
+    def kind(self) -> str:
+        """The case kind's name (bag, eh101)."""
+        return self.load().kind
+
 
 def _python(case: Case, overrides, solver="idas"):
     run = simulate(case.load(overrides), solver=solver)

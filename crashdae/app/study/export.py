@@ -39,11 +39,16 @@ def _one(args):
             return case, {"case": case.label, "error": f"{type(exc).__name__}: {exc}"}
 
 
+def plan(quick: bool) -> list[tuple]:
+    """(case, whether its fixed step is compared) for every case: all, or with ``quick``
+    the single bags only (a Python fixed-step crash run takes about a minute)."""
+    return [(c, c.kind == "bag" or not quick) for c in CASES]
+
+
 def run(out_dir, quick: bool = False, progress: bool = True, jobs: int = 2) -> Path:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    todo = [(c, c.kind == "bag" or not quick) for c in CASES]
-    results = dict(run_all(_one, todo, jobs, "export", progress,
+    results = dict(run_all(_one, plan(quick), jobs, "export", progress,
                            lambda cr: cr[0].label + (f": {cr[1]['error']}" if "error" in cr[1] else "")))
     rows = [results[c] for c in CASES]
     path = out / "report.md"
