@@ -121,3 +121,18 @@ def test_a_crash_cut_short_flags_the_criteria_still_changing():
     changing = run.summary()["still_changing_at_end"]
     assert "occupants.pilot.dri" in changing and "occupants.pilot.stroke_used_m" in changing
     assert "still changing in the last 10 ms" in run.describe()
+
+
+def test_every_peak_is_labelled_with_its_window():
+    """summary.json's windows and the terminal say which peaks are read before rebound
+    (the paper's) and which over the whole run (the occupants')."""
+    run = crash.simulate(crash.load("models/eh101.toml", 1, "design1", "gas",
+                                    ["scenario.t_end_s=0.12"]), solver="native")
+    windows = run.summary()["windows"]
+    for group in ("peaks_g", "filtered_peaks_g.CFC60", "filtered_peaks_g.CFC180"):
+        assert windows[group] == "before rebound", group
+    for occ in ("pilot", "passenger"):
+        assert windows[f"occupants.{occ}.peak_g"] == "whole run"
+        assert windows[f"occupants.{occ}.peak_to_rebound_g"] == "before rebound"
+    text = run.describe()
+    assert "before rebound at 0.10" in text and "over the whole run" in text

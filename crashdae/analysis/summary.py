@@ -149,7 +149,7 @@ def window_readings(rules) -> tuple[SummaryRule, ...]:
     peaks = (MIN_REFINED, MAX, NEG_MIN, AT_MAX_OF, kinds.FILTERED_MIN)
     by_place: dict = {}
     for r in rules:
-        if r.kind in peaks and not r.level:
+        if r.kind in peaks and not (r.kind == MIN_REFINED and r.level):     # not a moved cut
             path = f"{r.group}.{r.key}" if r.group else r.key
             by_place.setdefault(r.group or path, set()).add((path, r.before))
     out = []
