@@ -340,3 +340,10 @@ def test_history_output_step(tmp_path):
     bad = crashdae(*short, "--out", str(tmp_path / "bad"), "--output-step", "1.5e-5")
     assert bad.returncode == 2 and bad.stderr == (
         "error: --output-step: 1.5e-05 s is not a whole multiple of the output step 1e-05 s\n")
+
+
+def test_the_same_study_may_run_again_with_other_display_options(tmp_path):
+    out = tmp_path / "s"
+    assert crashdae("study", "bag", "--out", str(out)).returncode == 0
+    again = crashdae("study", "bag", "--out", str(out), "--quiet", "--jobs", "1")
+    assert again.returncode == 0, again.stderr

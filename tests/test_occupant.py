@@ -98,15 +98,14 @@ def test_the_stroking_seat_lowers_the_dri_of_a_floor_pulse():
 # -- durations above levels (crashdae/analysis/tolerance.py) ---------------------------
 def test_time_above_a_level_of_a_half_sine_is_exact():
     """A half-sine of 40 g over 50 ms is above L for T (1 - 2 asin(L/A) / pi)."""
-    from crashdae.analysis.tolerance import durations_above
+    from crashdae.analysis.tolerance import time_above
     t = np.arange(0.0, 0.08, 1e-5)
     a = np.where(t < 0.05, -40.0 * np.sin(np.pi * t / 0.05), 0.0)   # the paper's sign
-    got = durations_above(t, a, [10.0, 25.0, 39.0, 41.0])
     for level in (10.0, 25.0, 39.0):
         want = 0.05 * (1 - 2 * math.asin(level / 40.0) / math.pi)
-        assert got[level]["total_s"] == pytest.approx(want, rel=1e-4)
-        assert got[level]["longest_s"] == got[level]["total_s"]
-    assert got[41.0]["total_s"] == 0.0
+        total, longest = time_above(t, a, level)
+        assert total == pytest.approx(want, rel=1e-4) and longest == total
+    assert time_above(t, a, 41.0)[0] == 0.0
 
 
 def test_time_above_counts_every_excursion_and_the_longest():

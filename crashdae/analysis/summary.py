@@ -36,6 +36,9 @@ def rule_value(result, rule: SummaryRule) -> tuple[float | None, float | None]:
     if rule.kind == NULL:
         return None, None
     t_end = result.event_time(rule.before) if rule.before else None
+    if rule.kind == MIN_REFINED and rule.level:         # the cut moved by level s
+        return (None, None) if t_end is None else negative_peak(
+            result.t, result[rule.signal], t_end + rule.level)
     if rule.kind == EVENT_TIME:
         return t_end, None
     if rule.kind == AT_EVENT:
@@ -65,7 +68,10 @@ def reading_value(result, rule: SummaryRule, settings, found: dict):
                        else None)
     t_cut = result.event_time(rule.before) if rule.before else None
     if k == kinds.FILTERED_MIN:
-        return negative_peak(*cfc_filter(result.t, x, rule.level), t_cut)[0]
+        try:
+            return negative_peak(*cfc_filter(result.t, x, rule.level), t_cut)[0]
+        except ValueError:              # a grid too coarse for the class: null, as in C
+            return None
     if k in (kinds.AT_START, kinds.AT_END):
         return float(x[0 if k == kinds.AT_START else -1])
     if k == kinds.MAX_DRIFT:
@@ -105,13 +111,6 @@ def _cut_reading(result, x, t_cut, kind):
     return float(x[k] if kind == kinds.OWN_PEAK else result.t[k])
 
 
-def _shifted_peak(result, rule: SummaryRule):
-    """A MIN_REFINED rule with its cut moved by ``level``: null without the event."""
-    t_cut = result.event_time(rule.before)
-    return (None, None) if t_cut is None else negative_peak(
-        result.t, result[rule.signal], t_cut + rule.level)
-
-
 def place(out: dict, group: str) -> dict:
     """The nested dict of a dotted group ("occupants.pilot"), made where missing."""
     for part in filter(None, group.split(".")):
@@ -125,9 +124,7 @@ def read_rules(result, rules, settings=()) -> dict:
     out: dict = {}
     found: dict = {}
     for rule in rules:
-        if rule.kind == MIN_REFINED and rule.level:
-            value, t = _shifted_peak(result, rule)
-        elif rule.kind <= AT_EVENT:
+        if rule.kind <= AT_EVENT:
             value, t = rule_value(result, rule)
         else:
             value, t = reading_value(result, rule, settings, found), None

@@ -20,12 +20,3 @@ def time_above(t, accel_g, level_g) -> tuple[float, float]:
     ends = np.concatenate([crossing[~inside[i + 1]], t[-1:][inside[-1:]]])
     spans = ends - starts
     return float(spans.sum()), float(spans.max(initial=0.0))
-
-
-def durations_above(t, accel_g, levels_g) -> dict[float, dict[str, float]]:
-    """``{level: {"total_s": ..., "longest_s": ...}}`` for each level."""
-    out = {}
-    for level in levels_g:
-        total, longest = time_above(t, accel_g, level)
-        out[float(level)] = {"total_s": total, "longest_s": longest}
-    return out

@@ -196,7 +196,8 @@ def _cmd_study(args) -> int:
         raise ConfigError("--jobs", "", f"must be >= 1 (got {args.jobs})")
     _output_folder(args)
     options = _study_options(args)
-    claim_folder(args.out, "study.json", {"study": args.name, **options}, "study")
+    request = {k: v for k, v in options.items() if k not in ("progress", "jobs")}  # not results
+    claim_folder(args.out, "study.json", {"study": args.name, **request}, "study")
     study = importlib.import_module(f"crashdae.app.study.{STUDIES[args.name]}")
     print(f"wrote {study.run(args.out, **options)}")
     return 0

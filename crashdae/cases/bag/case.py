@@ -28,7 +28,7 @@ from crashdae.components.inflator import INFLATORS
 from crashdae.components.vent import NEVER_S, VENT_MODELS
 from crashdae.core.plan import (AT_EVENT, AT_MAX_OF, EVENT_TIME, MAX, NEG_MIN, OVERRIDES,
                                 PARAMETERS_FILE, TEXT, RunPlan, SummaryRule)
-from crashdae.analysis.summary import read_rules, window_readings
+from crashdae.analysis.summary import window_readings
 from crashdae.cases.base import Run
 
 G0 = 9.80665  # m/s^2, standard gravity for accelerations in g

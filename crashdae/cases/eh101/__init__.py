@@ -12,9 +12,9 @@ from crashdae.cases.eh101.case import CrashCase
 from crashdae.cases.eh101.checks import beam_relations, gear_relations, seat_relations
 from crashdae.cases.eh101.load import (PAPER_TESTS, airbag_design_path, load, load_aircraft,
                                        load_case, scenario_path)
-from crashdae.cases.eh101.run import (CUT_SHIFT_S, FILTER_CLASSES, ROLES, TO_REBOUND, CrashRun,
-                                      format_occupants, occupant_rules, occupant_signals, plan,
-                                      recorded_outputs, summary_rules)
+from crashdae.cases.eh101.readings import CUT_SHIFT_S, FILTER_CLASSES, ROLES, TO_REBOUND
+from crashdae.cases.eh101.run import (CrashRun, format_occupants, occupant_rules,
+                                      occupant_signals, plan, recorded_outputs, summary_rules)
 from crashdae.cases.eh101.schema import (AIRBAG_MODELS, AIRCRAFT_FIXED, OCCUPANTS,
                                          SCENARIO_SCHEMA, SEAT_MODELS)
 

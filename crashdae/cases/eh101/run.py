@@ -17,7 +17,7 @@ from crashdae.analysis.criteria import DRI_LIMIT, LUMBAR_LIMIT_N, PEAK_LIMIT_G
 from crashdae.analysis.summary import read_rules, window_readings
 from crashdae.cases.base import Run
 from crashdae.cases.eh101 import readings as crash_readings
-from crashdae.cases.eh101.readings import CUT_SHIFT_S, FILTER_CLASSES, OCCUPANTS, ROLES, TO_REBOUND
+from crashdae.cases.eh101.readings import OCCUPANTS, ROLES, TO_REBOUND
 
 #: IDAS restarts (order 1, small first step) at every chunk: 0.05 s chunks of
 #: 5000 output points cost 27% fewer residual evaluations than 5 ms ones
