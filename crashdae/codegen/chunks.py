@@ -11,6 +11,10 @@ into parts of ``CHUNK`` statements, called in order, and spreads the parts over
 operations run in the same order: results are bitwise those of the uncut code.
 Measured on the EH101 (test 1, gas bags, stroking seats; 2 cores): the native
 library built in 8.5 s instead of 31 s, and a run took the same solver time.
+
+The parts of a function called seldom (``cold``: the iteration matrix, initial
+values) go to files of their own, ``<stem>_cold<k>.c``, which the Makefile
+compiles with less optimisation: gcc spends its time where a run does.
 """
 from __future__ import annotations
 
@@ -18,8 +22,11 @@ import re
 
 #: statements per part: past a few hundred gcc's time per statement hardly falls
 CHUNK = 400
-#: files the parts are spread over (the Makefile names them: <stem>_part<k>.c)
+#: files the parts are spread over (the Makefile names them: <stem>_part<k>.c), and the
+#: files of the cold functions' parts (<stem>_cold<k>.c)
 PART_FILES = 4
+COLD_FILES = 2
+_EXPORTED = re.compile(r"^CASADI_SYMBOL_EXPORT int (\w+)\(.*\n  return (casadi_f\d+)\(", re.M)
 _SIGNATURE = re.compile(r"^static int (casadi_f\d+)\(const casadi_real\*\* arg, casadi_real\*\* res, "
                         r"casadi_int\* iw, casadi_real\* w, int mem\) \{$")
 #: ``restrict``: a part's work vector overlaps none of its inputs and outputs, so the
@@ -34,13 +41,16 @@ def _cuttable(body: list[str]) -> bool:
         "{" in s or "}" in s or s.startswith(("  casadi_real ", "  casadi_int ")) for s in body)
 
 
-def split_functions(code: str, stem: str, chunk: int = CHUNK,
-                    files: int = PART_FILES) -> tuple[str, list[str]]:
-    """(the file with its long functions calling their parts, the part files' code)."""
+def split_functions(code: str, stem: str, chunk: int = CHUNK, files: int = PART_FILES,
+                    cold: tuple[str, ...] = ()) -> tuple[str, dict[str, str]]:
+    """(the file with its long functions calling their parts, {part file: its code}):
+    ``files`` files <stem>_part<k>.c, and with ``cold`` (exported names) COLD_FILES
+    files <stem>_cold<k>.c holding those functions' parts."""
     lines = code.split("\n")
     first = next((i for i, s in enumerate(lines) if _SIGNATURE.match(s)), len(lines))
     preamble = _declarations(lines[:first])
-    out, parts, i = [], [], 0
+    cold_internal = {inner for name, inner in _EXPORTED.findall(code) if name in cold}
+    out, parts, i = [], {"part": [], "cold": []}, 0
     while i < len(lines):
         match = _SIGNATURE.match(lines[i])
         if not match:
@@ -52,11 +62,17 @@ def split_functions(code: str, stem: str, chunk: int = CHUNK,
         if len(body) <= chunk or not _cuttable(body):
             out += lines[i:end + 1]
         else:
-            names = _cut(match.group(1), body[:-1], stem, chunk, parts)
+            group = parts["cold" if match.group(1) in cold_internal else "part"]
+            names = _cut(match.group(1), body[:-1], stem, chunk, group)
             out += [f"void {n}{_PART_ARGS};" for n in names] + [lines[i]]
             out += [f"  {n}(arg, res, w);" for n in names] + ["  return 0;", "}"]
         i = end + 1
-    return "\n".join(out), _spread(parts, preamble, files)
+    spread = {f"{stem}_part{k}.c": text for k, text in
+              enumerate(_spread(parts["part"], preamble, files))}
+    if cold:
+        spread.update({f"{stem}_cold{k}.c": text for k, text in
+                       enumerate(_spread(parts["cold"], preamble, COLD_FILES))})
+    return "\n".join(out), spread
 
 
 def _declarations(preamble: list[str]) -> str:

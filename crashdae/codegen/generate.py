@@ -37,8 +37,13 @@ from crashdae.core.relations import keys_of
 C_DIR = Path(__file__).with_name("c")
 DRIVER_FILES = ("crashdae_model.h", "driver.h", "driver.c", "main.c", "summary.h", "summary.c",
                 "Makefile")
+#: Functions a run calls seldom, their parts compiled with less optimisation (-Og, the
+#: Makefile): the iteration matrix (about once per 10 steps of IDAS; at every step of the
+#: fixed step's Newton system) and the initial values (once a run)
+COLD_FUNCTIONS = ("cd_jacobian", "cd_x0", "cd_z_guess", "cd_ic_system")
 #: the generated model's parts, compiled side by side (codegen/chunks.py)
-PART_FILES = tuple(f"model_part{k}.c" for k in range(chunks.PART_FILES))
+PART_FILES = (tuple(f"model_part{k}.c" for k in range(chunks.PART_FILES))
+              + tuple(f"model_cold{k}.c" for k in range(chunks.COLD_FILES)))
 #: files whose content decides a native library (values are not among them)
 STRUCTURE_FILES = ("model.c", "model_derived.c", "model_info.c") + PART_FILES + DRIVER_FILES
 
@@ -239,9 +244,10 @@ def write_sources(model: Model, record: tuple[str, ...], directory, plan: RunPla
     out.mkdir(parents=True, exist_ok=True)
     functions = model_functions(model, record)
     # cd_derived, called by no other Function and once per run, in a file of its own
-    # (compiled without optimisation: the Makefile); the others cut into parts
+    # (compiled without optimisation: the Makefile; cut, it would compile slower); the
+    # others cut into parts
     generate_c(out, "model_derived.c", functions[:1])
-    generate_c(out, "model.c", functions[1:], cut=cut)
+    generate_c(out, "model.c", functions[1:], cut=cut, cold=COLD_FUNCTIONS)
     if not cut:
         for name in PART_FILES:
             (out / name).write_text("/* crashdae: generated uncut, nothing in this part */\n")
@@ -258,22 +264,24 @@ def write_sources(model: Model, record: tuple[str, ...], directory, plan: RunPla
     return out
 
 
-def generate_c(out: Path, name: str, functions, cut: bool = False) -> None:
+def generate_c(out: Path, name: str, functions, cut: bool = False,
+               cold: tuple[str, ...] = ()) -> None:
     """CasADi's C for ``functions`` in out/name (one CodeGenerator: shared code once);
     with ``cut``, intermediates in the work vector and long functions cut into parts
-    in <stem>_part<k>.c (codegen/chunks.py)."""
+    in <stem>_part<k>.c, those of the ``cold`` Functions in <stem>_cold<k>.c
+    (codegen/chunks.py)."""
     cg = ca.CodeGenerator(name, {"with_header": False, "casadi_real": "double",
                                  "casadi_int": "long long int", "avoid_stack": cut})
     for fn in functions:
         cg.add(fn)
     cg.generate(str(out) + os.sep)
     source = out / name
-    code = _inline_helpers(source.read_text())
+    code = _without_null_checks(_inline_helpers(source.read_text()))
     if cut:
         stem = name[:-len(".c")]
-        code, parts = chunks.split_functions(code, stem)
-        for k, part in enumerate(parts):
-            (out / f"{stem}_part{k}.c").write_text(part)
+        code, parts = chunks.split_functions(code, stem, cold=cold)
+        for part_name, part in parts.items():
+            (out / part_name).write_text(part)
     source.write_text(code)
 
 
@@ -283,6 +291,16 @@ def _inline_helpers(code: str) -> str:
     inlining them (12% of a crash run)."""
     return re.sub(r"^(casadi_real casadi_\w+\(casadi_real x[^)]*\) \{)", r"static inline \1",
                   code, flags=re.M)
+
+
+def _without_null_checks(code: str) -> str:
+    """Drop the per-element null tests of CasADi's scalar code, ``if (res[0]!=0)
+    res[0][k]=...`` and ``arg[3]? arg[3][k] : 0``: every caller (the driver, the
+    library's Python wrappers, CasADi's own calls between the Functions) passes every
+    input and output, and the 24,000 branches cost gcc a fifth of its time on the
+    EH101.  The values are bitwise the same."""
+    code = re.sub(r"if \(res\[\d+\]!=0\) (?=res\[\d+\]\[\d+\]=)", "", code)
+    return re.sub(r"arg\[\d+\]\? (arg\[\d+\]\[\d+\]) : 0;", r"\1;", code)
 
 
 def readme(model: Model, plan: RunPlan, origin: str) -> str:

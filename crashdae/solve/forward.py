@@ -160,7 +160,8 @@ class NativeSensitivity:
         self.system, m = system, model
 
         def write(src: Path) -> bytes:
-            generate_c(src, "sens.c", _sensitivity_functions(model, record, system), cut=True)
+            generate_c(src, "sens.c", _sensitivity_functions(model, record, system), cut=True,
+                       cold=SENSITIVITY_COLD)
             return b"".join(f.name.encode() + b"\0" + f.read_bytes()
                             for f in sorted(src.glob("sens*.c")))
         digest = getattr(m, "structure_digest", None)
@@ -211,12 +212,18 @@ def _sensitivity_functions(m: Model, record, system) -> list[ca.Function]:
     return [b_fn, dq_fn, dx0_fn]
 
 
+#: the sensitivity library's Functions called once a run: their parts compiled at -Og, as
+#: the model library's cold ones (codegen/c/Makefile)
+SENSITIVITY_COLD = ("cd_sens_dq", "cd_sens_dx0")
+
+
 def _compile_shared(sources: list[Path], library: Path) -> None:
     """Each source (the file and its parts, codegen/chunks.py) compiled side by side, then
     linked into ``library``."""
     if shutil.which("cc") is None:
         raise RuntimeError("the native backend needs a C compiler (apt-get install gcc)")
-    jobs = [subprocess.Popen(["cc", "-O1", "-fPIC", "-c", "-o", str(s.with_suffix(".o")), str(s)],
+    level = lambda s: "-Og" if "_cold" in s.name else "-O1"
+    jobs = [subprocess.Popen(["cc", level(s), "-fPIC", "-c", "-o", str(s.with_suffix(".o")), str(s)],
                              stderr=subprocess.PIPE, text=True) for s in sources]
     errors = [err for job in jobs for err in [job.communicate()[1]] if job.returncode]
     if not errors:

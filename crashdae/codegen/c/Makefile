@@ -6,12 +6,16 @@
 CFLAGS       ?= -O2 -Wall
 # the generated model is long straight-line code, cut into parts (model_part*.c) that
 # compile side by side: -O1 compiles in half the time of -O2 and runs as fast; the
-# derived parameters run once per run and need no optimisation
+# parts of the functions a run calls seldom (model_cold*.c: the iteration matrix and
+# initial values) take -Og, which compiles in 0.6x the time of -O1 for a 1.4x slower
+# call; the derived parameters run once per run and need no optimisation
 # (no -Wall on generated code: its warnings say nothing to a reader, and it doubles
 # the time of -O0)
 MODEL_CFLAGS   ?= -O1
+COLD_CFLAGS    ?= -Og
 DERIVED_CFLAGS ?= -O0
 PARTS        = model_part0.o model_part1.o model_part2.o model_part3.o
+COLD         = model_cold0.o model_cold1.o
 SUITESPARSE  ?= /usr/include/suitesparse
 CPPFLAGS     += -I$(SUITESPARSE)
 LDLIBS       = -lsundials_idas -lsundials_sunlinsolklu -lsundials_sunmatrixsparse \
@@ -21,15 +25,18 @@ LDLIBS       = -lsundials_idas -lsundials_sunlinsolklu -lsundials_sunmatrixspars
 all: simulate
 
 # longest first, so that make -j keeps every core busy to the end
-simulate: model_derived.o $(PARTS) driver.o model.o main.o summary.o model_info.o model_run.o \
-          model_checks.o model_margins.o
+simulate: model_derived.o $(COLD) $(PARTS) driver.o model.o main.o summary.o model_info.o \
+          model_run.o model_checks.o model_margins.o
 	$(CC) $(LDFLAGS) -o $@ $^ $(LDLIBS)
 
-libcrashdae_model.so: model_derived.o $(PARTS) driver.o model.o model_info.o
+libcrashdae_model.so: model_derived.o $(COLD) $(PARTS) driver.o model.o model_info.o
 	$(CC) -shared $(LDFLAGS) -o $@ $^ $(LDLIBS)
 
 model.o $(PARTS): %.o: %.c
 	$(CC) $(CPPFLAGS) $(MODEL_CFLAGS) -fPIC -c -o $@ $<
+
+$(COLD): %.o: %.c
+	$(CC) $(CPPFLAGS) $(COLD_CFLAGS) -fPIC -c -o $@ $<
 
 model_derived.o: model_derived.c
 	$(CC) $(CPPFLAGS) $(DERIVED_CFLAGS) -fPIC -c -o $@ $<

@@ -4,7 +4,9 @@
  * (written by crashdae) its names, defaults, scales, events and summary rules.
  * Every cd_* Function has CasADi's calling convention:
  *   int f(const double **arg, double **res, long long *iw, double *w, int mem)
- * with f_work() giving the sizes of arg, res, iw and w.  Vectors are dense,
+ * with f_work() giving the sizes of arg, res, iw and w, except that every arg
+ * and res pointer must be set (the generated code does not test them for
+ * null, as CasADi's own does: codegen/generate.py).  Vectors are dense,
  * y = [x; z] (differential states, then algebraic variables); matrices are
  * compressed sparse columns, their pattern from f_sparsity_out(i).
  */
