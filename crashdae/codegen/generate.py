@@ -85,7 +85,7 @@ def model_functions(model: Model, record: tuple[str, ...]) -> list[ca.Function]:
     events = fn("cd_events", *txzp, [e["events"]], ["events"])
     ic = fn("cd_ic_system", [z, t, x, p], ["z", "t", "x", "p"], [e["g"], e["dg_dz"]],
             ["g", "dg_dz"])
-    derived = ca.Function("cd_derived", [p], [ca.vertcat(*parametric) if parametric
+    derived = ca.Function("cd_derived", [p], [ca.cse(ca.vertcat(*parametric)) if parametric
                                              else ca.SX(0, 1)], ["p"], ["q"])
     x0 = ca.Function("cd_x0", [p], [ca.densify(m.x0_fn(p))], ["p"], ["x0"])
     z_guess = ca.Function("cd_z_guess", [p], [ca.densify(m.z_guess_fn(p))], ["p"], ["z"])
