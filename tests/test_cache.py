@@ -83,3 +83,42 @@ def test_a_model_without_digest_is_found_by_its_generated_sources(design1, tmp_p
     two = library.cached_library("t", "lib.so", write, lambda src: pytest.fail("rebuilt"),
                                  None, tmp_path)
     assert one == two and len(calls) == 2 and not (tmp_path / "index").exists()
+
+
+def test_the_driver_object_is_compiled_once_and_follows_its_sources(tmp_path):
+    """codegen/library.py reuse_object: kept after a build, copied into the next one
+    (newer than its sources, so make leaves it), and a changed source names another."""
+    src = tmp_path / "src"
+    src.mkdir()
+    (src / "driver.c").write_text("int driver(void) { return 1; }\n")
+    keep = library.reuse_object(src, "driver.o", ("driver.c",), tmp_path)
+    assert not (src / "driver.o").exists()           # nothing kept yet
+    (src / "driver.o").write_bytes(b"compiled once")
+    keep()
+    (entry,) = (tmp_path / "objects").iterdir()
+    assert entry.read_bytes() == b"compiled once"
+    again = tmp_path / "again"
+    again.mkdir()
+    (again / "driver.c").write_text("int driver(void) { return 1; }\n")
+    library.reuse_object(again, "driver.o", ("driver.c",), tmp_path)
+    assert (again / "driver.o").read_bytes() == b"compiled once"
+    assert (again / "driver.o").stat().st_mtime_ns >= (again / "driver.c").stat().st_mtime_ns
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "driver.c").write_text("int driver(void) { return 2; }\n")
+    library.reuse_object(other, "driver.o", ("driver.c",), tmp_path)
+    assert not (other / "driver.o").exists()
+
+
+def test_a_second_structure_links_the_kept_driver(models, tmp_path):
+    """The first native build keeps the driver's object; the next structure's build
+    links it (no driver.o compiled) and loads: its dimensions are read through the driver."""
+    bag = cases.load(models / "airbags" / "design1.toml")
+    first = bag.model()
+    native.NativeLibrary(first, tuple(first.output_names), tmp_path)
+    (entry,) = (tmp_path / "objects").glob("driver-*.o")
+    inner = cases.load(models / "airbags" / "design1_anti_bottoming.toml").model()
+    lib = native.NativeLibrary(inner, tuple(inner.output_names), tmp_path)
+    assert (lib.directory / "driver.o").read_bytes() == entry.read_bytes()
+    assert (lib.directory / "driver.o").stat().st_mtime_ns < (
+        lib.directory / "model_part0.o").stat().st_mtime_ns   # not compiled by this make

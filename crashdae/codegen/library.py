@@ -10,17 +10,24 @@ before the folder appears (the build happens in a temporary folder renamed
 into place); a folder whose library is missing or does not match it (a
 truncated or interrupted copy) is rebuilt, an index entry naming one is
 ignored.
+
+``objects/`` keeps the compiled objects that do not depend on the model (the
+driver), named by the content of their sources and the compiler's version, so
+that a new structure compiles only its own code.
 """
 from __future__ import annotations
 
 import hashlib
+import os
 import shutil
+import subprocess
 import tempfile
+from functools import lru_cache
 from pathlib import Path
 from typing import Callable
 
 from crashdae.core.cache import CACHE_DIR
-from crashdae.core.files import atomic_write_text
+from crashdae.core.files import atomic_open, atomic_write_text
 from crashdae.core.terminal import waiting
 
 MANIFEST = "library.sha1"
@@ -82,3 +89,33 @@ def _build_into(src: Path, target: Path, library: str, build) -> None:
     except OSError:
         if not valid(target, library):                 # another process finished first
             raise
+
+
+@lru_cache(maxsize=1)
+def _compiler_version() -> bytes:
+    out = subprocess.run(["cc", "-dumpfullversion", "-dumpversion"], capture_output=True)
+    return out.stdout
+
+
+def _object_entry(src: Path, name: str, inputs: tuple[str, ...], cache_dir: Path) -> Path:
+    digest = hashlib.sha1(_compiler_version())
+    for source in inputs:
+        digest.update(source.encode() + b"\0" + (src / source).read_bytes())
+    return Path(cache_dir) / "objects" / f"{Path(name).stem}-{digest.hexdigest()[:16]}.o"
+
+
+def reuse_object(src: Path, name: str, inputs: tuple[str, ...], cache_dir: Path = CACHE_DIR):
+    """Before a build: copy the kept ``name`` (compiled from ``inputs``, files in ``src``)
+    into ``src``, newer than its sources, so that make does not compile it again.
+    Returns the function to call after a successful build, which keeps a new one."""
+    entry = _object_entry(src, name, inputs, cache_dir)
+    if entry.is_file():
+        shutil.copyfile(entry, src / name)
+        os.utime(src / name)
+
+    def keep() -> None:
+        if not entry.is_file() and (src / name).is_file():
+            entry.parent.mkdir(parents=True, exist_ok=True)
+            with atomic_open(entry, "wb") as fh:
+                fh.write((src / name).read_bytes())
+    return keep

@@ -24,7 +24,7 @@ import numpy as np
 from crashdae.core.dae import Model
 from crashdae.core.plan import step_budget
 from crashdae.core.cache import CACHE_DIR
-from crashdae.codegen.library import cached_library
+from crashdae.codegen.library import cached_library, reuse_object
 from crashdae.codegen.generate import STRUCTURE_FILES, write_sources
 from crashdae.solve.forward import StateSensitivities, native_sensitivity
 from crashdae.solve.idas import check_tolerances
@@ -63,15 +63,22 @@ class _Result(ctypes.Structure):
         ("outputs_borrowed", ctypes.c_int)]
 
 
-def build_library(directory: Path) -> None:
-    """``make libcrashdae_model.so`` in ``directory`` with the exported Makefile."""
+#: the driver's object and what it is compiled from: the same for every model structure
+DRIVER_OBJECT = ("driver.o", ("driver.c", "driver.h", "crashdae_model.h", "summary.h", "Makefile"))
+
+
+def build_library(directory: Path, cache_dir: Path = CACHE_DIR) -> None:
+    """``make libcrashdae_model.so`` in ``directory`` with the exported Makefile; the
+    driver's object is compiled once per cache (codegen/library.py: reuse_object)."""
     if shutil.which("make") is None or shutil.which("cc") is None:
         raise RuntimeError("the native backend needs make and a C compiler "
                            "(apt-get install make gcc)")
+    keep_driver = reuse_object(Path(directory), *DRIVER_OBJECT, cache_dir)
     out = subprocess.run(["make", "-C", str(directory), "-s", f"-j{os.cpu_count() or 1}", LIBRARY],
                          capture_output=True, text=True)
     if out.returncode:
         raise RuntimeError(f"building the native model failed: {out.stderr.strip()[-800:]}")
+    keep_driver()
 
 
 class NativeLibrary:
@@ -87,7 +94,8 @@ class NativeLibrary:
         digest = getattr(model, "structure_digest", None)
         key = None if digest is None else hashlib.sha1(
             f"{digest}\0{record!r}".encode()).hexdigest()[:16]
-        target = cached_library("native", LIBRARY, write, build_library, key, cache_dir)
+        target = cached_library("native", LIBRARY, write,
+                                lambda src: build_library(src, cache_dir), key, cache_dir)
         self.directory = target
         self.dll = ctypes.CDLL(str(target / LIBRARY))
         self.dll.cd_simulate.argtypes = [_dp, ctypes.POINTER(_Options), ctypes.POINTER(_Result)]
