@@ -1,5 +1,8 @@
 """The on-disk cache (core/cache.py, codegen/library.py): a warm run builds and generates
 nothing, a stale or damaged entry is rebuilt rather than loaded."""
+import multiprocessing
+import time
+
 import numpy as np
 import pytest
 
@@ -122,3 +125,31 @@ def test_a_second_structure_links_the_kept_driver(models, tmp_path):
     assert (lib.directory / "driver.o").read_bytes() == entry.read_bytes()
     assert (lib.directory / "driver.o").stat().st_mtime_ns < (
         lib.directory / "model_part0.o").stat().st_mtime_ns   # not compiled by this make
+
+
+def test_processes_needing_one_library_compile_it_once(tmp_path):
+    """Two processes asking for the same library at once: one builds, the other waits
+    for it (codegen/library.py _one_builder) and loads the same folder."""
+    builds = tmp_path / "builds.txt"
+
+    def write(src):
+        (src / "lib.c").write_text("int f(void) { return 1; }")
+        return b"the same sources"
+
+    def build(src):
+        with open(builds, "a") as fh:
+            fh.write("built\n")
+        time.sleep(1.0)                              # long enough for the other to arrive
+        (src / "lib.so").write_bytes(b"a library")
+
+    def ask(queue):
+        queue.put(str(library.cached_library("t", "lib.so", write, build, None, tmp_path)))
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+    workers = [ctx.Process(target=ask, args=(queue,)) for _ in range(2)]
+    for w in workers:
+        w.start()
+    folders = {queue.get(timeout=30) for _ in workers}
+    for w in workers:
+        w.join(timeout=30)
+    assert builds.read_text() == "built\n" and len(folders) == 1

@@ -9,7 +9,8 @@ Every folder holds ``library.sha1``, the digest of the built library, written
 before the folder appears (the build happens in a temporary folder renamed
 into place); a folder whose library is missing or does not match it (a
 truncated or interrupted copy) is rebuilt, an index entry naming one is
-ignored.
+ignored.  A build holds a lock beside its folder, so that processes needing
+the same library at once compile it once.
 
 ``objects/`` keeps the compiled objects that do not depend on the model (the
 driver), named by the content of their sources and the compiler's version, so
@@ -17,11 +18,13 @@ that a new structure compiles only its own code.
 """
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import os
 import shutil
 import subprocess
 import tempfile
+from contextlib import contextmanager
 from functools import lru_cache
 from pathlib import Path
 from typing import Callable
@@ -70,12 +73,26 @@ def cached_library(prefix: str, library: str, write: Callable[[Path], bytes],
         src = Path(tmp) / "src"
         src.mkdir()
         target = cache_dir / f"{prefix}-{hashlib.sha1(write(src)).hexdigest()[:16]}"
-        if not valid(target, library):
-            _build_into(src, target, library, build)
+        with _one_builder(target):
+            if not valid(target, library):
+                _build_into(src, target, library, build)
     if index is not None:
         index.parent.mkdir(exist_ok=True)
         atomic_write_text(index, target.name + "\n")
     return target
+
+
+@contextmanager
+def _one_builder(target: Path):
+    """Hold the lock of ``target``'s build: a process that needs a library another is
+    building (test workers, a study's workers starting together) waits for it, then
+    finds it valid, instead of compiling it a second time."""
+    with open(target.parent / f".{target.name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
 
 
 def _build_into(src: Path, target: Path, library: str, build) -> None:
