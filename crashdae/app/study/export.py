@@ -64,11 +64,13 @@ def _fmt(v, bound=None):
 
 
 def report(rows: list[dict], quick: bool) -> str:
+    B = BOUNDS
     lines = ["# Exported C program vs Python (crashdae study export)", "",
              "Deviations are relative: peaks |C/Python - 1| (largest over the case's "
              "summary values), histories max |C - Python| / max |Python| (largest over the "
-             "recorded signals).  Bounds: peaks and histories 1e-3, fixed step 1e-6, "
-             "native vs program 1e-9; the history deviation at 100x tighter rtol and atol "
+             f"recorded signals).  Bounds: peaks and histories {B['peak_dev']:g}, fixed step "
+             f"{B['fixed_peak_dev']:g}, native vs program {B['native_dev']:g}; the history "
+             "deviation at 100x tighter rtol and atol "
              "must be at least 10x smaller (solver error, not a model difference).", "",
              "| case | peaks | histories | at 100x tighter tol | fixed 1e-5: peaks | "
              "histories | native vs C | warnings | build (s) | C / native / idas wall (s) |",
@@ -80,11 +82,13 @@ def report(rows: list[dict], quick: bool) -> str:
         w = r["wall_s"]
         shrink = r["history_dev_tight"] <= r["history_dev"] / 10
         lines.append(
-            f"| {r['case']} | {_fmt(r['peak_dev'], 1e-3)} | {_fmt(r['history_dev'], 1e-3)} "
-            f"({r['history_worst']}) | {_fmt(r['history_dev_tight'])}"
-            f"{'' if shrink else ' **not 10x smaller**'} | "
-            f"{_fmt(r.get('fixed_peak_dev'), 1e-6)} | {_fmt(r.get('fixed_history_dev'), 1e-6)} | "
-            f"{_fmt(r['native_dev'], 1e-9)} | {r['warnings']} | {r['build_s']:.1f} | "
+            f"| {r['case']} | " + " | ".join(_fmt(r.get(k), B[k]) for k in (
+                "peak_dev", "history_dev"))
+            + f" ({r['history_worst']}) | {_fmt(r['history_dev_tight'])}"
+            f"{'' if shrink else ' **not 10x smaller**'} | " + " | ".join(
+                _fmt(r.get(k), B[k]) for k in ("fixed_peak_dev", "fixed_history_dev",
+                                               "native_dev"))
+            + f" | {r['warnings']} | {r['build_s']:.1f} | "
             f"{w['C program']:.3f} / {w['native']:.3f} / {w['idas']:.3f} |")
     if quick:
         lines += ["", "Quick: no fixed-step comparison for the crash cases."]

@@ -181,11 +181,6 @@ class CrashRun(Run):
         return "\n".join(lines)
 
 
-def _passes(dri, lumbar, peak) -> dict:
-    return {"dri": dri <= DRI_LIMIT, "lumbar_load": lumbar <= LUMBAR_LIMIT_N,
-            "peak_g": -peak <= PEAK_LIMIT_G}
-
-
 def format_occupants(occupants: dict) -> str:
     """One line per occupant: each criterion against its limit (analysis/criteria.py)."""
     mark = lambda ok: "pass" if ok else "FAIL"
