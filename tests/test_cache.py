@@ -94,10 +94,10 @@ def test_the_driver_object_is_compiled_once_and_follows_its_sources(tmp_path):
     src = tmp_path / "src"
     src.mkdir()
     (src / "driver.c").write_text("int driver(void) { return 1; }\n")
-    keep = library.reuse_object(src, "driver.o", ("driver.c",), tmp_path)
-    assert not (src / "driver.o").exists()           # nothing kept yet
+    kept = library.reuse_object(src, "driver.o", ("driver.c",), tmp_path)
+    assert not kept.reused and not (src / "driver.o").exists()      # nothing kept yet
     (src / "driver.o").write_bytes(b"compiled once")
-    keep()
+    kept.keep()
     (entry,) = (tmp_path / "objects").iterdir()
     assert entry.read_bytes() == b"compiled once"
     again = tmp_path / "again"
@@ -153,3 +153,16 @@ def test_processes_needing_one_library_compile_it_once(tmp_path):
     for w in workers:
         w.join(timeout=30)
     assert builds.read_text() == "built\n" and len(folders) == 1
+
+
+def test_a_damaged_kept_driver_is_compiled_anew(models, tmp_path):
+    """A kept driver object that does not link (a truncated copy) costs one failed make:
+    it is dropped and the build compiles the driver itself."""
+    bag = cases.load(models / "airbags" / "design1.toml").model()
+    native.NativeLibrary(bag, tuple(bag.output_names), tmp_path)
+    (entry,) = (tmp_path / "objects").glob("driver-*.o")
+    entry.write_bytes(entry.read_bytes()[:200])
+    inner = cases.load(models / "airbags" / "design1_anti_bottoming.toml").model()
+    lib = native.NativeLibrary(inner, tuple(inner.output_names), tmp_path)
+    assert library.valid(lib.directory, native.LIBRARY)
+    assert len(entry.read_bytes()) > 200              # kept anew, whole

@@ -121,18 +121,34 @@ def _object_entry(src: Path, name: str, inputs: tuple[str, ...], cache_dir: Path
     return Path(cache_dir) / "objects" / f"{Path(name).stem}-{digest.hexdigest()[:16]}.o"
 
 
-def reuse_object(src: Path, name: str, inputs: tuple[str, ...], cache_dir: Path = CACHE_DIR):
-    """Before a build: copy the kept ``name`` (compiled from ``inputs``, files in ``src``)
-    into ``src``, newer than its sources, so that make does not compile it again.
-    Returns the function to call after a successful build, which keeps a new one."""
-    entry = _object_entry(src, name, inputs, cache_dir)
-    if entry.is_file():
-        shutil.copyfile(entry, src / name)
-        os.utime(src / name)
+class KeptObject:
+    """An object file kept in the cache for every build that compiles the same sources
+    (codegen/library.py ``reuse_object``)."""
 
-    def keep() -> None:
-        if not entry.is_file() and (src / name).is_file():
-            entry.parent.mkdir(parents=True, exist_ok=True)
-            with atomic_open(entry, "wb") as fh:
-                fh.write((src / name).read_bytes())
-    return keep
+    def __init__(self, src: Path, name: str, entry: Path):
+        self.target, self.entry = src / name, entry
+        self.reused = entry.is_file()
+        if self.reused:                # newer than its sources: make does not compile it
+            shutil.copyfile(entry, self.target)
+            os.utime(self.target)
+
+    def keep(self) -> None:
+        """After a successful build: keep the object compiled by it."""
+        if not self.entry.is_file() and self.target.is_file():
+            self.entry.parent.mkdir(parents=True, exist_ok=True)
+            with atomic_open(self.entry, "wb") as fh:
+                fh.write(self.target.read_bytes())
+
+    def forget(self) -> None:
+        """After a failed build with the kept object (a damaged entry): drop both, so
+        that the next build compiles it."""
+        self.entry.unlink(missing_ok=True)
+        self.target.unlink(missing_ok=True)
+        self.reused = False
+
+
+def reuse_object(src: Path, name: str, inputs: tuple[str, ...],
+                 cache_dir: Path = CACHE_DIR) -> KeptObject:
+    """Before a build: the kept ``name`` (compiled from ``inputs``, files in ``src``),
+    copied into ``src`` if the cache has it."""
+    return KeptObject(src, name, _object_entry(src, name, inputs, cache_dir))

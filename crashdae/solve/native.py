@@ -73,12 +73,15 @@ def build_library(directory: Path, cache_dir: Path = CACHE_DIR) -> None:
     if shutil.which("make") is None or shutil.which("cc") is None:
         raise RuntimeError("the native backend needs make and a C compiler "
                            "(apt-get install make gcc)")
-    keep_driver = reuse_object(Path(directory), *DRIVER_OBJECT, cache_dir)
-    out = subprocess.run(["make", "-C", str(directory), "-s", f"-j{os.cpu_count() or 1}", LIBRARY],
-                         capture_output=True, text=True)
+    driver = reuse_object(Path(directory), *DRIVER_OBJECT, cache_dir)
+    make = ["make", "-C", str(directory), "-s", f"-j{os.cpu_count() or 1}", LIBRARY]
+    out = subprocess.run(make, capture_output=True, text=True)
+    if out.returncode and driver.reused:          # a damaged kept object: compile it anew
+        driver.forget()
+        out = subprocess.run(make, capture_output=True, text=True)
     if out.returncode:
         raise RuntimeError(f"building the native model failed: {out.stderr.strip()[-800:]}")
-    keep_driver()
+    driver.keep()
 
 
 class NativeLibrary:
