@@ -67,14 +67,15 @@ class _Result(ctypes.Structure):
 DRIVER_OBJECT = ("driver.o", ("driver.c", "driver.h", "crashdae_model.h", "summary.h", "Makefile"))
 
 
-def build_library(directory: Path, cache_dir: Path = CACHE_DIR) -> None:
-    """``make libcrashdae_model.so`` in ``directory`` with the exported Makefile; the
-    driver's object is compiled once per cache (codegen/library.py: reuse_object)."""
+def build_library(directory: Path, cache_dir: Path = CACHE_DIR, make_vars: tuple = ()) -> None:
+    """``make libcrashdae_model.so`` in ``directory`` with the exported Makefile (and
+    ``make_vars`` such as ``COLD_CFLAGS=-O1``); the driver's object is compiled once per
+    cache (codegen/library.py: reuse_object)."""
     if shutil.which("make") is None or shutil.which("cc") is None:
         raise RuntimeError("the native backend needs make and a C compiler "
                            "(apt-get install make gcc)")
     driver = reuse_object(Path(directory), *DRIVER_OBJECT, cache_dir)
-    make = ["make", "-C", str(directory), "-s", f"-j{os.cpu_count() or 1}", LIBRARY]
+    make = ["make", "-C", str(directory), "-s", f"-j{os.cpu_count() or 1}", *make_vars, LIBRARY]
     out = subprocess.run(make, capture_output=True, text=True)
     if out.returncode and driver.reused:          # a damaged kept object: compile it anew
         driver.forget()

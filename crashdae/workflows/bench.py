@@ -219,29 +219,39 @@ def command_line(say, repeats: int, quick: bool) -> None:
         f"{wall / st['solver_wall_s']:.2f}x")
 
 
+#: the compile's variants: (label, cut into parts, make variables); the first is the default
+COMPILE_VARIANTS = (("cut into parts", True, ()),
+                    ("cold parts at -O1", True, ("COLD_CFLAGS=-O1",)),
+                    ("uncut", False, ()))
+
+
 def compile_time(say, repeats: int, quick: bool) -> None:
-    """A new structure's library from nothing (generation included), the generated code cut
-    into parts compiled side by side (codegen/chunks.py) against CasADi's uncut code."""
+    """A new structure's library from nothing (generation and the driver included, each
+    variant in a cache of its own): the generated code cut into parts compiled side by side
+    (codegen/chunks.py), the seldom-called functions' parts at -Og, against the same with
+    those parts at -O1 and against CasADi's uncut code."""
     c = _crash(1, "design1", "gas", [], seats="stroking")
     m = c.model()
     record = tuple(m.output_names)
     times = {}
-    for label, cut in (("cut into parts", True),) + ((() if quick else (("uncut", False),))):
+    for label, cut, make_vars in COMPILE_VARIANTS[:1 if quick else None]:
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
             src = write_sources(m, record, Path(tmp) / "src", cut=cut)
             generated = time.perf_counter() - t0
-            build_library(src)
+            build_library(src, Path(tmp) / "cache", make_vars)
             times[label] = (time.perf_counter() - t0, generated,
                             sum(f.stat().st_size for f in src.glob("model*.c")) / 1e6)
     say()
     say(f"compile: a new structure's native library (crash test 1 design1 gas, stroking seats; "
         f"{os.cpu_count()} cores)")
+    default = COMPILE_VARIANTS[0][0]
+    build = lambda label: times[label][0] - times[label][1]
     for label, (wall, generated, mb) in times.items():
-        say(f"  {label:16s} {wall:7.2f} s (C generated in {generated:.2f} s, {mb:.1f} MB)"
-            + ("  (target <= 5 s)" if label == "cut into parts" else ""))
-    if "uncut" in times:
-        say(f"  uncut / cut: {times['uncut'][0] / times['cut into parts'][0]:.2f}x")
+        say(f"  {label:18s} {wall:7.2f} s: C generated in {generated:.2f} s ({mb:.1f} MB), built "
+            f"in {build(label):.2f} s" + ("  (target <= 5 s in all)" if label == default else
+                                          f"; build {build(label) / build(default):.2f}x the first's"))
+    say("  (the C generation of later variants reuses the first's CasADi Functions)")
 
 
 def _print_rows(say, title, row):
