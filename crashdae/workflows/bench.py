@@ -251,7 +251,8 @@ def compile_time(say, repeats: int, quick: bool) -> None:
         say(f"  {label:18s} {wall:7.2f} s: C generated in {generated:.2f} s ({mb:.1f} MB), built "
             f"in {build(label):.2f} s" + ("  (target <= 5 s in all)" if label == default else
                                           f"; build {build(label) / build(default):.2f}x the first's"))
-    say("  (the C generation of later variants reuses the first's CasADi Functions)")
+    if len(times) > 1:
+        say("  (the C generation of later variants reuses the first's CasADi Functions)")
 
 
 def _print_rows(say, title, row):
