@@ -1,6 +1,7 @@
 """Sweeps: bad rows recorded and counted, resume after a real interruption, Dask."""
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -138,3 +139,20 @@ def test_crash_sweep_columns_are_the_summary_names_sorted_by_row(tmp_path, capsy
     for column in columns:
         want = _at(summary, column)
         assert (row[column] == "") if want is None else float(row[column]) == want, column
+
+
+def test_each_row_computes_with_one_blas_thread(tmp_path, monkeypatch):
+    """core/threads.py: a row runs with one BLAS thread whatever its caller's limit (here
+    2, set around the sweep), so that a worker's OpenBLAS threads do not spin on the
+    other worker's core; the caller's limit is back afterwards."""
+    import numpy  # noqa: F401  (OpenBLAS loaded)
+    from threadpoolctl import threadpool_info, threadpool_limits
+    blas = lambda: {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+    seen = []
+    monkeypatch.setattr(sweep, "_simulate", lambda spec, overrides: seen.append(blas()) or {})
+    spec = sweep.SweepSpec(BAG, keys=["bag.semi_axis_y_m"], rows=[["0.5"], ["0.55"]])
+    with threadpool_limits(limits=2, user_api="blas"):
+        outside = blas()
+        sweep.run(spec, tmp_path / "s", progress=False)
+        assert blas() == outside
+    assert outside == {min(2, os.cpu_count())} and seen == [{1}, {1}]

@@ -14,6 +14,7 @@ from crashdae.core.plan import history_stride
 from crashdae.core.result import SolverError
 from crashdae.core.schema import ConfigError
 from crashdae.core.terminal import library_output_captured, summary_line, warning_lines
+from crashdae.core.threads import one_blas_thread
 from crashdae.solve.idas import MIN_ATOL, MIN_RTOL
 from crashdae.workflows import bench, keys, sweep
 from crashdae.workflows.export import export_case
@@ -567,7 +568,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run one command: exit 0 (with any ``warning:`` lines), 2 bad input (one ``error:``
     line), 3 solver failure, 130 interrupted."""
     args = build_parser().parse_args(argv)
-    with library_output_captured() as library_text, \
+    with library_output_captured() as library_text, one_blas_thread(), \
             warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         code = _run(args)

@@ -31,6 +31,7 @@ from crashdae.core.files import atomic_write_text, claim_folder
 from crashdae.core.result import SolverError
 from crashdae.core.schema import ConfigError
 from crashdae.core.terminal import warning_lines
+from crashdae.core.threads import one_blas_thread
 from crashdae.solve import plan_solver
 from crashdae.workflows.run import simulate
 
@@ -114,7 +115,7 @@ def run_row(spec: SweepSpec, index: int) -> dict:
     wall0 = time.perf_counter()
     try:
         overrides = list(spec.overrides) + [f"{k}={v}" for k, v in zip(spec.keys, values)]
-        with warnings.catch_warnings(record=True) as caught:
+        with warnings.catch_warnings(record=True) as caught, one_blas_thread():
             warnings.simplefilter("always")
             out.update(_simulate(spec, overrides))
         out["error"] = "; ".join(warning_lines(caught))[:300]    # status ok: warnings only

@@ -6,15 +6,18 @@ from typing import Callable, Iterable
 
 from tqdm import tqdm
 
+from crashdae.core.threads import one_blas_thread
+
 
 def run_all(job: Callable, todo: Iterable, jobs: int, desc: str, progress: bool,
             describe: Callable[[object], str]) -> list:
     """``job`` on every item of ``todo`` in ``jobs`` forked processes (forked after the
-    caller built its models, so they are not built again); the results in the order
-    they finish, each shown on the bar as ``describe(result)``."""
+    caller built its models, so they are not built again; one BLAS thread each,
+    core/threads.py); the results in the order they finish, each shown on the bar as
+    ``describe(result)``."""
     todo = list(todo)
     done = []
-    with mp.get_context("fork").Pool(max(1, jobs)) as pool, \
+    with one_blas_thread(), mp.get_context("fork").Pool(max(1, jobs)) as pool, \
             tqdm(total=len(todo), desc=desc, unit="run", disable=not progress) as bar:
         for result in pool.imap_unordered(job, todo):
             done.append(result)

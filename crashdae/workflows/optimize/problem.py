@@ -28,6 +28,7 @@ import numpy as np
 from crashdae import cases
 from crashdae.core.result import SolverError
 from crashdae.core.schema import ConfigError
+from crashdae.core.threads import one_blas_thread
 from crashdae.workflows.optimize.measures import evaluate_case
 from crashdae.workflows.optimize.spec import STANAG_DRI_LIMIT, OptimisationSpec
 
@@ -50,9 +51,10 @@ def run_load_case(spec: OptimisationSpec, index: int, values: dict[str, float]) 
     {"failed": reason}."""
     try:
         case = load_case(spec, index, values)
-        return evaluate_case(case, [v.key for v in spec.variables], spec.constraints,
-                             float(spec.optimizer["sharpness"]),
-                             bool(spec.optimizer["sensitivity_error_control"]))
+        with one_blas_thread():
+            return evaluate_case(case, [v.key for v in spec.variables], spec.constraints,
+                                 float(spec.optimizer["sharpness"]),
+                                 bool(spec.optimizer["sensitivity_error_control"]))
     except (SolverError, ConfigError) as exc:
         return {"failed": f"{spec.cases[index].name}: {exc}"}
 
