@@ -6,6 +6,7 @@ reason, and is raised as :class:`ConfigError`; the CLI prints it as one line
 """
 from __future__ import annotations
 
+import copy
 import difflib
 import json
 import math
@@ -13,6 +14,7 @@ import numbers
 import tomllib
 import warnings
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable
 
@@ -261,13 +263,20 @@ def read_toml(path: str | Path) -> dict:
     if not path.is_file():
         raise ConfigError(str(path), "", "no such file")
     try:
-        return tomllib.loads(path.read_text())
+        return copy.deepcopy(_parsed(path.read_text()))
     except OSError as exc:
         raise ConfigError(str(path), "", f"cannot read: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(str(path), "", f"TOML syntax: {exc}") from None
     except UnicodeDecodeError:
         raise ConfigError(str(path), "", "not a UTF-8 text file") from None
+
+
+@lru_cache(maxsize=64)
+def _parsed(text: str) -> dict:
+    """A file's TOML, parsed once per text: a sweep loads the same four model files for
+    every row (parsing them was 23 ms of a 0.26 s crash row); callers get a copy."""
+    return tomllib.loads(text)
 
 
 def toml_value(v) -> str:
