@@ -2,7 +2,7 @@ from pathlib import Path
 
 import pytest
 
-from crashdae.core.threads import one_blas_thread
+from crashdae.core.process import one_blas_thread
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
@@ -10,7 +10,7 @@ MODELS = ROOT / "models"
 
 @pytest.fixture(autouse=True, scope="session")
 def _one_blas_thread():
-    """As every crashdae command runs (core/threads.py): the suite's workers and the
+    """As every crashdae command runs (core/process.py): the suite's workers and the
     compilers they start share the cores without OpenBLAS threads spinning beside them."""
     with one_blas_thread():
         yield

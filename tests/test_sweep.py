@@ -142,7 +142,7 @@ def test_crash_sweep_columns_are_the_summary_names_sorted_by_row(tmp_path, capsy
 
 
 def test_each_row_computes_with_one_blas_thread(tmp_path, monkeypatch):
-    """core/threads.py: a row runs with one BLAS thread whatever its caller's limit (here
+    """core/process.py: a row runs with one BLAS thread whatever its caller's limit (here
     2, set around the sweep), so that a worker's OpenBLAS threads do not spin on the
     other worker's core; the caller's limit is back afterwards."""
     import numpy  # noqa: F401  (OpenBLAS loaded)
@@ -156,3 +156,26 @@ def test_each_row_computes_with_one_blas_thread(tmp_path, monkeypatch):
         sweep.run(spec, tmp_path / "s", progress=False)
         assert blas() == outside
     assert outside == {min(2, os.cpu_count())} and seen == [{1}, {1}]
+
+
+def test_a_dask_task_keeps_numpy_arrays_on_the_heap():
+    """core/process.py: a process started with MALLOC_TRIM_THRESHOLD_ set (as a Dask
+    nanny starts its worker) maps every 200 kB numpy temporary afresh, 49 pages each
+    (two a loop: y * 2 and + 1); after adaptive_allocation(), which dask_row calls, the
+    heap keeps them: fewer page faults than loops."""
+    code = ("import resource, numpy as np\n"
+            "from crashdae.core.process import adaptive_allocation\n"
+            "y = np.ones(25001)\n"
+            "def faults():\n"
+            "    f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
+            "    for _ in range(100):\n"
+            "        (y * 2.0 + 1.0).sum()\n"
+            "    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0\n"
+            "before = faults()\n"
+            "assert adaptive_allocation()\n"
+            "faults()\n"
+            "print(before, faults())\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={**os.environ, "MALLOC_TRIM_THRESHOLD_": "65536"}, check=True)
+    before, after = map(int, out.stdout.split())
+    assert before >= 100 * 49 and after < 100, (before, after)

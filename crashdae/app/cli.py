@@ -14,7 +14,7 @@ from crashdae.core.plan import history_stride
 from crashdae.core.result import SolverError
 from crashdae.core.schema import ConfigError
 from crashdae.core.terminal import library_output_captured, summary_line, warning_lines
-from crashdae.core.threads import one_blas_thread
+from crashdae.core.process import one_blas_thread
 from crashdae.solve.idas import MIN_ATOL, MIN_RTOL
 from crashdae.workflows import bench, keys, sweep
 from crashdae.workflows.export import export_case

@@ -31,7 +31,7 @@ from crashdae.core.files import atomic_write_text, claim_folder
 from crashdae.core.result import SolverError
 from crashdae.core.schema import ConfigError
 from crashdae.core.terminal import warning_lines
-from crashdae.core.threads import one_blas_thread
+from crashdae.core.process import adaptive_allocation, one_blas_thread
 from crashdae.solve import plan_solver
 from crashdae.workflows.run import simulate
 
@@ -127,6 +127,12 @@ def run_row(spec: SweepSpec, index: int) -> dict:
         out.update(status="failed", error=f"{type(exc).__name__}: {str(exc).splitlines()[0][:300]}")
     out["wall_s"] = f"{time.perf_counter() - wall0:.4f}"
     return out
+
+
+def dask_row(spec: SweepSpec, index: int) -> dict:
+    """``run_row`` as a Dask task: glibc's adaptive allocation first (core/process.py)."""
+    adaptive_allocation()
+    return run_row(spec, index)
 
 
 def check_keys(spec: SweepSpec, origin: str) -> None:
@@ -262,7 +268,7 @@ def dask_client(scheduler: str, timeout_s: float):
 def _run_dask(spec, todo, client, record) -> None:
     from distributed import as_completed
     try:
-        futures = [client.submit(run_row, spec, i, pure=False) for i in todo]
+        futures = [client.submit(dask_row, spec, i, pure=False) for i in todo]
         for fut in as_completed(futures):
             record(fut.result())
     finally:

@@ -6,14 +6,14 @@ from typing import Callable, Iterable
 
 from tqdm import tqdm
 
-from crashdae.core.threads import one_blas_thread
+from crashdae.core.process import one_blas_thread
 
 
 def run_all(job: Callable, todo: Iterable, jobs: int, desc: str, progress: bool,
             describe: Callable[[object], str]) -> list:
     """``job`` on every item of ``todo`` in ``jobs`` forked processes (forked after the
     caller built its models, so they are not built again; one BLAS thread each,
-    core/threads.py); the results in the order they finish, each shown on the bar as
+    core/process.py); the results in the order they finish, each shown on the bar as
     ``describe(result)``."""
     todo = list(todo)
     done = []

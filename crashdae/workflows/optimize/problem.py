@@ -28,7 +28,7 @@ import numpy as np
 from crashdae import cases
 from crashdae.core.result import SolverError
 from crashdae.core.schema import ConfigError
-from crashdae.core.threads import one_blas_thread
+from crashdae.core.process import adaptive_allocation, one_blas_thread
 from crashdae.workflows.optimize.measures import evaluate_case
 from crashdae.workflows.optimize.spec import STANAG_DRI_LIMIT, OptimisationSpec
 
@@ -57,6 +57,13 @@ def run_load_case(spec: OptimisationSpec, index: int, values: dict[str, float]) 
                                  bool(spec.optimizer["sensitivity_error_control"]))
     except (SolverError, ConfigError) as exc:
         return {"failed": f"{spec.cases[index].name}: {exc}"}
+
+
+def dask_load_case(spec: OptimisationSpec, index: int, values: dict[str, float]) -> dict:
+    """``run_load_case`` as a Dask task: glibc's adaptive allocation first
+    (core/process.py)."""
+    adaptive_allocation()
+    return run_load_case(spec, index, values)
 
 
 class Evaluator:
@@ -105,7 +112,7 @@ class Evaluator:
     def _solve(self, values: dict) -> dict:
         n = len(self.spec.cases)
         if self.client is not None:
-            futures = [self.client.submit(run_load_case, self.spec, i, values, pure=False)
+            futures = [self.client.submit(dask_load_case, self.spec, i, values, pure=False)
                        for i in range(n)]
             found = self.client.gather(futures)
         elif self.workers <= 1 or n == 1:
