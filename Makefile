@@ -19,6 +19,12 @@ sundials:
 	    exit 2; \
 	  fi; \
 	fi
+	@# tcc compiles the generated derived parameters 100x faster than gcc (optional: cc else)
+	@if ! command -v tcc >/dev/null && [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	  echo "installing tcc (compiles the generated code that runs once per run)"; \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq tcc) \
+	    || echo "warning: tcc not installed; the native backend compiles with cc alone"; \
+	fi
 
 $(STAMP): pyproject.toml | sundials
 	test -x $(PY) || python3 -m venv $(VENV)

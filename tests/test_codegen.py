@@ -4,10 +4,12 @@ code computes: the same operations in the same order (codegen/chunks.py,
 codegen/generate.py)."""
 import ctypes
 import functools
+import shutil
 import subprocess
 
 import casadi as ca
 import numpy as np
+import pytest
 
 from crashdae import cases
 from crashdae.codegen import chunks, generate
@@ -31,7 +33,16 @@ def _casadi_library(functions, folder):
     return ctypes.CDLL(str(folder / "casadi.so"))
 
 
-def test_cut_cold_and_unchecked_code_is_bitwise_casadis(models, tmp_path, monkeypatch):
+#: the shipped build (derived parameters by tcc where installed), gcc alone, and the
+#: bench's variant with the cold parts by tcc too (codegen/c/Makefile)
+BUILDS = [(), ("DERIVED_CC=cc",), ("COLD_CC=tcc",)]
+
+
+@pytest.mark.parametrize("make_vars", BUILDS, ids=["shipped", "cc only", "cold by tcc"])
+def test_cut_cold_and_unchecked_code_is_bitwise_casadis(models, tmp_path, monkeypatch,
+                                                        make_vars):
+    if any("tcc" in v for v in make_vars) and shutil.which("tcc") is None:
+        pytest.skip("tcc is not installed")
     model = cases.load(models / "airbags" / "design1.toml", {}, []).model()
     record = tuple(model.output_names)
     monkeypatch.setattr(chunks, "split_functions",
@@ -44,7 +55,7 @@ def test_cut_cold_and_unchecked_code_is_bitwise_casadis(models, tmp_path, monkey
     internal = dict(chunks._EXPORTED.findall((src / "model.c").read_text()))
     assert f"model_{internal['cd_jacobian']}_part0(" in cold
     assert f"model_{internal['cd_residual']}_part0(" not in cold
-    build_library(src)
+    build_library(src, tmp_path / "cache", make_vars)
     ours = ctypes.CDLL(str(src / LIBRARY))
     theirs = _casadi_library(generate.model_functions(model, record), tmp_path / "casadi")
     rng = np.random.default_rng(7)

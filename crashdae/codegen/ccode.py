@@ -10,6 +10,8 @@ a numpy <-> DM conversion per call.
 from __future__ import annotations
 
 import ctypes
+import statistics
+import time
 
 import numpy as np
 
@@ -67,6 +69,18 @@ class LibraryFunction:
         for buf, value in zip(self.inputs, args):
             buf[:] = value
         return self.evaluate_in_place()
+
+    def per_call_us(self, *args, calls: int = 500) -> float:
+        """Median over 5 batches of one call on ``args`` set once (the ctypes call
+        itself, about 0.5 us, included)."""
+        self(*args)
+        times = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            for _ in range(calls):
+                self.evaluate_in_place()
+            times.append((time.perf_counter() - t0) / calls * 1e6)
+        return statistics.median(times)
 
     def evaluate_in_place(self) -> list[np.ndarray]:
         """Evaluate on the input buffers as they are (``inputs``): no copies."""

@@ -212,8 +212,8 @@ def _sensitivity_functions(m: Model, record, system) -> list[ca.Function]:
     return [b_fn, dq_fn, dx0_fn]
 
 
-#: the sensitivity library's Functions called once a run: their parts compiled at -Og, as
-#: the model library's cold ones (codegen/c/Makefile)
+#: the sensitivity library's Functions called once a run: their parts compiled by tcc where
+#: it is installed (as the model library's derived parameters, codegen/c/Makefile), else at -Og
 SENSITIVITY_COLD = ("cd_sens_dq", "cd_sens_dx0")
 
 
@@ -222,12 +222,13 @@ def _compile_shared(sources: list[Path], library: Path) -> None:
     linked into ``library``."""
     if shutil.which("cc") is None:
         raise RuntimeError("the native backend needs a C compiler (apt-get install gcc)")
-    level = lambda s: "-Og" if "_cold" in s.name else "-O1"
-    jobs = [subprocess.Popen(["cc", level(s), "-fPIC", "-c", "-o", str(s.with_suffix(".o")), str(s)],
+    once = ["tcc"] if shutil.which("tcc") else ["cc", "-Og"]
+    compiler = lambda s: once if "_cold" in s.name else ["cc", "-O1"]
+    jobs = [subprocess.Popen([*compiler(s), "-fPIC", "-c", "-o", str(s.with_suffix(".o")), str(s)],
                              stderr=subprocess.PIPE, text=True) for s in sources]
     errors = [err for job in jobs for err in [job.communicate()[1]] if job.returncode]
     if not errors:
-        out = subprocess.run(["cc", "-shared", "-o", str(library),
+        out = subprocess.run(["cc", "-shared", "-Wl,-z,noexecstack", "-o", str(library),
                               *[str(s.with_suffix(".o")) for s in sources], "-lm"],
                              capture_output=True, text=True)
         errors = [out.stderr] if out.returncode else []

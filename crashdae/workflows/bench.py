@@ -9,9 +9,11 @@ same and nothing is written twice.  Medians of repeated runs.
 """
 from __future__ import annotations
 
+import ctypes
 import json
 import os
 import platform
+import shutil
 import statistics
 import subprocess
 import sys
@@ -31,6 +33,7 @@ from crashdae.workflows.export import export_case
 from crashdae.workflows.run import simulate
 from crashdae.workflows.sensitivity import default_parameters, sensitivities
 from crashdae.workflows.verify import build
+from crashdae.codegen.ccode import LibraryFunction
 from crashdae.codegen.generate import write_sources
 from crashdae.solve.native import build_library
 
@@ -221,39 +224,60 @@ def command_line(say, repeats: int, quick: bool) -> None:
 
 
 #: the compile's variants: (label, cut into parts, make variables); the first is the default
-COMPILE_VARIANTS = (("cut into parts", True, ()),
+#: (label, cut into parts, make variables): the shipped build first
+COMPILE_VARIANTS = (("as shipped", True, ()),
+                    ("derived by cc -O0", True, ("DERIVED_CC=cc",)),
+                    ("cold parts by tcc", True, ("COLD_CC=tcc",)),
                     ("cold parts at -O1", True, ("COLD_CFLAGS=-O1",)),
                     ("uncut", False, ()))
 
 
 def compile_time(say, repeats: int, quick: bool) -> None:
     """A new structure's library from nothing (generation and the driver included, each
-    variant in a cache of its own): the generated code cut into parts compiled side by side
-    (codegen/chunks.py), the seldom-called functions' parts at -Og, against the same with
-    those parts at -O1 and against CasADi's uncut code."""
+    variant in a cache of its own), with what each variant costs a run: one call of the
+    iteration matrix (cold parts) and of the derived parameters.  Shipped: the code cut
+    into parts compiled side by side (codegen/chunks.py), the seldom-called functions'
+    parts at -Og, the derived parameters by tcc where it is installed; against the derived
+    parameters by cc -O0, the cold parts by tcc (the fastest build, the slowest matrix),
+    the cold parts at -O1, and CasADi's uncut code."""
     c = _crash(1, "design1", "gas", [], seats="stroking")
     m = c.model()
     record = tuple(m.output_names)
-    times = {}
-    for label, cut, make_vars in COMPILE_VARIANTS[:1 if quick else None]:
-        with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
-            src = write_sources(m, record, Path(tmp) / "src", cut=cut)
-            generated = time.perf_counter() - t0
-            build_library(src, Path(tmp) / "cache", make_vars)
-            times[label] = (time.perf_counter() - t0, generated,
-                            sum(f.stat().st_size for f in src.glob("model*.c")) / 1e6)
+    variants = [v for v in COMPILE_VARIANTS[:1 if quick else None]
+                if "tcc" not in v[0] or shutil.which("tcc")]
+    times = {label: _variant_build(m, c.parameters(m), record, cut, make_vars)
+             for label, cut, make_vars in variants}
     say()
     say(f"compile: a new structure's native library (crash test 1 design1 gas, stroking seats; "
-        f"{os.cpu_count()} cores)")
+        f"{os.cpu_count()} cores{'' if shutil.which('tcc') else '; no tcc installed'})")
     default = COMPILE_VARIANTS[0][0]
     build = lambda label: times[label][0] - times[label][1]
-    for label, (wall, generated, mb) in times.items():
-        say(f"  {label:18s} {wall:7.2f} s: C generated in {generated:.2f} s ({mb:.1f} MB), built "
-            f"in {build(label):.2f} s" + ("  (target <= 5 s in all)" if label == default else
-                                          f"; build {build(label) / build(default):.2f}x the first's"))
+    for label, (wall, generated, mb, jac_us, derived_us) in times.items():
+        say(f"  {label:18s} {wall:6.2f} s: C generated in {generated:.2f} s ({mb:.1f} MB), built "
+            f"in {build(label):.2f} s" + ("" if label == default else
+                                          f" ({build(label) / build(default):.2f}x)")
+            + f"; a call: iteration matrix {jac_us:.1f} us, derived {derived_us:.0f} us"
+            + ("  (target <= 5 s in all)" if label == default else ""))
     if len(times) > 1:
         say("  (the C generation of later variants reuses the first's CasADi Functions)")
+
+
+def _variant_build(m, p, record, cut: bool, make_vars) -> tuple:
+    """(wall s, of it C generation s, MB of C, us per iteration-matrix call, us per
+    derived-parameters call) of one variant built in a cache of its own."""
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        src = write_sources(m, record, Path(tmp) / "src", cut=cut)
+        generated = time.perf_counter() - t0
+        build_library(src, Path(tmp) / "cache", make_vars)
+        wall = time.perf_counter() - t0
+        dll = ctypes.CDLL(str(src / "libcrashdae_model.so"))
+        jacobian, derived = (LibraryFunction(dll, n) for n in ("cd_jacobian", "cd_derived"))
+        x0, z0 = m.initial_state(p)
+        y, q = np.concatenate([x0, z0]), derived(p)[0].copy()
+        return (wall, generated, sum(f.stat().st_size for f in src.glob("model*.c")) / 1e6,
+                jacobian.per_call_us(0.0, y, np.zeros_like(y), p, 0.0, q),
+                derived.per_call_us(p, calls=50))
 
 
 def _print_rows(say, title, row):

@@ -77,19 +77,6 @@ def refined_file(text: str, factor: int) -> str:
     return "\n".join(lines)
 
 
-def _per_call_us(fn: LibraryFunction, args, calls: int = 500) -> float:
-    """Median over 5 batches of one compiled call on inputs set once (the ctypes call
-    itself, about 0.5 us, included)."""
-    fn(*args)
-    times = []
-    for _ in range(5):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            fn.evaluate_in_place()
-        times.append((time.perf_counter() - t0) / calls * 1e6)
-    return statistics.median(times)
-
-
 def _build(model, record) -> tuple[NativeLibrary, float, float, float]:
     """The library from an empty cache, removed afterwards (the loaded library stays
     mapped): (library, wall s, generated C in MB, compiler's peak memory MB so far)."""
@@ -120,8 +107,8 @@ def measure(path: Path, factor: int, repeats: int) -> dict:
             "jacobian_nnz": int(jacobian.outputs[0].size),
             "generated_MB": generated_mb,
             "build_s": build_s, "compiler_peak_MB": peak_mb,
-            "residual_us": _per_call_us(residual, (0.0, y, yp, p, q)),
-            "jacobian_us": _per_call_us(jacobian, (0.0, y, yp, p, 0.0, q)),
+            "residual_us": residual.per_call_us(0.0, y, yp, p, q),
+            "jacobian_us": jacobian.per_call_us(0.0, y, yp, p, 0.0, q),
             "solver_wall_s": wall, "steps": runs[-1]["steps"],
             "per_step_us": wall / runs[-1]["steps"] * 1e6}
 
