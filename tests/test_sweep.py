@@ -179,3 +179,31 @@ def test_a_dask_task_keeps_numpy_arrays_on_the_heap():
                          env={**os.environ, "MALLOC_TRIM_THRESHOLD_": "65536"}, check=True)
     before, after = map(int, out.stdout.split())
     assert before >= 100 * 49 and after < 100, (before, after)
+
+
+@pytest.mark.parametrize("source, options", [
+    (BAG, {}), ("models/eh101.toml", {"test": "1", "airbags": "design1", "seats": "stroking"})])
+def test_a_rows_values_are_the_whole_summarys(source, options):
+    """Run.values (a sweep row's columns, read from their own rules where each is placed
+    by one) gives the whole summary's values to the bit; both kinds' columns take that
+    path (a crash summary's readings, filters first, are 90% of its time), and a path
+    that only a reading places (the CFC-filtered peaks) takes the whole summary."""
+    from crashdae.analysis.summary import read_paths
+    from crashdae.workflows.run import simulate
+    case = sweep.SweepSpec(source, options).case()
+    run = simulate(case, solver="native")
+    paths = list(case.sweep_columns().values())
+    summary = run.summary()
+    whole = {}
+    for path in paths:
+        doc = summary
+        for part in path.split("."):
+            doc = doc[part]
+        whole[path] = doc
+    assert run.values(paths) == whole
+    rules = case.plan(run.model).summary_rules()
+    assert read_paths(run.result, rules, paths) is not None
+    if source != BAG:
+        filtered = "filtered_peaks_g.CFC60.pilot"
+        assert read_paths(run.result, rules, paths + [filtered]) is None
+        assert run.values([filtered]) == {filtered: summary["filtered_peaks_g"]["CFC60"]["pilot"]}

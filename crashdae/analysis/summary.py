@@ -140,6 +140,23 @@ def read_rules(result, rules, settings=()) -> dict:
     return out
 
 
+def read_paths(result, rules, paths) -> dict | None:
+    """{path: value} of the dotted ``paths`` read from the rules that place them alone,
+    as ``read_rules`` reads them (a rule's value, or its time under ``time_group``,
+    depends on no other rule): what a sweep keeps of a run, without the readings it
+    does not keep (filters, cut and tolerance readings: 90% of a crash summary's time).
+    None if a path is placed by a reading or by no rule: then only the whole summary
+    has it."""
+    placed = {}                     # path -> (the last rule placing it, value or time)
+    for rule in rules:
+        placed[f"{rule.group}.{rule.key}" if rule.group else rule.key] = (rule, 0)
+        if rule.time_group:
+            placed[f"{rule.time_group}.{rule.key}"] = (rule, 1)
+    if not all(path in placed and placed[path][0].kind <= AT_EVENT for path in paths):
+        return None
+    return {path: rule_value(result, placed[path][0])[placed[path][1]] for path in paths}
+
+
 def window_readings(rules) -> tuple[SummaryRule, ...]:
     """``windows`` of the summary: the window of each group of peaks (or of a value),
     "before <event>" or "whole run"."""

@@ -19,7 +19,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
-from crashdae.analysis.summary import read_rules
+from crashdae.analysis.summary import read_paths, read_rules
 from crashdae.core.dae import Model
 from crashdae.core.files import atomic_write_text
 from crashdae.core.plan import RunPlan, history_stride
@@ -88,6 +88,17 @@ class Run:
                 "end_reason": r.end_reason, "end_time_s": r.t_end,
                 "events": [{"name": e.name, "t_s": e.t, "terminal": e.terminal} for e in r.events],
                 "solver": {"name": r.backend, "rtol": plan.rtol, "atol": plan.atol, **r.stats}}
+
+    def values(self, paths) -> dict:
+        """The summary's values at the dotted ``paths`` (a sweep's columns): read from
+        the rules that place them alone where they can be, else from the whole summary;
+        the same values either way (tests/test_sweep.py)."""
+        plan = self.case.plan(self.model)
+        found = read_paths(self.result, plan.summary_rules(), paths)
+        if found is None:
+            summary = self.summary()
+            found = {path: _at(summary, path) for path in paths}
+        return found
 
     def history_columns(self) -> dict[str, str]:
         """history.csv column -> signal (the case's plan)."""
@@ -168,3 +179,10 @@ def load(source, options: dict | None = None, overrides=None, kind: str | None =
 
 def _takers(option: str) -> str:
     return " or ".join(k.noun for k in KINDS.values() if option in k.options) or "no case"
+
+
+def _at(doc: dict, path: str):
+    """The value at a dotted path of a nested dict."""
+    for part in path.split("."):
+        doc = doc[part]
+    return doc

@@ -5,10 +5,10 @@
   small (the CFC filter's 256-sample blocks, analysis/filters.py; 3-point fits), so
   the threads gain nothing, and while they spin they take the cores that a sweep's
   other worker, a compiler or the solver needs: a 2-worker sweep of crash runs on 2
-  cores ran at 4.5-5.6 runs/s with them and 7.9-8.2 runs/s without
-  (docs/performance.md).  Each command, sweep row, optimiser load case and study
-  pool runs inside ``one_blas_thread()``; forked workers inherit the limit, and the
-  caller's own limit is restored on leaving.
+  cores ran at 4.5-5.6 runs/s with them and 7.9-8.2 runs/s without, and the warm
+  paper study took 13.4 s against 11.1 s (docs/performance.md).  Each command,
+  sweep row, optimiser load case and study pool runs inside ``one_blas_thread()``;
+  forked workers inherit the limit, and the caller's own limit is restored on leaving.
 * **glibc's adaptive allocation on a Dask worker.**  A Dask nanny starts its worker
   with ``MALLOC_TRIM_THRESHOLD_`` set, which also fixes glibc's mmap threshold at
   128 kB: every numpy array of more than 16,000 numbers (a signal on the 25,001-point
@@ -25,9 +25,6 @@ import ctypes.util
 
 from threadpoolctl import threadpool_limits
 
-#: BLAS threads inside ``one_blas_thread()`` (``crashdae bench`` also runs a sweep with
-#: a thread per core, OpenBLAS's default)
-BLAS_THREADS = 1
 #: glibc's mallopt parameters and the values set (its dynamic mmap threshold's maximum
 #: on 64-bit, and twice that for the trim threshold, as its adaptation does)
 M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
@@ -35,8 +32,8 @@ MMAP_THRESHOLD_BYTES = 32 * 1024 * 1024
 
 
 def one_blas_thread() -> threadpool_limits:
-    """A context in which BLAS libraries (numpy's and scipy's) use BLAS_THREADS threads."""
-    return threadpool_limits(limits=BLAS_THREADS, user_api="blas")
+    """A context in which BLAS libraries (numpy's and scipy's) use one thread."""
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def adaptive_allocation() -> bool:

@@ -26,7 +26,6 @@ import numpy as np
 import scikits.odes as so
 
 from crashdae import cases
-from crashdae.core import process
 from crashdae.core.files import MODELS_DIR
 from crashdae.workflows import sweep
 from crashdae.workflows.export import export_case
@@ -342,9 +341,8 @@ def sensitivity_cost(say, repeats: int, quick: bool) -> None:
 def sweep_throughput(say, repeats: int, quick: bool) -> None:
     """Runs per second of a sweep on 1 and 2 local processes and on a Dask LocalCluster
     (2 workers), for the single bag and a crash case; worker start-up included.  The
-    crash sweep also runs on 2 processes with OpenBLAS's own thread count (the
-    baseline core/process.py replaces), and the 2-process rate is read as the time of
-    a 6,000-run Sobol study (issue's target: 10 minutes)."""
+    crash sweep's 2-process rate is read as the time of a 6,000-run Sobol study
+    (issue's target: 10 minutes)."""
     bag_rows = [[repr(float(y))] for y in np.linspace(0.45, 0.6, 8 if quick else 40)]
     crash_rows = [[repr(float(y))] for y in np.linspace(0.45, 0.6, 4 if quick else 30)]
     cases = (("bag design1", sweep.SweepSpec(str(MODELS / "airbags" / "design1.toml"),
@@ -358,40 +356,30 @@ def sweep_throughput(say, repeats: int, quick: bool) -> None:
         say(f"sweep throughput: {title}, {len(spec.rows)} runs (native; worker start-up included)")
         configs = [("1 process", {"workers": 1}), ("2 processes", {"workers": 2}),
                    ("Dask LocalCluster, 2 workers", {"dask": 2})]
-        if title.startswith("crash"):
-            configs.append(("2 processes, OpenBLAS threads", {"workers": 2,
-                                                                "blas": os.cpu_count()}))
         rates = {label: _sweep_rate(spec, **kw) for label, kw in configs}
         for label, rate in rates.items():
             say(f"  {label:30s} {rate:8.2f} runs/s")
         say(f"  2 processes / 1 process: {rates['2 processes'] / rates['1 process']:.2f}x;  "
             f"Dask / 2 processes: {rates['Dask LocalCluster, 2 workers'] / rates['2 processes']:.2f}x "
             f"(target >= 0.9x)")
-        if "2 processes, OpenBLAS threads" in rates:
-            say(f"  one BLAS thread / OpenBLAS threads (2 processes): "
-                f"{rates['2 processes'] / rates['2 processes, OpenBLAS threads']:.2f}x;  "
-                f"6,000 runs at the 2-process rate: {6000 / rates['2 processes'] / 60:.1f} min"
+        if title.startswith("crash"):
+            say(f"  6,000 runs at the 2-process rate: {6000 / rates['2 processes'] / 60:.1f} min"
                 + (" (runs to 0.05 s)" if quick else " (target <= 10 min)"))
 
 
-def _sweep_rate(spec, workers: int = 1, dask: int = 0, blas: int = 1) -> float:
-    """Runs per second of ``spec`` from an empty folder, ``blas`` BLAS threads a local
-    worker (core/process.py BLAS_THREADS; a Dask worker keeps the shipped 1)."""
-    kept, process.BLAS_THREADS = process.BLAS_THREADS, blas
-    try:
-        with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
-            if dask:
-                from distributed import LocalCluster
-                with LocalCluster(n_workers=dask, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
-                    t0 = time.perf_counter()
-                    sweep.run(spec, tmp, scheduler=cluster.scheduler_address, progress=False)
-            else:
-                sweep.run(spec, tmp, workers=workers, progress=False)
-            counts = sweep.summarise(Path(tmp), spec)
-            if counts["failed"]:
-                raise RuntimeError(f"bench sweep: {counts['failed']} runs failed")
-            return len(spec.rows) / (time.perf_counter() - t0)
-    finally:
-        process.BLAS_THREADS = kept
+def _sweep_rate(spec, workers: int = 1, dask: int = 0) -> float:
+    """Runs per second of ``spec`` from an empty folder."""
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        if dask:
+            from distributed import LocalCluster
+            with LocalCluster(n_workers=dask, threads_per_worker=1, processes=True,
+                              dashboard_address=None) as cluster:
+                t0 = time.perf_counter()
+                sweep.run(spec, tmp, scheduler=cluster.scheduler_address, progress=False)
+        else:
+            sweep.run(spec, tmp, workers=workers, progress=False)
+        counts = sweep.summarise(Path(tmp), spec)
+        if counts["failed"]:
+            raise RuntimeError(f"bench sweep: {counts['failed']} runs failed")
+        return len(spec.rows) / (time.perf_counter() - t0)

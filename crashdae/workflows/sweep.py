@@ -155,14 +155,8 @@ def check_keys(spec: SweepSpec, origin: str) -> None:
 
 
 def _simulate(spec: SweepSpec, overrides: list[str]) -> dict:
-    summary = simulate(spec.case(overrides), solver=spec.solver).summary()
-    return {column: _at(summary, path) for column, path in spec.results.items()}
-
-
-def _at(doc: dict, path: str):
-    for part in path.split("."):
-        doc = doc[part]
-    return doc
+    values = simulate(spec.case(overrides), solver=spec.solver).values(spec.results.values())
+    return {column: values[path] for column, path in spec.results.items()}
 
 
 # -- the runs file ---------------------------------------------------------------------
