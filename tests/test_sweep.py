@@ -187,8 +187,10 @@ def test_a_rows_values_are_the_whole_summarys(source, options):
     """Run.values (a sweep row's columns, read from their own rules where each is placed
     by one) gives the whole summary's values to the bit; both kinds' columns take that
     path (a crash summary's readings, filters first, are 90% of its time), and a path
-    that only a reading places (the CFC-filtered peaks) takes the whole summary."""
-    from crashdae.analysis.summary import read_paths
+    that only a reading places (the CFC-filtered peaks) takes the whole summary.  A run
+    that records only the signals those rules read (a long sweep's rows: simulate's
+    ``only``, another compiled library) gives the same values to the bit."""
+    from crashdae.analysis.summary import read_paths, signals_read
     from crashdae.workflows.run import simulate
     case = sweep.SweepSpec(source, options).case()
     run = simulate(case, solver="native")
@@ -202,6 +204,8 @@ def test_a_rows_values_are_the_whole_summarys(source, options):
         whole[path] = doc
     assert run.values(paths) == whole
     rules = case.plan(run.model).summary_rules()
+    assert len(signals_read(rules, paths)) < len(case.plan(run.model).recorded(run.model))
+    assert simulate(case, solver="native", only=paths).values(paths) == whole
     assert read_paths(run.result, rules, paths) is not None
     if source != BAG:
         filtered = "filtered_peaks_g.CFC60.pilot"

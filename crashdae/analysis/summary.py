@@ -147,14 +147,33 @@ def read_paths(result, rules, paths) -> dict | None:
     does not keep (filters, cut and tolerance readings: 90% of a crash summary's time).
     None if a path is placed by a reading or by no rule: then only the whole summary
     has it."""
-    placed = {}                     # path -> (the last rule placing it, value or time)
+    placed = _placing(rules, paths)
+    if placed is None:
+        return None
+    return {path: rule_value(result, rule)[which] for path, (rule, which) in placed.items()}
+
+
+def signals_read(rules, paths) -> tuple[str, ...] | None:
+    """The recorded signals that ``read_paths`` reads for ``paths`` (each rule's
+    ``signal`` and ``of``), in rule order; None where it would return None."""
+    placed = _placing(rules, paths)
+    if placed is None:
+        return None
+    names = [n for rule, _ in placed.values() for n in (rule.signal, rule.of) if n]
+    return tuple(dict.fromkeys(names))
+
+
+def _placing(rules, paths) -> dict | None:
+    """path -> (the last rule placing it, 0 for its value or 1 for its time), as
+    ``read_rules`` places them; None if a path is placed by a reading or by none."""
+    placed = {}
     for rule in rules:
         placed[f"{rule.group}.{rule.key}" if rule.group else rule.key] = (rule, 0)
         if rule.time_group:
             placed[f"{rule.time_group}.{rule.key}"] = (rule, 1)
     if not all(path in placed and placed[path][0].kind <= AT_EVENT for path in paths):
         return None
-    return {path: rule_value(result, placed[path][0])[placed[path][1]] for path in paths}
+    return {path: placed[path] for path in paths}
 
 
 def window_readings(rules) -> tuple[SummaryRule, ...]:

@@ -6,17 +6,27 @@
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
+from crashdae.analysis.summary import signals_read
 from crashdae.cases.base import Case, Run
 from crashdae.core.result import SolverError
 from crashdae.solve import plan_solver
 
 
 def simulate(case: Case, solver: str = "idas", dt: float = 1e-5, rtol: float | None = None,
-             atol: float | None = None) -> Run:
+             atol: float | None = None, only: list[str] | None = None) -> Run:
     """Solve ``case`` with backend ``solver`` (idas, ida, native, or fixed with step
-    ``dt``) from t = 0 to its end time or a terminal event of its plan."""
+    ``dt``) from t = 0 to its end time or a terminal event of its plan.  ``only``: the
+    summary paths the caller reads with ``Run.values`` (a long sweep's columns): where
+    rules alone place them, only the signals those rules read are recorded (for the
+    native backend another compiled library, with fewer outputs to evaluate on every
+    output point), and such a run has no whole summary or history."""
     model = case.model()
     run_plan = case.plan(model, rtol, atol)
+    signals = None if only is None else signals_read(run_plan.summary_rules(), only)
+    if signals is not None:
+        run_plan = replace(run_plan, record=signals, history={})
     backend = plan_solver(solver, model, run_plan, dt)
     try:
         result = backend.solve(case.parameters(model), run_plan.t_end_s, set(run_plan.terminal))

@@ -37,6 +37,11 @@ from crashdae.workflows.run import simulate
 
 SPEC_FILE = "sweep.json"
 RUNS_FILE = "runs.csv"
+#: from this many rows on, a row records only the signals its columns' rules read
+#: (workflows/run.py ``only``): a crash row's solve 0.19 -> ~0.15 s, for one more
+#: library to compile per structure (about 13 s of a 2-worker pool's time: worth it
+#: beyond ~300 rows)
+NARROW_RECORD_ROWS = 300
 @dataclass
 class SweepSpec:
     """What a sweep runs: the case (source, options, overrides), and one dict of --set
@@ -155,7 +160,9 @@ def check_keys(spec: SweepSpec, origin: str) -> None:
 
 
 def _simulate(spec: SweepSpec, overrides: list[str]) -> dict:
-    values = simulate(spec.case(overrides), solver=spec.solver).values(spec.results.values())
+    paths = list(spec.results.values())
+    only = paths if len(spec.rows) >= NARROW_RECORD_ROWS else None
+    values = simulate(spec.case(overrides), solver=spec.solver, only=only).values(paths)
     return {column: values[path] for column, path in spec.results.items()}
 
 
