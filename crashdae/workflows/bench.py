@@ -19,6 +19,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import casadi as ca
@@ -341,8 +342,9 @@ def sensitivity_cost(say, repeats: int, quick: bool) -> None:
 def sweep_throughput(say, repeats: int, quick: bool) -> None:
     """Runs per second of a sweep on 1 and 2 local processes and on a Dask LocalCluster
     (2 workers), for the single bag and a crash case; worker start-up included.  The
-    crash sweep's 2-process rate is read as the time of a 6,000-run Sobol study
-    (issue's target: 10 minutes)."""
+    crash also runs a long sweep (sweep.NARROW_RECORD_ROWS rows: each row records only
+    its columns' signals) on 2 processes, whose rate is read as the time of a 6,000-run
+    Sobol study (issue's target: 10 minutes)."""
     bag_rows = [[repr(float(y))] for y in np.linspace(0.45, 0.6, 8 if quick else 40)]
     crash_rows = [[repr(float(y))] for y in np.linspace(0.45, 0.6, 4 if quick else 30)]
     cases = (("bag design1", sweep.SweepSpec(str(MODELS / "airbags" / "design1.toml"),
@@ -362,9 +364,14 @@ def sweep_throughput(say, repeats: int, quick: bool) -> None:
         say(f"  2 processes / 1 process: {rates['2 processes'] / rates['1 process']:.2f}x;  "
             f"Dask / 2 processes: {rates['Dask LocalCluster, 2 workers'] / rates['2 processes']:.2f}x "
             f"(target >= 0.9x)")
-        if title.startswith("crash"):
-            say(f"  6,000 runs at the 2-process rate: {6000 / rates['2 processes'] / 60:.1f} min"
-                + (" (runs to 0.05 s)" if quick else " (target <= 10 min)"))
+        if title.startswith("crash") and not quick:
+            n = sweep.NARROW_RECORD_ROWS
+            long = replace(spec, rows=[[repr(float(y))] for y in np.linspace(0.45, 0.6, n)])
+            _sweep_rate(long, workers=2)             # its library compiled once, not timed
+            rate = _sweep_rate(long, workers=2)
+            say(f"  {f'2 processes, {n} runs':30s} {rate:8.2f} runs/s (rows record only "
+                f"their columns' signals): 6,000 runs in {6000 / rate / 60:.1f} min "
+                f"(target <= 10 min)")
 
 
 def _sweep_rate(spec, workers: int = 1, dask: int = 0) -> float:
