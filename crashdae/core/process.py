@@ -21,7 +21,7 @@
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
+from functools import lru_cache
 
 from threadpoolctl import threadpool_limits
 
@@ -36,12 +36,11 @@ def one_blas_thread() -> threadpool_limits:
     return threadpool_limits(limits=1, user_api="blas")
 
 
+@lru_cache(maxsize=1)
 def adaptive_allocation() -> bool:
-    """Large numpy arrays from the heap again (a Dask worker's fixed thresholds undone);
-    False where the C library has no ``mallopt`` (not glibc)."""
-    name = ctypes.util.find_library("c")
-    libc = ctypes.CDLL(name) if name else None
-    mallopt = getattr(libc, "mallopt", None)
+    """Large numpy arrays from the heap again (a Dask worker's fixed thresholds undone),
+    once per process; False where the C library has no ``mallopt`` (not glibc)."""
+    mallopt = getattr(ctypes.CDLL(None), "mallopt", None)      # the process's own libc
     if mallopt is None:
         return False
     return bool(mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)

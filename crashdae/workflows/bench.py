@@ -223,8 +223,7 @@ def command_line(say, repeats: int, quick: bool) -> None:
         f"{wall / st['solver_wall_s']:.2f}x")
 
 
-#: the compile's variants: (label, cut into parts, make variables); the first is the default
-#: (label, cut into parts, make variables): the shipped build first
+#: the compile's variants: (label, cut into parts, make variables), the shipped build first
 COMPILE_VARIANTS = (("as shipped", True, ()),
                     ("derived by cc -O0", True, ("DERIVED_CC=cc",)),
                     ("cold parts by tcc", True, ("COLD_CC=tcc",)),
@@ -367,7 +366,8 @@ def sweep_throughput(say, repeats: int, quick: bool) -> None:
         if title.startswith("crash") and not quick:
             n = sweep.NARROW_RECORD_ROWS
             long = replace(spec, rows=[[repr(float(y))] for y in np.linspace(0.45, 0.6, n)])
-            _sweep_rate(long, workers=2)             # its library compiled once, not timed
+            # its library (fewer outputs recorded) compiled once, not timed
+            simulate(long.case(), solver="native", only=list(long.results.values()))
             rate = _sweep_rate(long, workers=2)
             say(f"  {f'2 processes, {n} runs':30s} {rate:8.2f} runs/s (rows record only "
                 f"their columns' signals): 6,000 runs in {6000 / rate / 60:.1f} min "

@@ -42,6 +42,8 @@ RUNS_FILE = "runs.csv"
 #: library to compile per structure (about 13 s of a 2-worker pool's time: worth it
 #: beyond ~300 rows)
 NARROW_RECORD_ROWS = 300
+
+
 @dataclass
 class SweepSpec:
     """What a sweep runs: the case (source, options, overrides), and one dict of --set
