@@ -246,11 +246,27 @@ def warm(spec: SweepSpec) -> None:
         pass                            # the rows themselves will say what is wrong
 
 
+#: a local pool worker's sweep, inherited at the fork: a task is then the row's index
+#: alone, not the spec with every row (660 kB pickled and unpickled a task for 6,000
+#: rows of 5 keys, 11 ms against a row's 160 ms)
+_WORKER_SPEC: SweepSpec | None = None
+
+
+def _hold_spec(spec: SweepSpec) -> None:
+    global _WORKER_SPEC
+    _WORKER_SPEC = spec
+
+
+def _held_row(index: int) -> dict:
+    return run_row(_WORKER_SPEC, index)
+
+
 def _run_local(spec, todo, workers, record) -> None:
     warm(spec)
     # fork: the workers start with the built model and compiled library of this process
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork")) as pool:
-        futures = [pool.submit(run_row, spec, i) for i in todo]
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork"),
+                             initializer=_hold_spec, initargs=(spec,)) as pool:
+        futures = [pool.submit(_held_row, i) for i in todo]
         try:
             for fut in as_completed(futures):
                 record(fut.result())
@@ -271,7 +287,8 @@ def dask_client(scheduler: str, timeout_s: float):
 def _run_dask(spec, todo, client, record) -> None:
     from distributed import as_completed
     try:
-        futures = [client.submit(dask_row, spec, i, pure=False) for i in todo]
+        held = client.scatter(spec, broadcast=True, hash=False)   # once per worker
+        futures = [client.submit(dask_row, held, i, pure=False) for i in todo]
         for fut in as_completed(futures):
             record(fut.result())
     finally:
