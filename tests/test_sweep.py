@@ -211,3 +211,23 @@ def test_a_rows_values_are_the_whole_summarys(source, options):
         filtered = "filtered_peaks_g.CFC60.pilot"
         assert read_paths(run.result, rules, paths + [filtered]) is None
         assert run.values([filtered]) == {filtered: summary["filtered_peaks_g"]["CFC60"]["pilot"]}
+
+
+class _SpecNotPickled(sweep.SweepSpec):
+    """A spec that fails if pickled: a task must carry its row's index, not the spec."""
+
+    def __reduce_ex__(self, protocol):
+        raise AssertionError("the sweep's spec was pickled for a task")
+
+
+def test_a_local_task_is_the_rows_index_not_the_spec(tmp_path):
+    """workflows/sweep.py: the pool's workers hold the spec from the fork; pickling it with
+    every row into each task cost 11 ms a row for 6,000 rows of 5 keys."""
+    rows = [["0.5"], ["0.55"], ["0.6"]]
+    spec = _SpecNotPickled(BAG, keys=["bag.semi_axis_y_m"], rows=rows)
+    counts = sweep.run(spec, tmp_path / "s", workers=2, progress=False)
+    assert counts["finished"] == 3 and counts["failed"] == 0, counts
+    plain = sweep.SweepSpec(BAG, keys=["bag.semi_axis_y_m"], rows=rows)
+    sweep.run(plain, tmp_path / "plain", workers=1, progress=False)
+    kept = lambda out: [{k: v for k, v in r.items() if k != "wall_s"} for r in sweep.read_runs(out)]
+    assert kept(tmp_path / "s") == kept(tmp_path / "plain")
