@@ -343,7 +343,8 @@ def sweep_throughput(say, repeats: int, quick: bool) -> None:
     (2 workers), for the single bag and a crash case; worker start-up included.  The
     crash also runs a long sweep (sweep.NARROW_RECORD_ROWS rows: each row records only
     its columns' signals) on 2 processes, whose rate is read as the time of a 6,000-run
-    Sobol study (issue's target: 10 minutes)."""
+    Sobol study (issue's target: 10 minutes), and on Dask: the rate a long study keeps,
+    where the workers' start-up weighs less than in 30 runs."""
     bag_rows = [[repr(float(y))] for y in np.linspace(0.45, 0.6, 8 if quick else 40)]
     crash_rows = [[repr(float(y))] for y in np.linspace(0.45, 0.6, 4 if quick else 30)]
     cases = (("bag design1", sweep.SweepSpec(str(MODELS / "airbags" / "design1.toml"),
@@ -372,6 +373,9 @@ def sweep_throughput(say, repeats: int, quick: bool) -> None:
             say(f"  {f'2 processes, {n} runs':30s} {rate:8.2f} runs/s (rows record only "
                 f"their columns' signals): 6,000 runs in {6000 / rate / 60:.1f} min "
                 f"(target <= 10 min)")
+            on_dask = _sweep_rate(long, dask=2)
+            say(f"  {f'Dask, 2 workers, {n} runs':30s} {on_dask:8.2f} runs/s: Dask / 2 "
+                f"processes {on_dask / rate:.2f}x (target >= 0.9x)")
 
 
 def _sweep_rate(spec, workers: int = 1, dask: int = 0) -> float:
