@@ -128,7 +128,7 @@ def read_rules(result, rules, settings=()) -> dict:
             value, t = rule_value(result, rule)
         else:
             value, t = reading_value(result, rule, settings, found), None
-        path = f"{rule.group}.{rule.key}" if rule.group else rule.key
+        path = rule.path
         found[path] = value
         if rule.kind == kinds.STILL_RISING:
             listed = out.setdefault(rule.group, [])
@@ -168,9 +168,9 @@ def _placing(rules, paths) -> dict | None:
     ``read_rules`` places them; None if a path is placed by a reading or by none."""
     placed = {}
     for rule in rules:
-        placed[f"{rule.group}.{rule.key}" if rule.group else rule.key] = (rule, 0)
-        if rule.time_group:
-            placed[f"{rule.time_group}.{rule.key}"] = (rule, 1)
+        placed[rule.path] = (rule, 0)
+        if rule.time_path:
+            placed[rule.time_path] = (rule, 1)
     if not all(path in placed and placed[path][0].kind <= AT_EVENT for path in paths):
         return None
     return {path: placed[path] for path in paths}
@@ -183,7 +183,7 @@ def window_readings(rules) -> tuple[SummaryRule, ...]:
     by_place: dict = {}
     for r in rules:
         if r.kind in peaks and not (r.kind == MIN_REFINED and r.level):     # not a moved cut
-            path = f"{r.group}.{r.key}" if r.group else r.key
+            path = r.path
             by_place.setdefault(r.group or path, set()).add((path, r.before))
     out = []
     for group, entries in by_place.items():

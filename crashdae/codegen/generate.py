@@ -164,7 +164,7 @@ def _rule_c(r, rules, index: dict, ev_index: dict, param_names) -> str:
     index), ``of`` a signal, or for AT_MOST/AT_LEAST/BELOW the index of the rule at that
     dotted path (it comes earlier)."""
     if r.kind in (AT_MOST, AT_LEAST, BELOW):
-        paths = [f"{q.group}.{q.key}" if q.group else q.key for q in rules]
+        paths = [q.path for q in rules]
         of = paths.index(r.of)
     else:
         of = index.get(r.of, -1)

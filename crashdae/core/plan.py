@@ -98,6 +98,16 @@ class SummaryRule:
     level: float = 0.0
     text: str = ""
 
+    @property
+    def path(self) -> str:
+        """The value's dotted place in summary.json ("occupants.pilot.dri")."""
+        return f"{self.group}.{self.key}" if self.group else self.key
+
+    @property
+    def time_path(self) -> str:
+        """Where its time goes ("" = not reported)."""
+        return f"{self.time_group}.{self.key}" if self.time_group else ""
+
 
 @dataclass(frozen=True)
 class RunPlan:

@@ -68,21 +68,21 @@ class Sensitivities:
     def to_dict(self) -> dict:
         """The ``crashdae sens --json`` document (docs/theory.md, sensitivities)."""
         rules = self.rules
-        out_values = _grouped({_key(r): self.results[_key(r)].value for r in rules}, rules)
+        out_values = _grouped({r.path: self.results[r.path].value for r in rules}, rules)
         times = {}
         for r in rules:
             if r.time_group:
-                times.setdefault(r.time_group, {})[r.key] = self.results[_key(r)].time
+                times.setdefault(r.time_group, {})[r.key] = self.results[r.path].time
         sens = {}
         for prm in self.parameters:
             entry = {"value": self.values[prm]}
             entry.update({f"d_{g}": v for g, v in _grouped(
-                {_key(r): self.derivative(_key(r), prm) for r in rules}, rules).items()})
+                {r.path: self.derivative(r.path, prm) for r in rules}, rules).items()})
             for r in rules:
                 if r.time_group:
                     entry.setdefault(f"d_{r.time_group}", {})[r.key] = self.time_derivative(
-                        _key(r), prm)
-            entry["elasticity"] = _grouped({_key(r): self.elasticity(_key(r), prm)
+                        r.path, prm)
+            entry["elasticity"] = _grouped({r.path: self.elasticity(r.path, prm)
                                             for r in rules}, rules)
             if prm in self.absent:
                 entry["note"] = "does not enter this model: no result depends on it"
@@ -101,11 +101,6 @@ class Sensitivities:
         return [out / "sensitivities.json", out / "tornado.png"]
 
 
-def _key(rule) -> str:
-    """A result's name: its dotted place in summary.json."""
-    return f"{rule.group}.{rule.key}" if rule.group else rule.key
-
-
 def _grouped(flat: dict, rules) -> dict:
     """Nested as the summary: group "a.b" is group b inside group a."""
     out: dict = {}
@@ -113,7 +108,7 @@ def _grouped(flat: dict, rules) -> dict:
         place = out
         for part in filter(None, r.group.split(".")):
             place = place.setdefault(part, {})
-        place[r.key] = flat[_key(r)]
+        place[r.key] = flat[r.path]
     return out
 
 
@@ -161,7 +156,7 @@ def sensitivities(case, params=None, solver: str = "native", rtol: float | None 
     if error_control and hasattr(backend, "sensitivity_error_control"):
         backend.sensitivity_error_control = True
     result = backend.solve(p, plan.t_end_s, set(plan.terminal), sensitivities=inside)
-    by_rule = {(r.group, r.key): _key(r) for r in plan.rules}
+    by_rule = {(r.group, r.key): r.path for r in plan.rules}
     if inside:
         found = derivatives(result, sensitivity_system(model, inside), plan.rules)
         results = {by_rule[k]: d for k, d in found.items()}

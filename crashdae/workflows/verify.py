@@ -94,7 +94,7 @@ def summary_values(summary: dict, rules) -> dict:
         place = summary
         for part in filter(None, rule.group.split(".")):
             place = place[part]
-        out[f"{rule.group}.{rule.key}" if rule.group else rule.key] = place[rule.key]
+        out[rule.path] = place[rule.key]
     if "end_time_s" in summary:
         out["end_time_s"] = summary["end_time_s"]
     return out
