@@ -129,7 +129,7 @@ def test_a_second_structure_links_the_kept_driver(models, tmp_path):
 
 def test_processes_needing_one_library_compile_it_once(tmp_path):
     """Two processes asking for the same library at once: one builds, the other waits
-    for it (codegen/library.py _one_builder) and loads the same folder."""
+    for it (codegen/library.py one_builder) and loads the same folder."""
     builds = tmp_path / "builds.txt"
 
     def write(src):

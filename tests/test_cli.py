@@ -3,11 +3,14 @@ import csv
 import json
 import subprocess
 import sys
+import shutil
 from pathlib import Path
 
 import numpy as np
 
 import pytest
+
+from crashdae.codegen import first_use
 
 ROOT = Path(__file__).resolve().parents[1]
 DESIGN1 = str(ROOT / "models" / "airbags" / "design1.toml")
@@ -296,18 +299,24 @@ def test_outside_a_checked_range_runs_with_one_warning_line_per_key(capfd):
                       "warning: --set: bag.semi_axis_y_m: outside [0.1, 2] m"]
 
 
-def test_first_compile_says_what_it_waits_for(tmp_path):
+@pytest.mark.parametrize("mode", ["full", "tiered"])
+def test_first_compile_says_what_it_waits_for(tmp_path, mode):
     """A first native run of a structure compiles it: one line before, the time after
-    (shown on a terminal, or with CRASHDAE_PROGRESS=1; off in scripts by default)."""
-    env = {**__import__("os").environ, "CRASHDAE_CACHE": str(tmp_path / "cache")}
-    shown = subprocess.run([sys.executable, "-m", "crashdae", "bag", DESIGN1, "--solver", "native"],
-                           capture_output=True, text=True, cwd=ROOT, env={**env, "CRASHDAE_PROGRESS": "1"})
+    (shown on a terminal, or with CRASHDAE_PROGRESS=1; off in scripts by default); by tcc
+    first where it is installed (codegen/first_use.py)."""
+    env = {**__import__("os").environ, "CRASHDAE_CACHE": str(tmp_path / "cache"),
+           "CRASHDAE_PROGRESS": "1", "CRASHDAE_BUILD": mode}
+    bag = [sys.executable, "-m", "crashdae", "bag", DESIGN1, "--solver", "native"]
+    shown = subprocess.run(bag, capture_output=True, text=True, cwd=ROOT, env=env)
     assert shown.returncode == 0, shown.stderr
     lines = shown.stderr.splitlines()
-    assert lines[0] == (f"compiling the model for this structure (first use; cached in "
-                        f"{tmp_path / 'cache'}) ...") and lines[1].startswith("  done in ")
-    quiet = subprocess.run([sys.executable, "-m", "crashdae", "bag", DESIGN1, "--solver", "native"],
-                           capture_output=True, text=True, cwd=ROOT, env={**env, "CRASHDAE_PROGRESS": "1"})
+    expected = (f"compiling the model for this structure (first use; cached in "
+                f"{tmp_path / 'cache'}) ..." if mode == "full" or shutil.which("tcc") is None
+                else "compiling the model by tcc (first use of this structure; the optimised "
+                     "build follows in the background) ...")
+    assert lines[0] == expected and lines[1].startswith("  done in ")
+    first_use.wait_for_builds(tmp_path / "cache")
+    quiet = subprocess.run(bag, capture_output=True, text=True, cwd=ROOT, env=env)
     assert quiet.returncode == 0 and quiet.stderr == ""             # warm: nothing to wait for
 
 

@@ -14,7 +14,7 @@ import pytest
 from crashdae import cases
 from crashdae.codegen import chunks, generate
 from crashdae.codegen.ccode import LibraryFunction
-from crashdae.solve.native import LIBRARY, build_library
+from crashdae.codegen.library import LIBRARY, build_library
 
 #: a chunk small enough that the bag's Functions are cut into many parts
 SMALL_CHUNK = 40

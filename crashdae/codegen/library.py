@@ -34,6 +34,8 @@ from crashdae.core.files import atomic_open, atomic_write_text
 from crashdae.core.terminal import waiting
 
 MANIFEST = "library.sha1"
+#: the model library that the exported Makefile builds (solve/native.py loads it)
+LIBRARY = "libcrashdae_model.so"
 #: what a build compiles, by its folder's prefix (the line shown while it compiles)
 WHAT = {"native": "the model", "sens": "the model's sensitivity equations"}
 
@@ -52,38 +54,63 @@ def valid(folder: Path, library: str) -> bool:
 
 def cached_library(prefix: str, library: str, write: Callable[[Path], bytes],
                    build: Callable[[Path], None], key: str | None = None,
-                   cache_dir: Path = CACHE_DIR) -> Path:
+                   cache_dir: Path = CACHE_DIR, first_use=None) -> Path:
     """The cache folder holding a valid ``library``.
 
     ``write(src)`` writes the sources into ``src`` and returns the bytes that
     identify them; ``build(src)`` compiles ``src/library``.  With ``key``
     (from a structure digest) an indexed valid folder is used without calling
-    ``write``."""
+    ``write``.  ``first_use`` (codegen/first_use.py) may stand in for ``build``
+    while the library is not built: it returns a quickly built folder, or None."""
     cache_dir = Path(cache_dir)
     index = cache_dir / "index" / f"{prefix}-{key}" if key else None
-    if index is not None:
-        try:
-            folder = cache_dir / index.read_text().strip()
-            if valid(folder, library):
-                return folder
-        except OSError:
-            pass
+    found = indexed(index, library)
+    if found is not None:
+        return found
+    if first_use is not None and (quick := first_use.indexed(index, library)) is not None:
+        return quick
     cache_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=cache_dir) as tmp:
         src = Path(tmp) / "src"
         src.mkdir()
         target = cache_dir / f"{prefix}-{hashlib.sha1(write(src)).hexdigest()[:16]}"
-        with _one_builder(target):
+        with one_builder(target):
             if not valid(target, library):
-                _build_into(src, target, library, build)
-    if index is not None:
-        index.parent.mkdir(exist_ok=True)
-        atomic_write_text(index, target.name + "\n")
+                quick = first_use and first_use.build(src, target, library, index)
+                if quick is not None:
+                    return quick
+                with waiting(f"compiling {describe(target)} for this structure (first use; "
+                             f"cached in {target.parent})"):
+                    build(src)
+                install(src, target, library)
+    write_index(index, target)
     return target
 
 
+def indexed(index: Path | None, library: str) -> Path | None:
+    """The valid folder that ``index`` names, if any."""
+    if index is None:
+        return None
+    try:
+        folder = index.parent.parent / index.read_text().strip()
+    except OSError:
+        return None
+    return folder if valid(folder, library) else None
+
+
+def write_index(index: Path | None, target: Path) -> None:
+    if index is not None:
+        index.parent.mkdir(exist_ok=True)
+        atomic_write_text(index, target.name + "\n")
+
+
+def describe(target: Path) -> str:
+    """What the library of a cache folder holds, for the line shown while it compiles."""
+    return WHAT.get(target.name.split("-")[0], "a library")
+
+
 @contextmanager
-def _one_builder(target: Path):
+def one_builder(target: Path):
     """Hold the lock of ``target``'s build: a process that needs a library another is
     building (test workers, a study's workers starting together) waits for it, then
     finds it valid, instead of compiling it a second time."""
@@ -95,14 +122,13 @@ def _one_builder(target: Path):
             fcntl.flock(lock, fcntl.LOCK_UN)
 
 
-def _build_into(src: Path, target: Path, library: str, build) -> None:
-    what = WHAT.get(target.name.split("-")[0], "a library")
-    with waiting(f"compiling {what} for this structure (first use; cached in {target.parent})"):
-        build(src)
+def install(src: Path, target: Path, library: str) -> None:
+    """Make the built ``src`` the folder ``target``: its library's digest first, then
+    one rename (a finished build or nothing).  The caller holds ``target``'s lock."""
     (src / MANIFEST).write_text(_sha1(src / library) + "\n")
     shutil.rmtree(target, ignore_errors=True)        # an invalid entry, if any
     try:
-        src.rename(target)                             # atomic: a finished build or nothing
+        src.rename(target)
     except OSError:
         if not valid(target, library):                 # another process finished first
             raise
@@ -152,3 +178,46 @@ def reuse_object(src: Path, name: str, inputs: tuple[str, ...],
     """Before a build: the kept ``name`` (compiled from ``inputs``, files in ``src``),
     copied into ``src`` if the cache has it."""
     return KeptObject(src, name, _object_entry(src, name, inputs, cache_dir))
+
+
+#: the driver's object and what it is compiled from: the same for every model structure
+DRIVER_OBJECT = ("driver.o", ("driver.c", "driver.h", "crashdae_model.h", "summary.h", "Makefile"))
+
+
+def build_library(directory: Path, cache_dir: Path = CACHE_DIR, make_vars: tuple = ()) -> None:
+    """``make libcrashdae_model.so`` in ``directory`` with the exported Makefile (and
+    ``make_vars`` such as ``COLD_CFLAGS=-O1``); the driver's object is compiled once per
+    cache (``reuse_object``)."""
+    if shutil.which("make") is None or shutil.which("cc") is None:
+        raise RuntimeError("the native backend needs make and a C compiler "
+                           "(apt-get install make gcc)")
+    driver = reuse_object(Path(directory), *DRIVER_OBJECT, cache_dir)
+    make = ["make", "-C", str(directory), "-s", f"-j{os.cpu_count() or 1}", *make_vars, LIBRARY]
+    out = subprocess.run(make, capture_output=True, text=True)
+    if out.returncode and driver.reused:          # a damaged kept object: compile it anew
+        driver.forget()
+        out = subprocess.run(make, capture_output=True, text=True)
+    if out.returncode:
+        raise RuntimeError(f"building the native model failed: {out.stderr.strip()[-800:]}")
+    driver.keep()
+
+
+def compile_shared(src: Path, library: str, quick: bool = False) -> None:
+    """Every C file of ``src`` (a file and its parts, codegen/chunks.py) compiled side by
+    side, then linked into ``src/library``: the cold parts by tcc where it is installed,
+    the others at -O1; ``quick``: all by tcc (codegen/first_use.py)."""
+    if shutil.which("cc") is None:
+        raise RuntimeError("the native backend needs a C compiler (apt-get install gcc)")
+    sources = sorted(src.glob("*.c"))
+    once = ["tcc"] if shutil.which("tcc") else ["cc", "-Og"]
+    compiler = lambda s: once if quick or "_cold" in s.name else ["cc", "-O1"]
+    jobs = [subprocess.Popen([*compiler(s), "-fPIC", "-c", "-o", str(s.with_suffix(".o")), str(s)],
+                             stderr=subprocess.PIPE, text=True) for s in sources]
+    errors = [err for job in jobs for err in [job.communicate()[1]] if job.returncode]
+    if not errors:
+        out = subprocess.run(["cc", "-shared", "-Wl,-z,noexecstack", "-o", str(src / library),
+                              *[str(s.with_suffix(".o")) for s in sources], "-lm"],
+                             capture_output=True, text=True)
+        errors = [out.stderr] if out.returncode else []
+    if errors:
+        raise RuntimeError(f"building {library} failed: {errors[0].strip()[-800:]}")

@@ -29,8 +29,6 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
-import subprocess
-import shutil
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -42,7 +40,8 @@ from crashdae.core.dae import Model
 from crashdae.codegen.ccode import LibraryFunction
 from crashdae.codegen.generate import generate_c, model_functions
 from crashdae.core.cache import CACHE_DIR
-from crashdae.codegen.library import cached_library
+from crashdae.codegen import first_use
+from crashdae.codegen.library import cached_library, compile_shared
 
 LIBRARY = "libcrashdae_sens.so"
 
@@ -167,16 +166,24 @@ class NativeSensitivity:
         digest = getattr(m, "structure_digest", None)
         key = None if digest is None else hashlib.sha1(
             f"{digest}\0{record!r}\0{names!r}".encode()).hexdigest()[:16]
-        target = cached_library("sens", LIBRARY, write,
-                                lambda src: _compile_shared(sorted(src.glob("sens*.c")),
-                                                            src / LIBRARY),
-                                key, cache_dir)
-        self.dll = ctypes.CDLL(str(target / LIBRARY))
+        target = cached_library("sens", LIBRARY, write, lambda src: compile_shared(src, LIBRARY),
+                                key, cache_dir, first_use.FirstUse(cache_dir, "shared"))
+        self._nx = m.nx
+        self._load(target)
+
+    def _load(self, folder: Path) -> None:
+        self.dll = ctypes.CDLL(str(folder / LIBRARY))
         self.b = ctypes.cast(self.dll.cd_sens_b, ctypes.c_void_p).value
         self.b_work = ctypes.cast(self.dll.cd_sens_b_work, ctypes.c_void_p).value
         self._dq = LibraryFunction(self.dll, "cd_sens_dq")
         self._dx0 = LibraryFunction(self.dll, "cd_sens_dx0")
-        self._nx = m.nx
+        #: the optimised library a quick one (codegen/first_use.py) waits for, or None
+        self.optimised = first_use.optimised_twin(folder)
+
+    def refresh(self) -> None:
+        """As solve/native.py ``NativeLibrary.refresh``."""
+        if first_use.installed(self.optimised, LIBRARY):
+            self._load(self.optimised)
 
     def dq_dp(self, p) -> np.ndarray:
         """Nonzeros of dq/dp_chosen (column-major, the pattern of cd_sens_b's input 5)."""
@@ -215,25 +222,6 @@ def _sensitivity_functions(m: Model, record, system) -> list[ca.Function]:
 #: the sensitivity library's Functions called once a run: their parts compiled by tcc where
 #: it is installed (as the model library's derived parameters, codegen/c/Makefile), else at -Og
 SENSITIVITY_COLD = ("cd_sens_dq", "cd_sens_dx0")
-
-
-def _compile_shared(sources: list[Path], library: Path) -> None:
-    """Each source (the file and its parts, codegen/chunks.py) compiled side by side, then
-    linked into ``library``."""
-    if shutil.which("cc") is None:
-        raise RuntimeError("the native backend needs a C compiler (apt-get install gcc)")
-    once = ["tcc"] if shutil.which("tcc") else ["cc", "-Og"]
-    compiler = lambda s: once if "_cold" in s.name else ["cc", "-O1"]
-    jobs = [subprocess.Popen([*compiler(s), "-fPIC", "-c", "-o", str(s.with_suffix(".o")), str(s)],
-                             stderr=subprocess.PIPE, text=True) for s in sources]
-    errors = [err for job in jobs for err in [job.communicate()[1]] if job.returncode]
-    if not errors:
-        out = subprocess.run(["cc", "-shared", "-Wl,-z,noexecstack", "-o", str(library),
-                              *[str(s.with_suffix(".o")) for s in sources], "-lm"],
-                             capture_output=True, text=True)
-        errors = [out.stderr] if out.returncode else []
-    if errors:
-        raise RuntimeError(f"building the sensitivity library failed: {errors[0].strip()[-800:]}")
 
 
 @lru_cache(maxsize=32)

@@ -12,9 +12,6 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
-import os
-import shutil
-import subprocess
 import time
 from functools import lru_cache
 from pathlib import Path
@@ -24,14 +21,14 @@ import numpy as np
 from crashdae.core.dae import Model
 from crashdae.core.plan import step_budget
 from crashdae.core.cache import CACHE_DIR
-from crashdae.codegen.library import cached_library, reuse_object
+from crashdae.codegen.library import LIBRARY, cached_library, build_library
+from crashdae.codegen import first_use
 from crashdae.codegen.generate import STRUCTURE_FILES, write_sources
 from crashdae.solve.forward import StateSensitivities, native_sensitivity
 from crashdae.solve.idas import check_tolerances
 from crashdae.core.result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
 from crashdae.solve.events import terminal_events
 
-LIBRARY = "libcrashdae_model.so"
 _dp, _ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
 
 
@@ -63,28 +60,6 @@ class _Result(ctypes.Structure):
         ("outputs_borrowed", ctypes.c_int)]
 
 
-#: the driver's object and what it is compiled from: the same for every model structure
-DRIVER_OBJECT = ("driver.o", ("driver.c", "driver.h", "crashdae_model.h", "summary.h", "Makefile"))
-
-
-def build_library(directory: Path, cache_dir: Path = CACHE_DIR, make_vars: tuple = ()) -> None:
-    """``make libcrashdae_model.so`` in ``directory`` with the exported Makefile (and
-    ``make_vars`` such as ``COLD_CFLAGS=-O1``); the driver's object is compiled once per
-    cache (codegen/library.py: reuse_object)."""
-    if shutil.which("make") is None or shutil.which("cc") is None:
-        raise RuntimeError("the native backend needs make and a C compiler "
-                           "(apt-get install make gcc)")
-    driver = reuse_object(Path(directory), *DRIVER_OBJECT, cache_dir)
-    make = ["make", "-C", str(directory), "-s", f"-j{os.cpu_count() or 1}", *make_vars, LIBRARY]
-    out = subprocess.run(make, capture_output=True, text=True)
-    if out.returncode and driver.reused:          # a damaged kept object: compile it anew
-        driver.forget()
-        out = subprocess.run(make, capture_output=True, text=True)
-    if out.returncode:
-        raise RuntimeError(f"building the native model failed: {out.stderr.strip()[-800:]}")
-    driver.keep()
-
-
 class NativeLibrary:
     """The shared library of one model structure and recorded-output set."""
 
@@ -99,17 +74,30 @@ class NativeLibrary:
         key = None if digest is None else hashlib.sha1(
             f"{digest}\0{record!r}".encode()).hexdigest()[:16]
         target = cached_library("native", LIBRARY, write,
-                                lambda src: build_library(src, cache_dir), key, cache_dir)
-        self.directory = target
-        self.dll = ctypes.CDLL(str(target / LIBRARY))
-        self.dll.cd_simulate.argtypes = [_dp, ctypes.POINTER(_Options), ctypes.POINTER(_Result)]
-        self.dll.cd_free.argtypes = [ctypes.POINTER(_Result)]
+                                lambda src: build_library(src, cache_dir), key, cache_dir,
+                                first_use.FirstUse(cache_dir))
+        self._load(target)
+
+    def _load(self, folder: Path) -> None:
+        dll = ctypes.CDLL(str(folder / LIBRARY))
+        dll.cd_simulate.argtypes = [_dp, ctypes.POINTER(_Options), ctypes.POINTER(_Result)]
+        dll.cd_free.argtypes = [ctypes.POINTER(_Result)]
         dims = [ctypes.c_int() for _ in range(5)]
-        self.dll.cd_dimensions(*[ctypes.byref(d) for d in dims])
+        dll.cd_dimensions(*[ctypes.byref(d) for d in dims])
         got = tuple(d.value for d in dims)
-        want = (model.nx, model.nz, model.np, len(record), len(model.events))
+        m = self.model
+        want = (m.nx, m.nz, m.np, len(self.record), len(m.events))
         if got != want:
-            raise RuntimeError(f"native library {target} has dimensions {got}, expected {want}")
+            raise RuntimeError(f"native library {folder} has dimensions {got}, expected {want}")
+        self.directory, self.dll = folder, dll
+        #: the optimised library a quick one (codegen/first_use.py) waits for, or None
+        self.optimised = first_use.optimised_twin(folder)
+
+    def refresh(self) -> None:
+        """Switch a quick library to the optimised one once its build is installed (a
+        stat while it is not; the quick one stays mapped for whatever still points into it)."""
+        if first_use.installed(self.optimised, LIBRARY):
+            self._load(self.optimised)
 
 
 @lru_cache(maxsize=32)
@@ -157,6 +145,7 @@ class NativeSolver:
             keep_alive = self._sensitivity_options(p, t0, t_end, names)
             opt.sens = ctypes.pointer(keep_alive[0])
         res = _Result()
+        self.lib.refresh()
         self.lib.dll.cd_simulate(p.ctypes.data_as(_dp), ctypes.byref(opt), ctypes.byref(res))
         try:
             if res.status:
@@ -187,6 +176,7 @@ class NativeSolver:
         = dx0/dp (the driver makes s_z and s' consistent) and the buffer s is written to."""
         m = self.model
         lib = native_sensitivity(m, self.record, names)
+        lib.refresh()
         ns, ny = len(names), m.nx + m.nz
         s0 = np.zeros((ns, ny))
         s0[:, :m.nx] = lib.dx0(p).T

@@ -35,7 +35,8 @@ from crashdae.workflows.sensitivity import default_parameters, sensitivities
 from crashdae.workflows.verify import build
 from crashdae.codegen.ccode import LibraryFunction
 from crashdae.codegen.generate import write_sources
-from crashdae.solve.native import build_library
+from crashdae.codegen.first_use import QUICK_MAKE_VARS, wait_for_builds
+from crashdae.codegen.library import build_library
 
 MODELS = MODELS_DIR
 
@@ -113,8 +114,11 @@ def run(quick: bool = False, out=sys.stdout) -> None:
     say(f"machine: {platform.machine()}, {platform.system()} {platform.release()}, "
         f"{os.cpu_count()} cores; {_versions()}")
     t_start = time.perf_counter()
-    for section in (backends, compiled_model, command_line, compile_time, run_overhead,
-                    sensitivity_cost, sweep_throughput):
+    # the timed runs use optimised libraries: built in the foreground, not by tcc first
+    # (first_use times both ways of a structure's first use)
+    os.environ["CRASHDAE_BUILD"] = "full"
+    for section in (backends, compiled_model, command_line, first_use, compile_time,
+                    run_overhead, sensitivity_cost, sweep_throughput):
         t0 = time.perf_counter()
         section(say, repeats, quick)
         say(f"  [{section.__name__.replace('_', ' ')}: {time.perf_counter() - t0:.0f} s]")
@@ -223,8 +227,56 @@ def command_line(say, repeats: int, quick: bool) -> None:
         f"{wall / st['solver_wall_s']:.2f}x")
 
 
+def first_use(say, repeats: int, quick: bool) -> None:
+    """``crashdae crash`` on a structure the cache has not seen (the driver's object kept
+    from an earlier one): process wall to the first result, built by tcc first
+    (CRASHDAE_BUILD=tiered, codegen/first_use.py; until the optimised library is
+    installed in the background) or optimised in the foreground (full)."""
+    args = TARGET_RUN + (["--set", "scenario.t_end_s=0.05"] if quick else [])
+    with tempfile.TemporaryDirectory() as tmp:
+        seed = Path(tmp) / "seed"
+        _crash_command(args, seed, "quick")                 # the driver's object, kept
+        walls = {m: [] for m in ("full", "tiered")}
+        optimised = []
+        for i in range(repeats):
+            for mode in walls:
+                cache = Path(tmp) / f"{mode}{i}"
+                shutil.copytree(seed / "objects", cache / "objects")
+                wall, solver_s = _crash_command(args, cache, mode)
+                walls[mode].append((wall, solver_s))
+                if mode == "tiered":
+                    optimised.append(_optimised_after(cache) + wall)
+    full, tiered = (sorted(walls[m])[len(walls[m]) // 2] for m in walls)
+    say()
+    say("first use of a structure: crashdae crash " + " ".join(args) + " (new cache, driver "
+        "kept; median)")
+    say(f"  optimised build first (full)  {full[0]:6.2f} s of process wall (run {full[1]:.3f} s)")
+    say(f"  by tcc first (tiered)         {tiered[0]:6.2f} s of process wall (run {tiered[1]:.3f} "
+        f"s): {tiered[0] / full[0]:.2f}x; the optimised library installed "
+        f"{statistics.median(optimised):.1f} s after the start  (target <= 5 s to a result)")
+
+
+def _crash_command(args, cache: Path, mode: str) -> tuple[float, float]:
+    """Process wall of ``crashdae crash`` with its cache and build mode; its solver wall."""
+    env = {**os.environ, "CRASHDAE_CACHE": str(cache), "CRASHDAE_BUILD": mode}
+    with tempfile.TemporaryDirectory() as out:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "crashdae", "crash", str(MODELS / "eh101.toml"),
+                        *args, "--out", out], check=True, capture_output=True, env=env)
+        wall = time.perf_counter() - t0
+        return wall, json.loads((Path(out) / "summary.json").read_text())["solver"]["wall_s"]
+
+
+def _optimised_after(cache: Path) -> float:
+    """Seconds until the background build in ``cache`` is installed."""
+    t0 = time.perf_counter()
+    wait_for_builds(cache)
+    return time.perf_counter() - t0
+
+
 #: the compile's variants: (label, cut into parts, make variables), the shipped build first
 COMPILE_VARIANTS = (("as shipped", True, ()),
+                    ("all by tcc (first use)", True, QUICK_MAKE_VARS),
                     ("derived by cc -O0", True, ("DERIVED_CC=cc",)),
                     ("cold parts by tcc", True, ("COLD_CC=tcc",)),
                     ("cold parts at -O1", True, ("COLD_CFLAGS=-O1",)),

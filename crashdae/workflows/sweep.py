@@ -34,6 +34,7 @@ from crashdae.core.terminal import warning_lines
 from crashdae.core.process import adaptive_allocation, one_blas_thread
 from crashdae.solve import plan_solver
 from crashdae.workflows.run import simulate
+from crashdae.codegen import first_use
 
 SPEC_FILE = "sweep.json"
 RUNS_FILE = "runs.csv"
@@ -237,13 +238,16 @@ def sort_when_finished(out: Path, spec: SweepSpec) -> None:
 
 def warm(spec: SweepSpec) -> None:
     """Build the base case's model and solver once in this process: forked local
-    workers inherit them (Dask workers build their own, once each)."""
+    workers inherit them (Dask workers build their own, once each).  A structure's
+    first use waits for its optimised library (codegen/first_use.py): a sweep's rows
+    would run 2.7x slower on the quick one."""
     try:
         case = spec.case()
         model = case.model()
         plan_solver(spec.solver, model, case.plan(model))
     except ConfigError:
         pass                            # the rows themselves will say what is wrong
+    first_use.wait_for_builds()
 
 
 #: a local pool worker's sweep, inherited at the fork: a task is then the row's index

@@ -11,8 +11,10 @@ CFLAGS       ?= -O2 -Wall
 # call; the derived parameters run once per run and need no optimisation: tcc, where
 # it is installed, compiles them in 0.03 s against gcc -O0's 2.2 s, to the same values
 # bit for bit (no -Wall on generated code: its warnings say nothing to a reader, and it
-# doubles the time of -O0)
+# doubles the time of -O0).  crashdae's first use of a structure builds every part by
+# tcc (MODEL_CC, COLD_CC, DERIVED_CC) while this optimised build runs in the background
 MODEL_CFLAGS   ?= -O1
+MODEL_CC       ?= $(CC)
 COLD_CFLAGS    ?= -Og
 DERIVED_CFLAGS ?= -O0
 COLD_CC        ?= $(CC)
@@ -38,7 +40,7 @@ libcrashdae_model.so: model_derived.o $(COLD) $(PARTS) driver.o model.o model_in
 	$(CC) -shared $(LDFLAGS) -o $@ $^ $(LDLIBS)
 
 model.o $(PARTS): %.o: %.c
-	$(CC) $(CPPFLAGS) $(MODEL_CFLAGS) -fPIC -c -o $@ $<
+	$(MODEL_CC) $(CPPFLAGS) $(MODEL_CFLAGS) -fPIC -c -o $@ $<
 
 $(COLD): %.o: %.c
 	$(COLD_CC) $(CPPFLAGS) $(COLD_CFLAGS) -fPIC -c -o $@ $<

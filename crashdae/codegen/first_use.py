@@ -1,0 +1,183 @@
+"""A structure's first use: the model library by tcc now, the optimised one in the background.
+
+gcc needs 5-8 s of a 2-core machine for a crash structure's 3 MB of generated C at
+the levels of ``codegen/c/Makefile``; tcc compiles all of it in 0.2 s, into code
+that runs about 2.7x slower.  Both evaluate the same C operations in IEEE double
+(no reassociation, no contraction on x86-64), so the results are the same.  A
+first use therefore builds the model's parts by tcc into ``<folder>.quick`` and
+runs at once, while a detached process (``python -m crashdae.codegen.first_use``)
+builds the optimised library from the same sources, installs it as the cache
+folder with its index entry, and the native backend switches to it at its next
+run (solve/native.py ``NativeLibrary.refresh``).  Background builds of one cache
+run one at a time; a process that needs the optimised library before a long job
+(a sweep) waits for it with ``wait_for_builds``.
+
+``CRASHDAE_BUILD`` chooses: ``tiered`` (the default, as above), ``full`` (the
+optimised build in the foreground, as without tcc) or ``quick`` (tcc only, no
+background build: for short-lived caches such as a test suite's).
+"""
+from __future__ import annotations
+
+import fcntl
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from crashdae.codegen.library import (MANIFEST, build_library, compile_shared, describe,
+                                      indexed, install, one_builder, valid, write_index)
+from crashdae.core.cache import CACHE_DIR
+from crashdae.core.schema import ConfigError
+from crashdae.core.terminal import waiting
+
+MODES = ("tiered", "full", "quick")
+#: every generated part by tcc, unoptimised (the driver stays gcc's: it is kept compiled)
+QUICK_MAKE_VARS = ("MODEL_CC=tcc", "COLD_CC=tcc", "DERIVED_CC=tcc",
+                   "MODEL_CFLAGS=", "COLD_CFLAGS=", "DERIVED_CFLAGS=")
+QUICK = ".quick"
+
+
+def _build(kind: str, src: Path, library: str, cache_dir: Path, quick: bool) -> None:
+    """``make`` (the model library: the exported Makefile) or ``shared`` (every C file of
+    ``src``: the sensitivity library), by tcc (``quick``) or optimised."""
+    if kind == "make":
+        build_library(src, cache_dir, QUICK_MAKE_VARS if quick else ())
+    else:
+        compile_shared(src, library, quick)
+
+
+def mode() -> str:
+    chosen = os.environ.get("CRASHDAE_BUILD", "tiered")
+    if chosen not in MODES:
+        raise ConfigError("environment", "CRASHDAE_BUILD",
+                          f"{chosen!r} is not one of {', '.join(MODES)}")
+    return chosen
+
+
+def quick_twin(path: Path) -> Path:
+    """The quick library's folder (or index entry) beside the optimised one's."""
+    return path.with_name(path.name + QUICK)
+
+
+def optimised_twin(folder: Path) -> Path | None:
+    """The optimised library's folder of a quick one; None for an optimised folder."""
+    return folder.with_name(folder.name[:-len(QUICK)]) if folder.name.endswith(QUICK) else None
+
+
+def installed(folder: Path | None, library: str) -> bool:
+    """``folder`` (an optimised twin, or None) holds its built library (a stat while not)."""
+    return folder is not None and folder.is_dir() and valid(folder, library)
+
+
+class FirstUse:
+    """``codegen/library.py`` ``cached_library``'s stand-in for a library that is not
+    built yet, built the ``kind`` way (``_build``)."""
+
+    def __init__(self, cache_dir: Path, kind: str = "make"):
+        self.cache_dir, self.kind, self.mode = Path(cache_dir), kind, mode()
+
+    def indexed(self, index: Path | None, library: str) -> Path | None:
+        """A quick folder built earlier, its optimised build started again if it stopped."""
+        if self.mode == "full" or index is None:
+            return None
+        quick = indexed(quick_twin(index), library)
+        if quick is None or not _buildable(quick):
+            return None
+        self._background(quick, optimised_twin(quick), library, index)
+        return quick
+
+    def build(self, src: Path, target: Path, library: str, index: Path | None) -> Path | None:
+        """Build ``src`` by tcc into ``target``'s quick folder (the caller holds
+        ``target``'s lock) and start the optimised build; None without tcc or in
+        ``full`` mode."""
+        if self.mode == "full" or shutil.which("tcc") is None:
+            return None
+        quick = quick_twin(target)
+        if not (valid(quick, library) and _buildable(quick)):
+            with waiting(f"compiling {describe(target)} by tcc (first use of this structure; "
+                         "the optimised build follows in the background)"):
+                _build(self.kind, src, library, self.cache_dir, quick=True)
+            install(src, quick, library)
+        if index is not None:
+            write_index(quick_twin(index), quick)
+        self._background(quick, target, library, index)
+        return quick
+
+    def _background(self, quick: Path, target: Path, library: str, index: Path | None) -> None:
+        """Start the optimised build of ``target`` unless it is built or being built."""
+        if self.mode != "tiered" or valid(target, library):
+            return
+        with open(_running_lock(target), "w") as lock:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return                                   # another process builds it
+            # the build inherits the locked file and holds the lock until it is done; the
+            # shell that starts it exits at once (no child left for this process to reap)
+            argv = [sys.executable, "-m", __name__, self.kind, str(quick), str(target),
+                    library, str(index or ""), str(lock.fileno())]
+            with open(self.cache_dir / "background.log", "ab") as log:
+                subprocess.run(["sh", "-c", '"$@" &', "sh", *argv], pass_fds=(lock.fileno(),),
+                               start_new_session=True, stdin=subprocess.DEVNULL, stdout=log,
+                               stderr=log, check=True)
+
+
+def _buildable(quick: Path) -> bool:
+    """The quick folder still has its sources (they go once the optimised one is built)."""
+    return any(quick.glob("*.c"))
+
+
+def _running_lock(target: Path) -> Path:
+    return target.with_name(f".{target.name}.optimising.lock")
+
+
+def wait_for_builds(cache_dir: Path = CACHE_DIR) -> None:
+    """Until every optimised build running in ``cache_dir`` is installed."""
+    for path in sorted(Path(cache_dir).glob(".*.optimising.lock")):
+        with open(path, "a") as lock:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                with waiting("waiting for the optimised build of the model (first use of "
+                             "this structure)"):
+                    fcntl.flock(lock, fcntl.LOCK_EX)
+
+
+def build_optimised(kind: str, quick: Path, target: Path, library: str,
+                    index: Path | None) -> None:
+    """The background build: ``quick``'s sources by the Makefile's own compilers and
+    levels, installed as ``target`` (one background build at a time per cache)."""
+    cache_dir = target.parent
+    with open(cache_dir / ".background.lock", "w") as queue:
+        fcntl.flock(queue, fcntl.LOCK_EX)
+        if not valid(target, library):
+            with tempfile.TemporaryDirectory(dir=cache_dir) as tmp:
+                src = Path(tmp) / "src"
+                shutil.copytree(quick, src, ignore=shutil.ignore_patterns("*.o", "*.so", MANIFEST))
+                _build(kind, src, library, cache_dir, quick=False)
+                with one_builder(target):
+                    if not valid(target, library):
+                        install(src, target, library)
+        write_index(index, target)
+    # the quick folder keeps its library for processes that still load it, nothing else
+    for path in quick.iterdir():
+        if path.suffix in (".o", ".c", ".h"):
+            path.unlink()
+
+
+def main(argv: list[str]) -> int:
+    kind, quick, target, library, index, fd = argv
+    try:
+        build_optimised(kind, Path(quick), Path(target), library, Path(index) if index else None)
+    except (OSError, RuntimeError) as err:           # the cache went away, or gcc failed
+        print(f"error: optimised build of {target}: {err}", file=sys.stderr)
+        return 1
+    finally:
+        os.close(int(fd))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,101 @@
+"""A structure's first use (codegen/first_use.py): the model library by tcc at once, the
+optimised one built in the background and switched to; the same results from both."""
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from crashdae import cases
+from crashdae.codegen import first_use, library
+from crashdae.solve import native
+
+pytestmark = pytest.mark.skipif(shutil.which("tcc") is None, reason="tcc not installed")
+
+
+@pytest.fixture
+def bag(models):
+    case = cases.load(models / "airbags" / "design1.toml")
+    model = case.model()
+    return case, model, tuple(model.output_names)
+
+
+def _solve(lib: native.NativeLibrary, case, model):
+    solver = native.NativeSolver(model, rtol=1e-6, atol=1e-8, output_step_s=1e-4)
+    solver.lib = lib
+    return solver.solve(case.parameters(model), 0.05)
+
+
+def test_the_first_use_runs_on_tcc_then_switches_to_the_optimised_build(bag, tmp_path,
+                                                                        monkeypatch):
+    monkeypatch.setenv("CRASHDAE_BUILD", "tiered")
+    case, model, record = bag
+    lib = native.NativeLibrary(model, record, tmp_path)
+    quick_folder, optimised_folder = lib.directory, lib.optimised
+    assert quick_folder.name.endswith(first_use.QUICK)
+    assert optimised_folder == first_use.optimised_twin(lib.directory)
+    with monkeypatch.context() as m:
+        m.setattr(lib, "refresh", lambda: None)         # on the quick library, built or not
+        quick = _solve(lib, case, model)
+    first_use.wait_for_builds(tmp_path)
+    assert library.valid(optimised_folder, library.LIBRARY)
+    optimised = _solve(lib, case, model)               # refresh() switched the library
+    assert lib.directory == optimised_folder and lib.optimised is None
+    # the same C operations in IEEE double: the same numbers, bit for bit (x86-64)
+    for name in record:
+        np.testing.assert_array_equal(quick.signals[name], optimised.signals[name], err_msg=name)
+    assert quick.stats["steps"] == optimised.stats["steps"]
+    # a later process finds the optimised library through the index; the quick folder
+    # keeps only its library (for processes that still load it)
+    assert native.NativeLibrary(model, record, tmp_path).directory == optimised_folder
+    assert library.valid(quick_folder, library.LIBRARY)
+    assert not [f for f in quick_folder.iterdir() if f.suffix in (".c", ".h", ".o")]
+
+
+def test_quick_mode_starts_no_build_and_tiered_mode_restarts_one(bag, tmp_path, monkeypatch):
+    """CRASHDAE_BUILD=quick keeps the tcc build alone; a tiered process that finds that
+    quick library without its optimised one (a build that stopped) starts the build."""
+    case, model, record = bag
+    monkeypatch.setenv("CRASHDAE_BUILD", "quick")
+    quick = native.NativeLibrary(model, record, tmp_path)
+    first_use.wait_for_builds(tmp_path)
+    assert not library.valid(quick.optimised, library.LIBRARY)
+    assert not list(tmp_path.glob(".*.optimising.lock"))
+    monkeypatch.setenv("CRASHDAE_BUILD", "tiered")
+    again = native.NativeLibrary(model, record, tmp_path)
+    assert again.directory == quick.directory            # from the index: no C generated
+    first_use.wait_for_builds(tmp_path)
+    assert library.valid(quick.optimised, library.LIBRARY)
+
+
+def test_full_mode_builds_the_optimised_library_in_the_foreground(bag, tmp_path, monkeypatch):
+    monkeypatch.setenv("CRASHDAE_BUILD", "full")
+    case, model, record = bag
+    lib = native.NativeLibrary(model, record, tmp_path)
+    assert lib.optimised is None and not lib.directory.name.endswith(first_use.QUICK)
+    assert not list(tmp_path.glob(f"*{first_use.QUICK}"))
+
+
+def test_a_failed_background_build_says_why_in_the_cache_log(tmp_path):
+    """The detached build has no terminal: its one-line reason goes to background.log."""
+    quick = tmp_path / f"native-0{first_use.QUICK}"
+    quick.mkdir()                                         # no sources: make fails
+    with open(tmp_path / ".lock", "w") as lock:
+        done = subprocess.run([sys.executable, "-m", "crashdae.codegen.first_use", "make", str(quick),
+                               str(tmp_path / "native-0"), library.LIBRARY, "",
+                               str(lock.fileno())], pass_fds=(lock.fileno(),),
+                              capture_output=True, text=True)
+    assert done.returncode == 1
+    assert done.stderr.startswith(f"error: optimised build of {tmp_path / 'native-0'}: ")
+    assert not (tmp_path / "native-0").exists()
+
+
+def test_an_unknown_build_mode_is_refused_by_name(monkeypatch, models):
+    monkeypatch.setenv("CRASHDAE_BUILD", "fast")
+    done = subprocess.run([sys.executable, "-m", "crashdae", "bag",
+                           str(models / "airbags" / "design1.toml"), "--solver", "native"],
+                          capture_output=True, text=True)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines()[-1] == (
+        "error: environment: CRASHDAE_BUILD: 'fast' is not one of tiered, full, quick")
