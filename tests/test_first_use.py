@@ -99,3 +99,20 @@ def test_an_unknown_build_mode_is_refused_by_name(monkeypatch, models):
     assert done.returncode == 2
     assert done.stderr.strip().splitlines()[-1] == (
         "error: environment: CRASHDAE_BUILD: 'fast' is not one of tiered, full, quick")
+
+
+def test_a_sweep_starts_its_workers_on_the_optimised_library(models, tmp_path, monkeypatch):
+    """sweep.warm waits for the optimised build: forked rows would run 2.9x slower on tcc's."""
+    from crashdae.core import cache
+    from crashdae.workflows import sweep
+    monkeypatch.setenv("CRASHDAE_BUILD", "tiered")
+    monkeypatch.setattr(cache, "CACHE_DIR", tmp_path)
+    monkeypatch.setattr(first_use, "CACHE_DIR", tmp_path)
+    monkeypatch.setattr(native, "native_library",
+                        lambda model, record: native.NativeLibrary(model, record, tmp_path))
+    spec = sweep.SweepSpec(str(models / "airbags" / "design1.toml"), solver="native",
+                           keys=["bag.semi_axis_y_m"], rows=[["0.5"]])
+    sweep.warm(spec)
+    (quick,) = tmp_path.glob(f"native-*{first_use.QUICK}")
+    assert library.valid(first_use.optimised_twin(quick), library.LIBRARY)
+    assert not list(quick.glob("*.c"))                   # the build finished and tidied up

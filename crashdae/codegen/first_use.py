@@ -133,9 +133,9 @@ def _running_lock(target: Path) -> Path:
     return target.with_name(f".{target.name}.optimising.lock")
 
 
-def wait_for_builds(cache_dir: Path = CACHE_DIR) -> None:
-    """Until every optimised build running in ``cache_dir`` is installed."""
-    for path in sorted(Path(cache_dir).glob(".*.optimising.lock")):
+def wait_for_builds(cache_dir: Path | None = None) -> None:
+    """Until every optimised build running in ``cache_dir`` (the cache) is installed."""
+    for path in sorted(Path(cache_dir or CACHE_DIR).glob(".*.optimising.lock")):
         with open(path, "a") as lock:
             try:
                 fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)

@@ -304,7 +304,7 @@ def compile_time(say, repeats: int, quick: bool) -> None:
     default = COMPILE_VARIANTS[0][0]
     build = lambda label: times[label][0] - times[label][1]
     for label, (wall, generated, mb, jac_us, derived_us) in times.items():
-        say(f"  {label:18s} {wall:6.2f} s: C generated in {generated:.2f} s ({mb:.1f} MB), built "
+        say(f"  {label:22s} {wall:6.2f} s: C generated in {generated:.2f} s ({mb:.1f} MB), built "
             f"in {build(label):.2f} s" + ("" if label == default else
                                           f" ({build(label) / build(default):.2f}x)")
             + f"; a call: iteration matrix {jac_us:.1f} us, derived {derived_us:.0f} us"
