@@ -3,9 +3,10 @@
 The model's CasADi Functions and crashdae's C driver (SUNDIALS IDA with the
 KLU sparse direct solver, ``codegen/c/driver.c``) are built once per model
 structure into a shared library, cached by the model's structure digest
-(``codegen/library.py``: a warm run generates no C), and called through
-ctypes with the parameter vector as input: a new parameter value never
-recompiles.  The same library serves the ``ida`` backend's residual,
+(``codegen/library.py``: a warm run generates no C; a structure's first use
+runs on a tcc build while the optimised one builds, ``codegen/first_use.py``),
+and called through ctypes with the parameter vector as input: a new parameter
+value never recompiles.  The same library serves the ``ida`` backend's residual,
 iteration matrix, events and outputs (one generated code for both).
 """
 from __future__ import annotations
