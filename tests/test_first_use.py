@@ -77,6 +77,20 @@ def test_full_mode_builds_the_optimised_library_in_the_foreground(bag, tmp_path,
     assert not list(tmp_path.glob(f"*{first_use.QUICK}"))
 
 
+def test_a_quick_build_that_fails_falls_back_to_the_optimised_build(bag, tmp_path,
+                                                                    monkeypatch):
+    monkeypatch.setenv("CRASHDAE_BUILD", "tiered")
+    # the cold parts compile by tcc, then the hot ones fail: none of tcc's objects is kept
+    monkeypatch.setattr(first_use, "QUICK_MAKE_VARS", ("COLD_CC=tcc", "MODEL_CC=false"))
+    case, model, record = bag
+    lib = native.NativeLibrary(model, record, tmp_path)
+    assert lib.optimised is None and library.valid(lib.directory, library.LIBRARY)
+    assert not list(tmp_path.glob(f"*{first_use.QUICK}"))
+    comments = subprocess.run(["readelf", "-p", ".comment", str(lib.directory / "model_cold0.o")],
+                              capture_output=True, text=True).stdout
+    assert "GCC" in comments                             # compiled by gcc, not kept from tcc
+
+
 def test_a_failed_background_build_says_why_in_the_cache_log(tmp_path):
     """The detached build has no terminal: its one-line reason goes to background.log."""
     quick = tmp_path / f"native-0{first_use.QUICK}"

@@ -96,9 +96,14 @@ class FirstUse:
             return None
         quick = quick_twin(target)
         if not (valid(quick, library) and _buildable(quick)):
-            with waiting(f"compiling {describe(target)} by tcc (first use of this structure; "
-                         "the optimised build follows in the background)"):
-                _build(self.kind, src, library, self.cache_dir, quick=True)
+            try:
+                with waiting(f"compiling {describe(target)} by tcc (first use of this "
+                             "structure; the optimised build follows in the background)"):
+                    _build(self.kind, src, library, self.cache_dir, quick=True)
+            except RuntimeError:                 # tcc refused the code: the optimised build
+                for built in [*src.glob("*.o"), *src.glob("*.so")]:   # (make would keep them)
+                    built.unlink()
+                return None
             install(src, quick, library)
         if index is not None:
             write_index(quick_twin(index), quick)
