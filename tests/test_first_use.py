@@ -116,7 +116,7 @@ def test_an_unknown_build_mode_is_refused_by_name(monkeypatch, models):
 
 
 def test_a_sweep_starts_its_workers_on_the_optimised_library(models, tmp_path, monkeypatch):
-    """sweep.warm waits for the optimised build: forked rows would run 2.9x slower on tcc's."""
+    """sweep.warm waits for the optimised build: forked rows would run about 3x slower on tcc's."""
     from crashdae.core import cache
     from crashdae.workflows import sweep
     monkeypatch.setenv("CRASHDAE_BUILD", "tiered")

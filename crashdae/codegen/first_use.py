@@ -1,9 +1,10 @@
 """A structure's first use: the model library by tcc now, the optimised one in the background.
 
 gcc needs 5-8 s of a 2-core machine for a crash structure's 3 MB of generated C at
-the levels of ``codegen/c/Makefile``; tcc compiles all of it in 0.2 s, into code
-that runs about 2.7x slower.  Both evaluate the same C operations in IEEE double
-(no reassociation, no contraction on x86-64), so the results are the same.  A
+the levels of ``codegen/c/Makefile``; tcc compiles all of it in 0.1-0.2 s, into
+code that runs about 3x slower (a crash run 0.75-0.81 s against 0.26-0.28 s).  Both
+evaluate the same C operations in IEEE double (no reassociation, no contraction on
+x86-64), so the results are the same.  A
 first use therefore builds the model's parts by tcc into ``<folder>.quick`` and
 runs at once, while a detached process (``python -m crashdae.codegen.first_use``)
 builds the optimised library from the same sources, installs it as the cache

@@ -240,7 +240,7 @@ def warm(spec: SweepSpec) -> None:
     """Build the base case's model and solver once in this process: forked local
     workers inherit them (Dask workers build their own, once each).  A structure's
     first use waits for its optimised library (codegen/first_use.py): a sweep's rows
-    would run 2.7x slower on the quick one."""
+    would run about 3x slower on the quick one."""
     try:
         case = spec.case()
         model = case.model()
