@@ -162,7 +162,7 @@ def _standalone(folder: Path, overrides) -> tuple[float, dict]:
                    capture_output=True)
     process = time.perf_counter() - t0
     st = json.loads((folder / "summary.json").read_text())["solver"]
-    return st["wall_s"], {**st, "process_s": process}
+    return st["solver_wall_s"], {**st, "process_s": process}
 
 
 def compiled_model(say, repeats: int, quick: bool) -> None:

@@ -150,7 +150,7 @@ def verify_case(case: Case, folder: Path, fixed: bool = True) -> dict:
     native, native_values = _python(case, [], solver="native")
     out["native_dev"] = max(relative_differences(native_values,
                                                  values_of(program.summary)).values())
-    out["wall_s"] = {"C program": program.summary["solver"]["wall_s"],
+    out["wall_s"] = {"C program": program.summary["solver"]["solver_wall_s"],
                      "native": native.result.stats["wall_s"], "idas": run.result.stats["wall_s"]}
     out["steps"] = {"C program": program.summary["solver"]["steps"], "idas": run.result.stats["steps"]}
     if fixed:
@@ -167,5 +167,5 @@ def _fixed_comparison(case: Case, folder: Path, signals, values_of) -> dict:
                                                        values_f).values()),
             "fixed_history_dev": max(history_deviation(run_f.result, signals,
                                                        program_f.table).values()),
-            "wall_fixed_s": {"C program fixed": program_f.summary["solver"]["wall_s"],
+            "wall_fixed_s": {"C program fixed": program_f.summary["solver"]["solver_wall_s"],
                              "fixed": run_f.result.stats["wall_s"]}}
