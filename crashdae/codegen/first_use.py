@@ -15,7 +15,7 @@ run one at a time; a process that needs the optimised library before a long job
 
 ``CRASHDAE_BUILD`` chooses: ``tiered`` (the default, as above), ``full`` (the
 optimised build in the foreground, as without tcc) or ``quick`` (tcc only, no
-background build: for short-lived caches such as a test suite's).
+background build: for a cache that serves one short job).
 """
 from __future__ import annotations
 
