@@ -130,3 +130,15 @@ def test_a_sweep_starts_its_workers_on_the_optimised_library(models, tmp_path, m
     (quick,) = tmp_path.glob(f"native-*{first_use.QUICK}")
     assert library.valid(first_use.optimised_twin(quick), library.LIBRARY)
     assert not list(quick.glob("*.c"))                   # the build finished and tidied up
+
+
+def test_the_ida_backend_switches_to_the_optimised_library_too(bag, tmp_path, monkeypatch):
+    from crashdae.solve import ida
+    monkeypatch.setenv("CRASHDAE_BUILD", "tiered")
+    case, model, record = bag
+    lib = native.NativeLibrary(model, record, tmp_path)
+    monkeypatch.setattr(ida, "native_library", lambda m, r: lib)
+    quick_dll = lib.dll
+    first_use.wait_for_builds(tmp_path)
+    solver = ida.IdaSolver(model, rtol=1e-6, atol=1e-8, record=record)
+    assert lib.optimised is None and solver._dll is lib.dll is not quick_dll

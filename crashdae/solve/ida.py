@@ -37,11 +37,17 @@ from crashdae.solve.native import native_library
 IDA_ROOT_TOL = 1e-12
 
 
-@lru_cache(maxsize=16)
 def compiled(model: Model, record: tuple):
     """Residual, iteration matrix (with its triplet pattern) and events of the model's
-    compiled library (the native backend's, built once per structure and record)."""
-    dll = native_library(model, record).dll
+    compiled library (the native backend's, built once per structure and record; the
+    optimised one once its first-use build is installed, codegen/first_use.py)."""
+    library = native_library(model, record)
+    library.refresh()
+    return _bound(model, library.dll)
+
+
+@lru_cache(maxsize=16)
+def _bound(model: Model, dll):
     rows, cols = model.residual_jac_fn.sparsity_out(0).get_triplet()
     return (LibraryFunction(dll, "cd_residual"), LibraryFunction(dll, "cd_jacobian"),
             np.array(rows), np.array(cols), LibraryFunction(dll, "cd_events"),
