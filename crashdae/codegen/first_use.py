@@ -4,9 +4,9 @@ gcc needs 5-8 s of a 2-core machine for a crash structure's 3 MB of generated C 
 the levels of ``codegen/c/Makefile``; tcc compiles all of it in 0.1-0.2 s, into
 code that runs about 3x slower (a crash run 0.75-0.81 s against 0.26-0.28 s).  Both
 evaluate the same C operations in IEEE double (no reassociation, no contraction on
-x86-64), so the results are the same.  A
-first use therefore builds the model's parts by tcc into ``<folder>.quick`` and
-runs at once, while a detached process (``python -m crashdae.codegen.first_use``)
+x86-64), so the results are the same.  A first use therefore builds the model's
+parts by tcc into ``<folder>.quick`` and runs at once, while a detached process
+(``python -m crashdae.codegen.first_use``)
 builds the optimised library from the same sources, installs it as the cache
 folder with its index entry, and the native backend switches to it at its next
 run (solve/native.py ``NativeLibrary.refresh``).  Background builds of one cache
@@ -91,8 +91,8 @@ class FirstUse:
 
     def build(self, src: Path, target: Path, library: str, index: Path | None) -> Path | None:
         """Build ``src`` by tcc into ``target``'s quick folder (the caller holds
-        ``target``'s lock) and start the optimised build; None without tcc or in
-        ``full`` mode."""
+        ``target``'s lock) and start the optimised build; None (the caller builds the
+        optimised one) in ``full`` mode, without tcc, or when tcc refuses the code."""
         if self.mode == "full" or shutil.which("tcc") is None:
             return None
         quick = quick_twin(target)

@@ -216,7 +216,7 @@ def command_line(say, repeats: int, quick: bool) -> None:
                             *args, "--out", tmp], check=True, capture_output=True)
             wall = time.perf_counter() - t0
             solver = json.loads((Path(tmp) / "summary.json").read_text())["solver"]
-            return wall, {"solver_wall_s": solver["wall_s"],
+            return wall, {"solver_wall_s": solver["solver_wall_s"],
                           "history_MB": (Path(tmp) / "history.csv").stat().st_size / 1e6}
     once()                                           # warm: model and library in the cache
     wall, st = _median(once, max(repeats, 3))
@@ -264,7 +264,8 @@ def _crash_command(args, cache: Path, mode: str) -> tuple[float, float]:
         subprocess.run([sys.executable, "-m", "crashdae", "crash", str(MODELS / "eh101.toml"),
                         *args, "--out", out], check=True, capture_output=True, env=env)
         wall = time.perf_counter() - t0
-        return wall, json.loads((Path(out) / "summary.json").read_text())["solver"]["wall_s"]
+        solver = json.loads((Path(out) / "summary.json").read_text())["solver"]
+        return wall, solver["solver_wall_s"]
 
 
 def _optimised_after(cache: Path) -> float:
