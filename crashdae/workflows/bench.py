@@ -408,27 +408,42 @@ def sweep_throughput(say, repeats: int, quick: bool) -> None:
                  keys=["airbag.bag.semi_axis_y_m"], rows=crash_rows)))
     for title, spec in cases:
         say()
-        say(f"sweep throughput: {title}, {len(spec.rows)} runs (native; worker start-up included)")
-        configs = [("1 process", {"workers": 1}), ("2 processes", {"workers": 2}),
-                   ("Dask LocalCluster, 2 workers", {"dask": 2})]
-        rates = {label: _sweep_rate(spec, **kw) for label, kw in configs}
+        say(f"sweep throughput: {title}, {len(spec.rows)} runs (native; worker start-up "
+            f"included; median of {repeats}, the configurations taking turns)")
+        configs = {"1 process": {"workers": 1}, "2 processes": {"workers": 2},
+                   "Dask LocalCluster, 2 workers": {"dask": 2}}
+        rates = _interleaved_rates(spec, configs, repeats)
         for label, rate in rates.items():
             say(f"  {label:30s} {rate:8.2f} runs/s")
         say(f"  2 processes / 1 process: {rates['2 processes'] / rates['1 process']:.2f}x;  "
             f"Dask / 2 processes: {rates['Dask LocalCluster, 2 workers'] / rates['2 processes']:.2f}x "
             f"(target >= 0.9x)")
         if title.startswith("crash") and not quick:
-            n = sweep.NARROW_RECORD_ROWS
-            long = replace(spec, rows=[[repr(float(y))] for y in np.linspace(0.45, 0.6, n)])
-            # its library (fewer outputs recorded) compiled once, not timed
-            simulate(long.case(), solver="native", only=list(long.results.values()))
-            rate = _sweep_rate(long, workers=2)
-            say(f"  {f'2 processes, {n} runs':30s} {rate:8.2f} runs/s (rows record only "
-                f"their columns' signals): 6,000 runs in {6000 / rate / 60:.1f} min "
-                f"(target <= 10 min)")
-            on_dask = _sweep_rate(long, dask=2)
-            say(f"  {f'Dask, 2 workers, {n} runs':30s} {on_dask:8.2f} runs/s: Dask / 2 "
-                f"processes {on_dask / rate:.2f}x (target >= 0.9x)")
+            _long_sweep(say, spec, repeats)
+
+
+def _long_sweep(say, spec, repeats: int) -> None:
+    """The crash's sweep of sweep.NARROW_RECORD_ROWS rows on 2 processes and on Dask."""
+    n = sweep.NARROW_RECORD_ROWS
+    long = replace(spec, rows=[[repr(float(y))] for y in np.linspace(0.45, 0.6, n)])
+    # its library (fewer outputs recorded) compiled once, not timed
+    simulate(long.case(), solver="native", only=list(long.results.values()))
+    rates = _interleaved_rates(long, {"pool": {"workers": 2}, "dask": {"dask": 2}}, repeats)
+    say(f"  {f'2 processes, {n} runs':30s} {rates['pool']:8.2f} runs/s (rows record only "
+        f"their columns' signals): 6,000 runs in {6000 / rates['pool'] / 60:.1f} min "
+        f"(target <= 10 min)")
+    say(f"  {f'Dask, 2 workers, {n} runs':30s} {rates['dask']:8.2f} runs/s: Dask / 2 "
+        f"processes {rates['dask'] / rates['pool']:.2f}x (target >= 0.9x)")
+
+
+def _interleaved_rates(spec, configs: dict, repeats: int) -> dict:
+    """The median rate of each configuration over ``repeats`` rounds, each round running
+    every configuration once in turn (a slow spell of the machine falls on all)."""
+    runs = {label: [] for label in configs}
+    for _ in range(repeats):
+        for label, kw in configs.items():
+            runs[label].append(_sweep_rate(spec, **kw))
+    return {label: statistics.median(rates) for label, rates in runs.items()}
 
 
 def _sweep_rate(spec, workers: int = 1, dask: int = 0) -> float:
