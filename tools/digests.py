@@ -19,7 +19,11 @@ the digest is the sha256 of each file's bytes, except that measured times
 (``wall_s``, ``*_wall_s``, ``process_s``, ``build_s``) are removed from JSON files and from the sweep's
 ``wall_s`` column first: they are measurements, not results.  Digests depend on
 the machine's compiler and libraries: compare only with a record made on the
-same machine.
+same machine kind.  They also depended on its CPU: OpenBLAS picks its kernels by
+the CPU it finds, and the summaries' filters and fits round differently with them
+(an AVX-512 machine's kernels changed 10 of 36 digests of the same code; the solver
+histories were the same).  So on x86-64 the runs use OpenBLAS's Haswell kernels,
+which every x86-64 build of it has (``RUN_ENV``).
 """
 from __future__ import annotations
 
@@ -27,6 +31,8 @@ import csv
 import hashlib
 import io
 import json
+import os
+import platform
 import subprocess
 import sys
 import tempfile
@@ -37,6 +43,9 @@ ROOT = Path(__file__).resolve().parents[1]
 EH101 = "models/eh101.toml"
 SHORT = ["--set", "scenario.t_end_s=0.05"]          # crash runs on the fixed step / CasADi
 TIMES = {"wall_s", "process_s", "build_s"}
+#: the runs' environment: OpenBLAS's kernels fixed on x86-64 (module docstring)
+RUN_ENV = {**os.environ, **({"OPENBLAS_CORETYPE": "Haswell"}
+                            if platform.machine() in ("x86_64", "AMD64") else {})}
 
 #: name -> (crashdae arguments, files written to --out); {out} is the run's folder
 RUNS: dict[str, tuple[list[str], list[str]]] = {
@@ -118,7 +127,8 @@ def _digest(data: bytes) -> str:
 
 
 def _crashdae(args: list[str]) -> subprocess.CompletedProcess:
-    done = subprocess.run([sys.executable, "-m", "crashdae", *args], cwd=ROOT, capture_output=True)
+    done = subprocess.run([sys.executable, "-m", "crashdae", *args], cwd=ROOT, capture_output=True,
+                          env=RUN_ENV)
     if done.returncode:
         raise RuntimeError(f"crashdae {' '.join(args)} exited {done.returncode}: "
                            f"{done.stderr.decode().strip()[-400:]}")
