@@ -44,8 +44,9 @@ EH101 = "models/eh101.toml"
 SHORT = ["--set", "scenario.t_end_s=0.05"]          # crash runs on the fixed step / CasADi
 TIMES = {"wall_s", "process_s", "build_s"}
 #: the runs' environment: OpenBLAS's kernels fixed on x86-64 (module docstring)
-RUN_ENV = {**os.environ, **({"OPENBLAS_CORETYPE": "Haswell"}
-                            if platform.machine() in ("x86_64", "AMD64") else {})}
+#: (a caller's own OPENBLAS_CORETYPE wins)
+RUN_ENV = {**({"OPENBLAS_CORETYPE": "Haswell"} if platform.machine() in ("x86_64", "AMD64")
+              else {}), **os.environ}
 
 #: name -> (crashdae arguments, files written to --out); {out} is the run's folder
 RUNS: dict[str, tuple[list[str], list[str]]] = {
