@@ -91,7 +91,7 @@ def run(out_dir, n_screen: int = 256, max_nfev: int = 40, write: bool = False,
         sub = Problem(aircraft_file, tuple(k for k in keys if k not in fixed),
                       {**start, **{k: float(np.exp(v)) for k, v in x_full.items()
                                    if k not in fixed}}, excluded=set(excluded))
-        result = fit(sub, max_nfev=max_nfev)
+        result = fit(sub, max_nfev=max_nfev, reuse=None if fixed else best.end)
         ident = identifiability(result.end, sub.keys)
         rounds.append((sub, result, ident))
         x_full.update(dict(zip(sub.keys, result.end.x)))

@@ -257,28 +257,32 @@ class FitResult:
     history: list = field(default_factory=list)      # (evaluation no., cost)
 
 
-def fit(problem: Problem, x0=None, max_nfev: int = 60, progress=print) -> FitResult:
+def fit(problem: Problem, x0=None, max_nfev: int = 60, progress=print,
+        reuse: Evaluation | None = None) -> FitResult:
     """Bounded trust-region least squares (scipy, 'trf') on the fitted residuals with
-    the sensitivity Jacobian; evaluations are shared between residuals and Jacobian."""
+    the sensitivity Jacobian; evaluations are shared between residuals and Jacobian.
+    ``reuse``: an evaluation of this problem with its Jacobian (the previous fit's
+    end), the fit's start instead of evaluating ``x0`` again."""
     from scipy.optimize import least_squares
     cache: dict[bytes, Evaluation] = {}
+    given = {} if reuse is None else {np.asarray(reuse.x, float).tobytes(): reuse}
     history = []
 
     def get(x, jac):
         key = np.asarray(x, float).tobytes()
         ev = cache.get(key)
         if ev is None or (jac and ev.jacobian is None):
-            ev = problem.evaluate(x, jacobian=jac)
-            cache[key] = ev
+            reused = given.pop(key, None)
+            ev = cache[key] = reused or problem.evaluate(x, jacobian=jac)
             history.append((len(history) + 1, ev.cost))
             if progress:
                 progress(f"  evaluation {len(history):3d}: cost {ev.cost:10.4f}  "
                          f"met {sum(r.met for r in ev.rows)}/{len(ev.rows)}  "
-                         f"({ev.seconds:.1f} s)")
+                         + ("(the previous fit's end)" if reused else f"({ev.seconds:.1f} s)"))
         return ev
 
     t0 = time.perf_counter()
-    x0 = problem.x0() if x0 is None else np.asarray(x0, float)
+    x0 = reuse.x if reuse is not None else problem.x0() if x0 is None else np.asarray(x0, float)
     start = get(x0, True)
     lo, hi = problem.bounds()
     sol = least_squares(lambda x: get(x, False).residuals,
