@@ -8,6 +8,8 @@
     python tools/digests.py within DIR 1e-4     # after a speed change: every number kept
                                                 # within 1e-4 relative (columns: of their
                                                 # largest value), largest change printed
+    python tools/digests.py update tools/digests-baseline.json fixed  # then: the named
+                                                # runs' digests recorded anew, the rest kept
 
 ``keep``/``contains`` are for a change that adds results (new summary keys): every
 value of a kept JSON file must be equal in the new one (new keys are listed, not
@@ -265,8 +267,9 @@ def within(folder: Path, got: dict[str, dict[str, bytes]], rtol: float) -> int:
 
 
 def main(argv: list[str]) -> int:
-    if len(argv) < 2 or argv[0] not in ("record", "compare", "keep", "contains", "within"):
-        print("\n".join(__doc__.strip().splitlines()[2:10]), file=sys.stderr)
+    if len(argv) < 2 or argv[0] not in ("record", "compare", "keep", "contains", "within",
+                                        "update"):
+        print("\n".join(__doc__.strip().splitlines()[2:12]), file=sys.stderr)
         return 2
     mode, path, words = argv[0], argv[1], argv[2:]
     rtol = None
@@ -275,8 +278,8 @@ def main(argv: list[str]) -> int:
             print("within DIR RTOL: give the relative tolerance", file=sys.stderr)
             return 2
         rtol, words = float(words[0]), words[1:]
-    if mode == "record" and words:
-        print("a record holds every run: no run names with record", file=sys.stderr)
+    if mode == "record" and words or mode == "update" and not words:
+        print("record takes no run names; update needs them", file=sys.stderr)
         return 2
     files = collect(words)
     if mode == "keep":
@@ -294,6 +297,11 @@ def main(argv: list[str]) -> int:
     if mode == "record":
         Path(path).write_text(json.dumps(got, indent=1, sort_keys=True) + "\n")
         print(f"recorded {sum(len(v) for v in got.values())} digests of {len(got)} runs in {path}")
+        return 0
+    if mode == "update":
+        record = json.loads(Path(path).read_text())
+        Path(path).write_text(json.dumps({**record, **got}, indent=1, sort_keys=True) + "\n")
+        print(f"recorded anew: {', '.join(sorted(got))}")
         return 0
     want = {run: d for run, d in json.loads(Path(path).read_text()).items() if run in got}
     differ = [(run, f) for run in want for f in want[run] if got.get(run, {}).get(f) != want[run][f]]

@@ -6,7 +6,8 @@ One step is variable-coefficient-free BDF2 on the model's implicit residual,
 
 solved by Newton iterations from the linear predictor 2 y_n - y_{n-1}, each
 with the model's iteration matrix dF/dy + cj dF/dy'
-(cj = 3 / (2 dt), ``Model.residual_jac_fn``) and a sparse LU (CSparse).  The
+(cj = 3 / (2 dt), ``Model.residual_jac_fn``) and a sparse LU (CSparse, on the
+matrix permuted by ``fill_reducing_order``).  The
 step is a CasADi Function (MX), so it can be code-generated; it is looped with
 ``mapaccum`` over CHUNK steps per call, not a Python loop per step.  The
 first step starts from y_{-1} = y_0 - dt y'_0.  Second order, L-stable: the
@@ -38,9 +39,23 @@ from crashdae.solve.events import EventTracker, crossing_time, terminal_events
 
 NEWTON_ITERS = 2
 NEWTON_ITERS_MAX = 3
+def fill_reducing_order(sparsity: ca.Sparsity) -> tuple[list[int], list[int]]:
+    """A symmetric permutation of the iteration matrix (approximate minimum degree of
+    the pattern of J + J^T, as KLU orders it) and its inverse.  CasADi's CSparse
+    factors J in the order it is given: on the crash model (442 x 442, 4,410 nonzeros)
+    that order's fill made a step 9 ms, 7x the permuted one."""
+    order = [int(i) for i in (sparsity + sparsity.T).amd()]
+    back = [0] * len(order)
+    for position, i in enumerate(order):
+        back[i] = position
+    return order, back
+
+
 @lru_cache(maxsize=16)
-def step_functions(model: Model, newton_iters: int, record: tuple, chunk: int):
-    """The BDF2 step as a CasADi Function and its mapaccum over ``chunk`` steps."""
+def step_functions(model: Model, newton_iters: int, record: tuple, chunk: int,
+                   ordered: bool = True):
+    """The BDF2 step as a CasADi Function and its mapaccum over ``chunk`` steps
+    (``ordered=False``: CSparse on the matrix as it is, for ``crashdae bench``)."""
     system, check = bdf2_functions(model, record)
     ny = model.nx + model.nz
     acc = ca.MX.sym("y_pair", 2 * ny)            # [y_n; y_{n-1}]
@@ -49,9 +64,11 @@ def step_functions(model: Model, newton_iters: int, record: tuple, chunk: int):
     p = ca.MX.sym("p", model.np)
     y_n, y_nm1 = acc[:ny], acc[ny:]
     y = 2 * y_n - y_nm1                          # linear predictor
+    order, back = (fill_reducing_order(model.residual_jac_fn.sparsity_out(0)) if ordered
+                   else (list(range(ny)),) * 2)
     for _ in range(newton_iters):
         r, J = system(y, y_n, y_nm1, t, dt, p)
-        y = y - ca.solve(J, r, "csparse")
+        y = y - ca.solve(J[order, order], r[order], "csparse")[back]
     res_norm, outs, ev = check(y, y_n, y_nm1, t, dt, p)
     step = ca.Function("bdf2_step", [acc, t, dt, p], [ca.vertcat(y, y_n), outs, ev, res_norm],
                        ["y_pair", "t_next", "dt", "p"], ["y_pair_next", "outputs", "events",
@@ -65,7 +82,7 @@ class FixedStepSolver:
     def __init__(self, model: Model, dt: float = 1e-5, newton_iters: int = NEWTON_ITERS,
                  record: tuple[str, ...] | None = None, keep_every: int = 1, chunk: int = CHUNK,
                  record_every: int = 1,
-                 newton_iters_max: int = NEWTON_ITERS_MAX):
+                 newton_iters_max: int = NEWTON_ITERS_MAX, ordered: bool = True):
         if not dt > 0:
             raise ValueError(f"dt must be > 0 (got {dt})")
         self.model, self.dt, self.chunk = model, dt, chunk
@@ -74,8 +91,10 @@ class FixedStepSolver:
         # signals on every record_every-th step: steps finer than the output grid are
         # recorded on it, so that peaks are sampled as the adaptive backends sample them
         self.keep_every, self.record_every = keep_every, record_every
-        self.step_function, self._steps = step_functions(model, newton_iters, self.record, chunk)
-        self._steps_more = step_functions(model, self.newton_iters_max, self.record, chunk)[1]
+        self.step_function, self._steps = step_functions(model, newton_iters, self.record, chunk,
+                                                         ordered)
+        self._steps_more = step_functions(model, self.newton_iters_max, self.record, chunk,
+                                          ordered)[1]
 
     def solve(self, p, t_end: float, terminal: set[str] | None = None, t0: float = 0.0) -> Result:
         m, dt = self.model, self.dt
