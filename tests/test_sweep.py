@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -85,12 +86,17 @@ def test_resume_refuses_a_different_request(tmp_path, capsys):
     assert "different sweep" in capsys.readouterr().err
 
 
-def test_dask_local_cluster_gives_the_local_rows(tmp_path):
+def test_dask_local_cluster_gives_the_local_rows(tmp_path, monkeypatch):
+    """The cluster's workers start preloaded in another folder than the client's, which
+    names the bag file relative to its own (the workers get it absolute)."""
     distributed = pytest.importorskip("distributed")
     local = tmp_path / "local"
     assert main(["sweep", BAG, *GRID, "--out", str(local), "--workers", "2", "--quiet"]) == 0
+    here = Path.cwd()
+    monkeypatch.chdir(tmp_path)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=None, preload=[sweep.WORKER_PRELOAD]) as cluster:
+        monkeypatch.chdir(here)
         out = tmp_path / "dask"
         assert main(["sweep", BAG, *GRID, "--out", str(out), "--scheduler",
                      cluster.scheduler_address, "--quiet"]) == 0

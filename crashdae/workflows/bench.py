@@ -416,7 +416,9 @@ def sensitivity_cost(say, repeats: int, quick: bool) -> None:
 
 def sweep_throughput(say, repeats: int, quick: bool) -> None:
     """Runs per second of a sweep on 1 and 2 local processes and on a Dask LocalCluster
-    (2 workers), for the single bag and a crash case; worker start-up included.  The
+    (2 workers, started with crashdae imported as sweep.WORKER_PRELOAD advises, as the
+    pool's forked workers are), for the single bag and a crash case; worker start-up
+    included.  The
     crash also runs a long sweep (sweep.NARROW_RECORD_ROWS rows: each row records only
     its columns' signals) on 2 processes, whose rate is read as the time of a 6,000-run
     Sobol study (issue's target: 10 minutes), and on Dask: the rate a long study keeps,
@@ -432,7 +434,8 @@ def sweep_throughput(say, repeats: int, quick: bool) -> None:
     for title, spec in cases:
         say()
         say(f"sweep throughput: {title}, {len(spec.rows)} runs (native; worker start-up "
-            f"included; median of {repeats}, the configurations taking turns)")
+            f"included, Dask's workers preloaded with {sweep.WORKER_PRELOAD}; median of "
+            f"{repeats}, the configurations taking turns)")
         configs = {"1 process": {"workers": 1}, "2 processes": {"workers": 2},
                    "Dask LocalCluster, 2 workers": {"dask": 2}}
         rates = _interleaved_rates(spec, configs, repeats)
@@ -476,7 +479,7 @@ def _sweep_rate(spec, workers: int = 1, dask: int = 0) -> float:
         if dask:
             from distributed import LocalCluster
             with LocalCluster(n_workers=dask, threads_per_worker=1, processes=True,
-                              dashboard_address=None) as cluster:
+                              dashboard_address=None, preload=[sweep.WORKER_PRELOAD]) as cluster:
                 t0 = time.perf_counter()
                 sweep.run(spec, tmp, scheduler=cluster.scheduler_address, progress=False)
         else:

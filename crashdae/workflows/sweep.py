@@ -20,7 +20,7 @@ import time
 import warnings
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +43,11 @@ RUNS_FILE = "runs.csv"
 #: library to compile per structure (about 13 s of a 2-worker pool's time: worth it
 #: beyond ~300 rows)
 NARROW_RECORD_ROWS = 300
+#: what a Dask worker that serves sweeps imports at its start
+#: (``dask worker --preload crashdae.workflows.sweep``): otherwise its first row
+#: imports crashdae, CasADi and SciPy (0.42-0.53 s), which a local pool's workers,
+#: forked from this process, never do
+WORKER_PRELOAD = __name__
 
 
 @dataclass
@@ -288,10 +293,18 @@ def dask_client(scheduler: str, timeout_s: float):
         raise ConfigError("--scheduler", scheduler, f"cannot connect: {exc}") from None
 
 
+def for_workers(spec: SweepSpec) -> SweepSpec:
+    """The spec with the files it names (relative to this process's folder) made
+    absolute: a cluster's workers run in folders of their own."""
+    absolute = lambda v: str(Path(v).resolve()) if isinstance(v, str) and Path(v).is_file() else v
+    return replace(spec, source=absolute(spec.source),
+                   options={k: absolute(v) for k, v in spec.options.items()})
+
+
 def _run_dask(spec, todo, client, record) -> None:
     from distributed import as_completed
     try:
-        held = client.scatter(spec, broadcast=True, hash=False)   # once per worker
+        held = client.scatter(for_workers(spec), broadcast=True, hash=False)   # once per worker
         futures = [client.submit(dask_row, held, i, pure=False) for i in todo]
         for fut in as_completed(futures):
             record(fut.result())
