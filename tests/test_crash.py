@@ -7,7 +7,7 @@ import pytest
 
 from crashdae import crash
 from crashdae.analysis.peaks import SETTLED_REL, still_rising
-from crashdae.app.study.paper import PAPER, REGULARISATION_KEYS, ROLES
+from crashdae.app.study.paper import PAPER, REGULARISATION_KEYS, ROLES, SOLVER
 
 #: issue bounds
 CALIBRATION_TOL = 0.10        # the six no-airbag peaks of Tables 6-7 (issue 10)
@@ -18,8 +18,10 @@ GRID_TOL = 0.005              # peaks vs a 2x finer output grid
 
 @lru_cache(maxsize=None)
 def summary(test, airbags="none", model="spring", overrides=()):
+    """On the backend of the paper study (study/paper.py SOLVER), whose tables these
+    claims are read from."""
     return crash.simulate(crash.load("models/eh101.toml", test, airbags, model,
-                                     list(overrides))).summary()
+                                     list(overrides)), SOLVER).summary()
 
 
 @pytest.mark.parametrize("test", [1, 2])
