@@ -130,6 +130,15 @@ def test_a_sweep_starts_its_workers_on_the_optimised_library(models, tmp_path, m
     (quick,) = tmp_path.glob(f"native-*{first_use.QUICK}")
     assert library.valid(first_use.optimised_twin(quick), library.LIBRARY)
     assert not list(quick.glob("*.c"))                   # the build finished and tidied up
+    # another structure's build still running in the cache: not this sweep's to wait for
+    import fcntl
+    import threading
+    with open(tmp_path / ".native-0123456789abcdef.optimising.lock", "w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)
+        again = threading.Thread(target=sweep.warm, args=(spec,), daemon=True)
+        again.start()
+        again.join(60)
+        assert not again.is_alive()
 
 
 def test_the_ida_backend_switches_to_the_optimised_library_too(bag, tmp_path, monkeypatch):

@@ -11,7 +11,7 @@ builds the optimised library from the same sources, installs it as the cache
 folder with its index entry, and the native backend switches to it at its next
 run (solve/native.py ``NativeLibrary.refresh``).  Background builds of one cache
 run one at a time; a process that needs the optimised library before a long job
-(a sweep) waits for it with ``wait_for_builds``.
+(a sweep) waits for it with ``wait_for``.
 
 ``CRASHDAE_BUILD`` chooses: ``tiered`` (the default, as above), ``full`` (the
 optimised build in the foreground, as without tcc) or ``quick`` (tcc only, no
@@ -142,13 +142,25 @@ def _running_lock(target: Path) -> Path:
 def wait_for_builds(cache_dir: Path | None = None) -> None:
     """Until every optimised build running in ``cache_dir`` (the cache) is installed."""
     for path in sorted(Path(cache_dir or CACHE_DIR).glob(".*.optimising.lock")):
-        with open(path, "a") as lock:
-            try:
-                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                with waiting("waiting for the optimised build of the model (first use of "
-                             "this structure)"):
-                    fcntl.flock(lock, fcntl.LOCK_EX)
+        _wait(path)
+
+
+def wait_for(target: Path | None) -> None:
+    """Until the optimised build of ``target`` (a quick library's ``optimised_twin``;
+    None: nothing to wait for) is installed, if it is running (after the builds queued
+    before it: one at a time per cache)."""
+    if target is not None and _running_lock(target).exists():
+        _wait(_running_lock(target))
+
+
+def _wait(path: Path) -> None:
+    with open(path, "a") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            with waiting("waiting for the optimised build of the model (first use of "
+                         "this structure)"):
+                fcntl.flock(lock, fcntl.LOCK_EX)
 
 
 def build_optimised(kind: str, quick: Path, target: Path, library: str,
