@@ -141,6 +141,25 @@ def test_a_sweep_starts_its_workers_on_the_optimised_library(models, tmp_path, m
         assert not again.is_alive()
 
 
+def test_a_long_sweep_warms_the_library_its_rows_use(models, tmp_path, monkeypatch):
+    """From sweep.NARROW_RECORD_ROWS rows on, a row records only its columns' signals,
+    on a library of its own: warm builds (and waits for) that one."""
+    from crashdae.workflows import sweep
+    from crashdae.workflows.run import plan_of
+    monkeypatch.setenv("CRASHDAE_BUILD", "quick")
+    built = []
+    monkeypatch.setattr(native, "native_library", lambda model, record: built.append(record)
+                        or native.NativeLibrary(model, record, tmp_path))
+    rows = [["0.5"]] * sweep.NARROW_RECORD_ROWS
+    spec = sweep.SweepSpec(str(models / "airbags" / "design1.toml"), solver="native",
+                           keys=["bag.semi_axis_y_m"], rows=rows)
+    sweep.warm(spec)
+    case = spec.case()
+    model = case.model()
+    narrow = plan_of(case, model, only=list(spec.results.values())).record
+    assert built == [narrow] and len(narrow) < len(model.output_names)
+
+
 def test_the_ida_backend_switches_to_the_optimised_library_too(bag, tmp_path, monkeypatch):
     from crashdae.solve import ida
     monkeypatch.setenv("CRASHDAE_BUILD", "tiered")

@@ -23,10 +23,7 @@ def simulate(case: Case, solver: str = "idas", dt: float = 1e-5, rtol: float | N
     native backend another compiled library, with fewer outputs to evaluate on every
     output point), and such a run has no whole summary or history."""
     model = case.model()
-    run_plan = case.plan(model, rtol, atol)
-    signals = None if only is None else signals_read(run_plan.summary_rules(), only)
-    if signals is not None:
-        run_plan = replace(run_plan, record=signals, history={})
+    run_plan = plan_of(case, model, rtol, atol, only)
     backend = plan_solver(solver, model, run_plan, dt)
     try:
         result = backend.solve(case.parameters(model), run_plan.t_end_s, set(run_plan.terminal))
@@ -36,3 +33,12 @@ def simulate(case: Case, solver: str = "idas", dt: float = 1e-5, rtol: float | N
             err.run = case.run(model, err.partial)
         raise
     return case.run(model, result)
+
+
+def plan_of(case: Case, model, rtol: float | None = None, atol: float | None = None,
+            only: list[str] | None = None):
+    """The case's RunPlan; with ``only`` (``simulate``'s), recording only the signals
+    the rules of those paths read, where rules alone place them."""
+    run_plan = case.plan(model, rtol, atol)
+    signals = None if only is None else signals_read(run_plan.summary_rules(), only)
+    return run_plan if signals is None else replace(run_plan, record=signals, history={})

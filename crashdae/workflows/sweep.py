@@ -33,7 +33,7 @@ from crashdae.core.schema import ConfigError
 from crashdae.core.terminal import warning_lines
 from crashdae.core.process import adaptive_allocation, one_blas_thread
 from crashdae.solve import plan_solver
-from crashdae.workflows.run import simulate
+from crashdae.workflows.run import plan_of, simulate
 from crashdae.codegen import first_use
 
 SPEC_FILE = "sweep.json"
@@ -169,9 +169,13 @@ def check_keys(spec: SweepSpec, origin: str) -> None:
 
 def _simulate(spec: SweepSpec, overrides: list[str]) -> dict:
     paths = list(spec.results.values())
-    only = paths if len(spec.rows) >= NARROW_RECORD_ROWS else None
-    values = simulate(spec.case(overrides), solver=spec.solver, only=only).values(paths)
+    values = simulate(spec.case(overrides), solver=spec.solver, only=_only(spec)).values(paths)
     return {column: values[path] for column, path in spec.results.items()}
+
+
+def _only(spec: SweepSpec) -> list[str] | None:
+    """What a row records: only its columns' signals from NARROW_RECORD_ROWS rows on."""
+    return list(spec.results.values()) if len(spec.rows) >= NARROW_RECORD_ROWS else None
 
 
 # -- the runs file ---------------------------------------------------------------------
@@ -242,15 +246,16 @@ def sort_when_finished(out: Path, spec: SweepSpec) -> None:
 
 
 def warm(spec: SweepSpec) -> None:
-    """Build the base case's model and solver once in this process: forked local
-    workers inherit them (Dask workers build their own, once each).  A structure's
+    """Build the base case's model and solver, with the library its rows use, once in
+    this process: forked local workers inherit them (Dask workers build their own,
+    once each).  A structure's
     first use on the native backend waits for its optimised library
     (codegen/first_use.py), not for other structures' builds: a sweep's rows would
     run about 3x slower on the quick one."""
     try:
         case = spec.case()
         model = case.model()
-        solver = plan_solver(spec.solver, model, case.plan(model))
+        solver = plan_solver(spec.solver, model, plan_of(case, model, only=_only(spec)))
     except ConfigError:
         return                          # the rows themselves will say what is wrong
     library = getattr(solver, "lib", None)          # the native backend's compiled model
