@@ -1,8 +1,10 @@
 """A structure's first use (codegen/first_use.py): the model library by tcc at once, the
 optimised one built in the background and switched to; the same results from both."""
+import fcntl
 import shutil
 import subprocess
 import sys
+import threading
 
 import numpy as np
 import pytest
@@ -131,8 +133,6 @@ def test_a_sweep_starts_its_workers_on_the_optimised_library(models, tmp_path, m
     assert library.valid(first_use.optimised_twin(quick), library.LIBRARY)
     assert not list(quick.glob("*.c"))                   # the build finished and tidied up
     # another structure's build still running in the cache: not this sweep's to wait for
-    import fcntl
-    import threading
     with open(tmp_path / ".native-0123456789abcdef.optimising.lock", "w") as held:
         fcntl.flock(held, fcntl.LOCK_EX)
         again = threading.Thread(target=sweep.warm, args=(spec,), daemon=True)

@@ -39,16 +39,15 @@ from crashdae.solve.events import EventTracker, crossing_time, terminal_events
 
 NEWTON_ITERS = 2
 NEWTON_ITERS_MAX = 3
+
+
 def fill_reducing_order(sparsity: ca.Sparsity) -> tuple[list[int], list[int]]:
     """A symmetric permutation of the iteration matrix (approximate minimum degree of
     the pattern of J + J^T, as KLU orders it) and its inverse.  CasADi's CSparse
     factors J in the order it is given: on the crash model (442 x 442, 4,410 nonzeros)
     that order's fill made a step 9 ms, 7x the permuted one."""
     order = [int(i) for i in (sparsity + sparsity.T).amd()]
-    back = [0] * len(order)
-    for position, i in enumerate(order):
-        back[i] = position
-    return order, back
+    return order, [int(i) for i in np.argsort(order)]
 
 
 @lru_cache(maxsize=16)
@@ -64,11 +63,11 @@ def step_functions(model: Model, newton_iters: int, record: tuple, chunk: int,
     p = ca.MX.sym("p", model.np)
     y_n, y_nm1 = acc[:ny], acc[ny:]
     y = 2 * y_n - y_nm1                          # linear predictor
-    order, back = (fill_reducing_order(model.residual_jac_fn.sparsity_out(0)) if ordered
-                   else (list(range(ny)),) * 2)
+    order, back = fill_reducing_order(model.residual_jac_fn.sparsity_out(0))
     for _ in range(newton_iters):
         r, J = system(y, y_n, y_nm1, t, dt, p)
-        y = y - ca.solve(J[order, order], r[order], "csparse")[back]
+        y = y - (ca.solve(J[order, order], r[order], "csparse")[back] if ordered
+                 else ca.solve(J, r, "csparse"))
     res_norm, outs, ev = check(y, y_n, y_nm1, t, dt, p)
     step = ca.Function("bdf2_step", [acc, t, dt, p], [ca.vertcat(y, y_n), outs, ev, res_norm],
                        ["y_pair", "t_next", "dt", "p"], ["y_pair_next", "outputs", "events",

@@ -118,8 +118,8 @@ def run(quick: bool = False, out=sys.stdout) -> None:
     # the timed runs use optimised libraries: built in the foreground, not by tcc first
     # (first_use times both ways of a structure's first use)
     os.environ["CRASHDAE_BUILD"] = "full"
-    for section in (backends, fixed_step_order, compiled_model, command_line, first_use, compile_time,
-                    run_overhead, sensitivity_cost, sweep_throughput):
+    for section in (backends, fixed_step_order, compiled_model, command_line, first_use,
+                    compile_time, run_overhead, sensitivity_cost, sweep_throughput):
         t0 = time.perf_counter()
         section(say, repeats, quick)
         say(f"  [{section.__name__.replace('_', ' ')}: {time.perf_counter() - t0:.0f} s]")
@@ -418,11 +418,10 @@ def sweep_throughput(say, repeats: int, quick: bool) -> None:
     """Runs per second of a sweep on 1 and 2 local processes and on a Dask LocalCluster
     (2 workers, started with crashdae imported as sweep.WORKER_PRELOAD advises, as the
     pool's forked workers are), for the single bag and a crash case; worker start-up
-    included.  The
-    crash also runs a long sweep (sweep.NARROW_RECORD_ROWS rows: each row records only
-    its columns' signals) on 2 processes, whose rate is read as the time of a 6,000-run
-    Sobol study (issue's target: 10 minutes), and on Dask: the rate a long study keeps,
-    where the workers' start-up weighs less than in 30 runs."""
+    included.  The crash also runs a long sweep (sweep.NARROW_RECORD_ROWS rows: each row
+    records only its columns' signals) on 2 processes, whose rate is read as the time
+    of a 6,000-run Sobol study (issue's target: 10 minutes), and on Dask: the rate a
+    long study keeps, where the workers' start-up weighs less than in 30 runs."""
     bag_rows = [[repr(float(y))] for y in np.linspace(0.45, 0.6, 8 if quick else 40)]
     crash_rows = [[repr(float(y))] for y in np.linspace(0.45, 0.6, 4 if quick else 30)]
     cases = (("bag design1", sweep.SweepSpec(str(MODELS / "airbags" / "design1.toml"),

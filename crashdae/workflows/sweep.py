@@ -248,10 +248,9 @@ def sort_when_finished(out: Path, spec: SweepSpec) -> None:
 def warm(spec: SweepSpec) -> None:
     """Build the base case's model and solver, with the library its rows use, once in
     this process: forked local workers inherit them (Dask workers build their own,
-    once each).  A structure's
-    first use on the native backend waits for its optimised library
-    (codegen/first_use.py), not for other structures' builds: a sweep's rows would
-    run about 3x slower on the quick one."""
+    once each).  A structure's first use on the native backend waits for its optimised
+    library (codegen/first_use.py), not for other structures' builds: a sweep's rows
+    would run about 3x slower on the quick one."""
     try:
         case = spec.case()
         model = case.model()

@@ -273,12 +273,13 @@ def fit(problem: Problem, x0=None, max_nfev: int = 60, progress=print,
         ev = cache.get(key)
         if ev is None or (jac and ev.jacobian is None):
             reused = given.pop(key, None)
-            ev = cache[key] = reused or problem.evaluate(x, jacobian=jac)
+            ev = cache[key] = problem.evaluate(x, jacobian=jac) if reused is None else reused
             history.append((len(history) + 1, ev.cost))
             if progress:
                 progress(f"  evaluation {len(history):3d}: cost {ev.cost:10.4f}  "
                          f"met {sum(r.met for r in ev.rows)}/{len(ev.rows)}  "
-                         + ("(the previous fit's end)" if reused else f"({ev.seconds:.1f} s)"))
+                         + (f"({ev.seconds:.1f} s)" if reused is None
+                            else "(the previous fit's end)"))
         return ev
 
     t0 = time.perf_counter()
