@@ -16,6 +16,7 @@ from crashdae import crash
 from crashdae.cases import eh101 as aircraft
 from crashdae import bag
 from crashdae.app.cli import main
+from crashdae.solve.native import NativeSolver
 from crashdae.workflows.sensitivity import sensitivities
 
 FD_BOUND = 0.01
@@ -125,6 +126,32 @@ def test_native_and_casadi_forward_sensitivities_agree():
                 continue
             assert abs(x - y) <= 1e-3 * abs(y), (key, prm, x, y)
 
+
+
+def test_error_controlled_sensitivities_take_the_looser_tolerances(monkeypatch):
+    """With error control the sensitivities' tolerances are
+    NativeSolver.ERROR_CONTROL_TOLERANCE_FACTOR x the states': the factor reaches IDAS
+    (fewer steps than at 1) and moves no derivative by more than its tolerance could,
+    local errors of f rtol adding up over every step (in elasticity, d ln R / d ln p;
+    measured on design 1: 649 -> 502 steps, 4e-8 against the bound's 5e-5)."""
+    case = bag.load_case("models/airbags/design1.toml")
+    factor = NativeSolver.ERROR_CONTROL_TOLERANCE_FACTOR
+    assert factor > 1
+    runs = {}
+    for f in (1.0, factor):
+        monkeypatch.setattr(NativeSolver, "ERROR_CONTROL_TOLERANCE_FACTOR", f)
+        runs[f] = sensitivities(case, error_control=True)
+    steps = {f: s.run.result.stats["steps"] for f, s in runs.items()}
+    assert steps[factor] < steps[1.0], steps
+    bound = steps[factor] * factor * case.plan(case.model()).rtol
+    compared = 0
+    for key, d in runs[1.0].results.items():
+        for prm, g in (d.grad or {}).items():
+            g_loose = runs[factor].results[key].grad[prm]
+            elasticity_change = abs(g_loose - g) * abs(runs[1.0].values[prm]) / abs(d.value)
+            assert elasticity_change <= bound, (key, prm, g, g_loose)
+            compared += 1
+    assert compared >= 10
 
 def test_values_equal_the_run_summary():
     case = crash.load("models/eh101.toml", test=1, airbags="design1", airbag_model="spring")

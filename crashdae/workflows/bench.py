@@ -437,12 +437,13 @@ def sweep_throughput(say, repeats: int, quick: bool) -> None:
             f"{repeats}, the configurations taking turns)")
         configs = {"1 process": {"workers": 1}, "2 processes": {"workers": 2},
                    "Dask LocalCluster, 2 workers": {"dask": 2}}
-        rates = _interleaved_rates(spec, configs, repeats)
+        rates, runs = _interleaved_rates(spec, configs, repeats)
         for label, rate in rates.items():
             say(f"  {label:30s} {rate:8.2f} runs/s")
+        dask = "Dask LocalCluster, 2 workers"
         say(f"  2 processes / 1 process: {rates['2 processes'] / rates['1 process']:.2f}x;  "
-            f"Dask / 2 processes: {rates['Dask LocalCluster, 2 workers'] / rates['2 processes']:.2f}x "
-            f"(target >= 0.9x)")
+            f"Dask / 2 processes: {rates[dask] / rates['2 processes']:.2f}x (target >= 0.9x; "
+            f"by round: {_round_ratios(runs, dask, '2 processes')})")
         if title.startswith("crash") and not quick:
             _long_sweep(say, spec, repeats)
 
@@ -453,22 +454,29 @@ def _long_sweep(say, spec, repeats: int) -> None:
     long = replace(spec, rows=[[repr(float(y))] for y in np.linspace(0.45, 0.6, n)])
     # its library (fewer outputs recorded) compiled once, not timed
     simulate(long.case(), solver="native", only=list(long.results.values()))
-    rates = _interleaved_rates(long, {"pool": {"workers": 2}, "dask": {"dask": 2}}, repeats)
+    rates, runs = _interleaved_rates(long, {"pool": {"workers": 2}, "dask": {"dask": 2}}, repeats)
     say(f"  {f'2 processes, {n} runs':30s} {rates['pool']:8.2f} runs/s (rows record only "
         f"their columns' signals): 6,000 runs in {6000 / rates['pool'] / 60:.1f} min "
         f"(target <= 10 min)")
     say(f"  {f'Dask, 2 workers, {n} runs':30s} {rates['dask']:8.2f} runs/s: Dask / 2 "
-        f"processes {rates['dask'] / rates['pool']:.2f}x (target >= 0.9x)")
+        f"processes {rates['dask'] / rates['pool']:.2f}x (target >= 0.9x; by round: "
+        f"{_round_ratios(runs, 'dask', 'pool')})")
 
 
-def _interleaved_rates(spec, configs: dict, repeats: int) -> dict:
+def _interleaved_rates(spec, configs: dict, repeats: int) -> tuple[dict, dict]:
     """The median rate of each configuration over ``repeats`` rounds, each round running
-    every configuration once in turn (a slow spell of the machine falls on all)."""
+    every configuration once in turn (a slow spell of the machine falls on all), and
+    each configuration's rate in every round."""
     runs = {label: [] for label in configs}
     for _ in range(repeats):
         for label, kw in configs.items():
             runs[label].append(_sweep_rate(spec, **kw))
-    return {label: statistics.median(rates) for label, rates in runs.items()}
+    return {label: statistics.median(rates) for label, rates in runs.items()}, runs
+
+
+def _round_ratios(runs: dict, num: str, den: str) -> str:
+    """num / den in each round: the spread the median ratio is read against."""
+    return ", ".join(f"{a / b:.2f}" for a, b in zip(runs[num], runs[den]))
 
 
 def _sweep_rate(spec, workers: int = 1, dask: int = 0) -> float:
