@@ -16,7 +16,7 @@ from crashdae import crash
 from crashdae.cases import eh101 as aircraft
 from crashdae import bag
 from crashdae.app.cli import main
-from crashdae.solve.native import NativeSolver
+from crashdae.workflows.optimize.measures import ERROR_CONTROL_TOLERANCE_FACTOR
 from crashdae.workflows.sensitivity import sensitivities
 
 FD_BOUND = 0.01
@@ -128,19 +128,16 @@ def test_native_and_casadi_forward_sensitivities_agree():
 
 
 
-def test_error_controlled_sensitivities_take_the_looser_tolerances(monkeypatch):
-    """With error control the sensitivities' tolerances are
-    NativeSolver.ERROR_CONTROL_TOLERANCE_FACTOR x the states': the factor reaches IDAS
-    (fewer steps than at 1) and moves no derivative by more than its tolerance could,
-    local errors of f rtol adding up over every step (in elasticity, d ln R / d ln p;
-    measured on design 1: 649 -> 502 steps, 4e-8 against the bound's 5e-5)."""
+def test_looser_sensitivity_tolerances_reach_idas_and_stay_within_them():
+    """The optimiser's error-controlled sensitivities take
+    measures.ERROR_CONTROL_TOLERANCE_FACTOR x the states' tolerances: the factor reaches
+    IDAS (fewer steps than at 1) and moves no derivative by more than its tolerance
+    could, local errors of f rtol adding up over every step (in elasticity, d ln R /
+    d ln p; measured on design 1: 649 -> 502 steps, 4e-8 against the bound's 5e-5)."""
     case = bag.load_case("models/airbags/design1.toml")
-    factor = NativeSolver.ERROR_CONTROL_TOLERANCE_FACTOR
+    factor = ERROR_CONTROL_TOLERANCE_FACTOR
     assert factor > 1
-    runs = {}
-    for f in (1.0, factor):
-        monkeypatch.setattr(NativeSolver, "ERROR_CONTROL_TOLERANCE_FACTOR", f)
-        runs[f] = sensitivities(case, error_control=True)
+    runs = {f: sensitivities(case, error_control=True, tolerance_factor=f) for f in (1.0, factor)}
     steps = {f: s.run.result.stats["steps"] for f, s in runs.items()}
     assert steps[factor] < steps[1.0], steps
     bound = steps[factor] * factor * case.plan(case.model()).rtol

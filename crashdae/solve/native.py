@@ -114,12 +114,10 @@ class NativeSolver:
     #: on a gas-bag crash), and the sensitivities still agree with central differences
     #: of full runs to the tolerance the suite checks (tests/test_sensitivity.py)
     sensitivity_error_control = False
-    #: with error control, the sensitivities' tolerances are this x the states' (rtol,
-    #: atol / pbar): at 1 the optimiser's gradient check (app/study/design.py, 60
-    #: gradients at 3 designs) passes 60 of 60 and at 10 too, with 1.4-1.6x fewer
-    #: seconds a run; at 100 it fails 3 (docs/theory.md, sensitivities).  Without error
-    #: control the tolerances only set the corrector's convergence test: IDAS's own (1)
-    ERROR_CONTROL_TOLERANCE_FACTOR = 10.0
+    #: the sensitivities' tolerances: this x the states' (rtol, atol / pbar); 1 is IDAS's
+    #: own estimate.  Without error control they only set the corrector's convergence
+    #: test; the optimiser takes 10 with it (workflows/optimize/measures.py)
+    sensitivity_tolerance_factor = 1.0
 
     def __init__(self, model: Model, rtol: float = 1e-8, atol: float = 1e-8,
                  max_step_s: float | None = None, output_step_s: float = 1e-4,
@@ -195,8 +193,7 @@ class NativeSolver:
         ptr = lambda a: a.ctypes.data_as(_dp)
         sens = _Sensitivity(ns, ptr(s0), ptr(pbar), ptr(dq if dq.size else np.zeros(1)),
                             lib.b, lib.b_work, int(self.sensitivity_error_control),
-                            self.ERROR_CONTROL_TOLERANCE_FACTOR if self.sensitivity_error_control
-                            else 1.0,
+                            float(self.sensitivity_tolerance_factor),
                             ptr(s_keep), cap)
         return sens, s_keep, s0, pbar, dq, lib
 
