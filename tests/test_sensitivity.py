@@ -16,7 +16,6 @@ from crashdae import crash
 from crashdae.cases import eh101 as aircraft
 from crashdae import bag
 from crashdae.app.cli import main
-from crashdae.workflows.optimize.measures import ERROR_CONTROL_TOLERANCE_FACTOR
 from crashdae.workflows.sensitivity import sensitivities
 
 FD_BOUND = 0.01
@@ -126,29 +125,6 @@ def test_native_and_casadi_forward_sensitivities_agree():
                 continue
             assert abs(x - y) <= 1e-3 * abs(y), (key, prm, x, y)
 
-
-
-def test_looser_sensitivity_tolerances_reach_idas_and_stay_within_them():
-    """The optimiser's error-controlled sensitivities take
-    measures.ERROR_CONTROL_TOLERANCE_FACTOR x the states' tolerances: the factor reaches
-    IDAS (fewer steps than at 1) and moves no derivative by more than its tolerance
-    could, local errors of f rtol adding up over every step (in elasticity, d ln R /
-    d ln p; measured on design 1: 649 -> 502 steps, 4e-8 against the bound's 5e-5)."""
-    case = bag.load_case("models/airbags/design1.toml")
-    factor = ERROR_CONTROL_TOLERANCE_FACTOR
-    assert factor > 1
-    runs = {f: sensitivities(case, error_control=True, tolerance_factor=f) for f in (1.0, factor)}
-    steps = {f: s.run.result.stats["steps"] for f, s in runs.items()}
-    assert steps[factor] < steps[1.0], steps
-    bound = steps[factor] * factor * case.plan(case.model()).rtol
-    compared = 0
-    for key, d in runs[1.0].results.items():
-        for prm, g in (d.grad or {}).items():
-            g_loose = runs[factor].results[key].grad[prm]
-            elasticity_change = abs(g_loose - g) * abs(runs[1.0].values[prm]) / abs(d.value)
-            assert elasticity_change <= bound, (key, prm, g, g_loose)
-            compared += 1
-    assert compared >= 10
 
 def test_values_equal_the_run_summary():
     case = crash.load("models/eh101.toml", test=1, airbags="design1", airbag_model="spring")

@@ -36,7 +36,7 @@ _dp, _ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
 class _Sensitivity(ctypes.Structure):
     _fields_ = [("ns", ctypes.c_int), ("s0", _dp), ("pbar", _dp), ("dq_dp", _dp),
                 ("b", ctypes.c_void_p), ("b_work", ctypes.c_void_p), ("error_control", ctypes.c_int),
-                ("tolerance_factor", ctypes.c_double), ("s_keep", _dp), ("s_keep_cap", ctypes.c_long)]
+                ("s_keep", _dp), ("s_keep_cap", ctypes.c_long)]
 
 
 class _Options(ctypes.Structure):
@@ -114,10 +114,6 @@ class NativeSolver:
     #: on a gas-bag crash), and the sensitivities still agree with central differences
     #: of full runs to the tolerance the suite checks (tests/test_sensitivity.py)
     sensitivity_error_control = False
-    #: the sensitivities' tolerances: this x the states' (rtol, atol / pbar); 1 is IDAS's
-    #: own estimate.  Without error control they only set the corrector's convergence
-    #: test; the optimiser takes 10 with it (workflows/optimize/measures.py)
-    sensitivity_tolerance_factor = 1.0
 
     def __init__(self, model: Model, rtol: float = 1e-8, atol: float = 1e-8,
                  max_step_s: float | None = None, output_step_s: float = 1e-4,
@@ -193,7 +189,6 @@ class NativeSolver:
         ptr = lambda a: a.ctypes.data_as(_dp)
         sens = _Sensitivity(ns, ptr(s0), ptr(pbar), ptr(dq if dq.size else np.zeros(1)),
                             lib.b, lib.b_work, int(self.sensitivity_error_control),
-                            float(self.sensitivity_tolerance_factor),
                             ptr(s_keep), cap)
         return sens, s_keep, s0, pbar, dq, lib
 

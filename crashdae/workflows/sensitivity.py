@@ -131,16 +131,14 @@ def _check_parameters(model, names, numeric, settings) -> tuple[list[str], set[s
 
 def sensitivities(case, params=None, solver: str = "native", rtol: float | None = None,
                   atol: float | None = None, keep_every: int | None = None,
-                  error_control: bool = False, tolerance_factor: float = 1.0) -> Sensitivities:
+                  error_control: bool = False) -> Sensitivities:
     """Solve ``case`` (any Case, cases/base.py) with the forward sensitivities of
     ``params`` (default: ``default_parameters``) and differentiate its results.
     ``keep_every``: store states and sensitivities on every k-th output point (default:
     the case's plan); between stored points s is a cubic, so a result read inside a
     transient shorter than the spacing needs a finer one.  ``error_control``: the
     sensitivities take part in IDAS's error test (native; about 2x the steps): needed
-    where a result reads s inside a sharp transient (the gear's contact and failure).
-    ``tolerance_factor``: the sensitivities' tolerances are this x the states' (native;
-    1: IDAS's own estimate)."""
+    where a result reads s inside a sharp transient (the gear's contact and failure)."""
     if solver not in SOLVERS:
         raise ConfigError("--solver", "", f"sensitivities need {' or '.join(SOLVERS)} "
                                           f"(got {solver!r})")
@@ -155,9 +153,8 @@ def sensitivities(case, params=None, solver: str = "native", rtol: float | None 
                                       {k for k in plan.setting_keys if k})
     inside = tuple(n for n in names if n not in absent)
     backend = plan_solver(solver, model, plan)
-    if hasattr(backend, "sensitivity_error_control"):
-        backend.sensitivity_error_control = bool(error_control)
-        backend.sensitivity_tolerance_factor = float(tolerance_factor)
+    if error_control and hasattr(backend, "sensitivity_error_control"):
+        backend.sensitivity_error_control = True
     result = backend.solve(p, plan.t_end_s, set(plan.terminal), sensitivities=inside)
     by_rule = {(r.group, r.key): r.path for r in plan.rules}
     if inside:

@@ -463,21 +463,6 @@ static int consistent_sensitivities(run *r, SUNContext ctx, N_Vector yy, N_Vecto
   return 0;
 }
 
-/* rtol_s = f rtol and atol_s(i, j) = f atol_i / |pbar_j| (driver.h: tolerance_factor f);
- * f = 1 is exactly IDAS's own estimate */
-static int sensitivity_tolerances(run *r, void *mem, N_Vector yy) {
-  const cd_sensitivity *S = r->sens;
-  double f = S->tolerance_factor;
-  if (f == 1.0) return IDASensEEtolerances(mem);
-  N_Vector *atol = need(N_VCloneVectorArray(S->ns, yy), "N_VCloneVectorArray");
-  for (int j = 0; j < S->ns; j++)
-    for (int i = 0; i < r->ny; i++)
-      NV_Ith_S(atol[j], i) = f * r->opt->atol * cd_unknown_scales[i] / fabs(S->pbar[j]);
-  int flag = IDASensSVtolerances(mem, f * r->opt->rtol, atol);
-  N_VDestroyVectorArray(atol, S->ns);
-  return flag;
-}
-
 static int init_sensitivities(run *r, void *mem, SUNContext ctx, N_Vector yy, N_Vector yp) {
   const cd_sensitivity *S = r->sens;
   int ny = r->ny, ns = S->ns;
@@ -495,7 +480,7 @@ static int init_sensitivities(run *r, void *mem, SUNContext ctx, N_Vector yy, N_
   int flag = consistent_sensitivities(r, ctx, yy, yp, s0, sp0, rS) ? IDA_ILL_INPUT : 0;
   if (!flag) flag = IDASensInit(mem, ns, IDA_STAGGERED, ida_sens_residual, s0, sp0);
   if (!flag) flag = IDASetSensParams(mem, NULL, (realtype *)S->pbar, NULL);
-  if (!flag) flag = sensitivity_tolerances(r, mem, yy);
+  if (!flag) flag = IDASensEEtolerances(mem);
   if (!flag) flag = IDASetSensErrCon(mem, S->error_control ? SUNTRUE : SUNFALSE);
   N_VDestroyVectorArray(s0, ns);
   N_VDestroyVectorArray(sp0, ns);

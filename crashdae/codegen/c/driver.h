@@ -21,9 +21,6 @@ typedef struct {
   const double *dq_dp;      /* nonzeros of dq/dp_chosen in the pattern of b's input 5 */
   cd_eval_fn b; cd_work_fn b_work;   /* (t, y, y', p, q, dq/dp) -> dF/dp (ny x ns, dense) */
   int error_control;        /* 1: sensitivities take part in IDAS's error test */
-  /* the sensitivities' tolerances: this x the states' (rtol, atol_i / pbar_j); 1 is
-   * IDAS's own estimate from the states' (IDASensEEtolerances) */
-  double tolerance_factor;
   /* optional: the caller's buffer for s on the kept points (s_keep_cap doubles); the
    * result's s_keep is then NULL and the caller reads its own buffer */
   double *s_keep; long s_keep_cap;

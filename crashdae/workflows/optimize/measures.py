@@ -36,13 +36,6 @@ from crashdae.solve.forward import sensitivity_system
 from crashdae.workflows.optimize.spec import STANAG_DRI_LIMIT
 from crashdae.workflows.sensitivity import sensitivities
 
-#: with error control the sensitivities' tolerances are this x the states' (rtol,
-#: atol / pbar; docs/theory.md, sensitivities): chosen from 1, 10 and 100 by the
-#: gradient check of `crashdae study design` (60 gradients against central
-#: differences at 3 designs): 60 of 60 pass at 1 and 10, 57 at 100; at 10 a run
-#: takes 1.4-1.6x fewer seconds than at 1
-ERROR_CONTROL_TOLERANCE_FACTOR = 10.0
-
 
 @dataclass
 class Measure:
@@ -60,8 +53,7 @@ def evaluate_case(case, keys: list[str], limits: dict, sharpness: float,
     test: without it they go wrong inside a seat's or a bag's bottoming (a passenger's
     stroke margin's gradient 0.42 against 1.545 by differences in one measured case)."""
     t0 = time.perf_counter()
-    sens = sensitivities(case, params=keys, error_control=error_control,
-                         tolerance_factor=ERROR_CONTROL_TOLERANCE_FACTOR if error_control else 1.0)
+    sens = sensitivities(case, params=keys, error_control=error_control)
     run, result = sens.run, sens.run.result
     inside = [k for k in keys if k not in sens.absent]
     reader = _Reader(result, sensitivity_system(run.model, tuple(inside)), keys, inside)
