@@ -11,7 +11,10 @@ import pytest
 
 from crashdae import cases
 from crashdae.codegen import first_use, library
-from crashdae.solve import native
+from crashdae.core import cache
+from crashdae.solve import ida, native
+from crashdae.workflows import sweep
+from crashdae.workflows.run import plan_of
 
 pytestmark = pytest.mark.skipif(shutil.which("tcc") is None, reason="tcc not installed")
 
@@ -119,8 +122,6 @@ def test_an_unknown_build_mode_is_refused_by_name(monkeypatch, models):
 
 def test_a_sweep_starts_its_workers_on_the_optimised_library(models, tmp_path, monkeypatch):
     """sweep.warm waits for the optimised build: forked rows would run about 3x slower on tcc's."""
-    from crashdae.core import cache
-    from crashdae.workflows import sweep
     monkeypatch.setenv("CRASHDAE_BUILD", "tiered")
     monkeypatch.setattr(cache, "CACHE_DIR", tmp_path)
     monkeypatch.setattr(first_use, "CACHE_DIR", tmp_path)
@@ -144,8 +145,6 @@ def test_a_sweep_starts_its_workers_on_the_optimised_library(models, tmp_path, m
 def test_a_long_sweep_warms_the_library_its_rows_use(models, tmp_path, monkeypatch):
     """From sweep.NARROW_RECORD_ROWS rows on, a row records only its columns' signals,
     on a library of its own: warm builds (and waits for) that one."""
-    from crashdae.workflows import sweep
-    from crashdae.workflows.run import plan_of
     monkeypatch.setenv("CRASHDAE_BUILD", "quick")
     built = []
     monkeypatch.setattr(native, "native_library", lambda model, record: built.append(record)
@@ -161,7 +160,6 @@ def test_a_long_sweep_warms_the_library_its_rows_use(models, tmp_path, monkeypat
 
 
 def test_the_ida_backend_switches_to_the_optimised_library_too(bag, tmp_path, monkeypatch):
-    from crashdae.solve import ida
     monkeypatch.setenv("CRASHDAE_BUILD", "tiered")
     case, model, record = bag
     lib = native.NativeLibrary(model, record, tmp_path)
