@@ -1,6 +1,7 @@
 """The on-disk cache (core/cache.py, codegen/library.py): a warm run builds and generates
 nothing, a stale or damaged entry is rebuilt rather than loaded."""
 import multiprocessing
+import pickle
 import time
 
 import numpy as np
@@ -8,7 +9,7 @@ import pytest
 
 from crashdae import cases
 from crashdae.codegen import library
-from crashdae.core import cache
+from crashdae.core import cache, dae
 from crashdae.solve import native
 
 
@@ -33,6 +34,27 @@ def test_a_cached_model_is_the_built_model(design1, tmp_path):
     assert loaded is not built and loaded.structure_digest == first.structure_digest
     assert loaded.state_names == built.state_names and loaded.events == built.events
     np.testing.assert_array_equal(_residual(loaded, p), _residual(built, p))
+
+
+def test_a_cached_models_symbolic_part_is_deserialized_on_first_use(design1, tmp_path):
+    """A warm native run needs only the model's names, defaults and scales (core/dae.py
+    Model.__getattr__); asking for a Function or an expression deserializes them all."""
+    built = design1.model()
+    built.residual_fn                                   # a cached property, pickled too
+    p = design1.parameters(built)
+    native.NativeSolver(built).solve(p, 0.01)           # its library built or found
+    cache.cached_model("bag", design1.structure, lambda: built, tmp_path)
+    loaded = cache.cached_model("bag", design1.structure, lambda: pytest.fail("rebuilt"),
+                                tmp_path)
+    native.NativeSolver(loaded).solve(p, 0.01)
+    assert dae._LAZY in vars(loaded)                    # the run asked for none of them
+    passed_on = pickle.loads(pickle.dumps(loaded))      # still serialized: passed as it is
+    assert not hasattr(loaded, "no_such_attribute") and dae._LAZY in vars(loaded)
+    for model in (loaded, passed_on):
+        np.testing.assert_array_equal(_residual(model, p), _residual(built, p))
+        assert dae._LAZY not in vars(model) and "residual_fn" in vars(model)
+        assert model.f_expr.shape == built.f_expr.shape
+        assert model.unused_parameters() == built.unused_parameters()
 
 
 def test_a_truncated_model_entry_is_rebuilt(design1, tmp_path):

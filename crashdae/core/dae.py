@@ -17,6 +17,8 @@ for implicit backends (IDA, fixed-step BDF).
 """
 from __future__ import annotations
 
+import pickle
+import threading
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -162,7 +164,10 @@ class Model:
     """A frozen DAE: its CasADi Functions, names, defaults and scales.
 
     Built once per model structure; solving with other parameter values reuses
-    every Function here.
+    every Function here.  Unpickled (``core/cache.py``), its CasADi expressions and
+    Functions stay one serialized blob until something asks for one of them: a warm
+    run on the native backend needs only the names, defaults and scales, and
+    deserializing them took 0.09 s of a 0.95 s command (docs/performance.md).
     """
 
     def __init__(self, dae: DAE):
@@ -199,6 +204,32 @@ class Model:
         self.x0_fn = ca.Function("x0", [p], [ca.vertcat(*[v.start for v in dae._states])])
         self.z_guess_fn = ca.Function(
             "z_guess", [p], [ca.vertcat(*[v.start for v in dae._algebraics])])
+
+    # -- pickling: the symbolic part deserialized on first use ------------------------
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        if _LAZY in state:                       # never materialized: pass the blob on
+            return state
+        symbolic = {k: v for k, v in state.items() if _is_symbolic(v)}
+        for k in symbolic:
+            del state[k]
+        with ca.global_pickle_context():
+            state[_LAZY] = (tuple(symbolic), pickle.dumps(symbolic, pickle.HIGHEST_PROTOCOL))
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+
+    def __getattr__(self, name: str):
+        """Only for attributes not found: the symbolic ones of an unpickled model."""
+        names, blob = self.__dict__.get(_LAZY, ((), None))
+        if name not in names:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        with _MATERIALIZING, ca.global_unpickle_context():
+            if _LAZY in self.__dict__:
+                self.__dict__.update(pickle.loads(blob))
+                del self.__dict__[_LAZY]
+        return self.__dict__[name]
 
     # -- built on first use (the native backend's warm runs need none of them) ----------
     @cached_property
@@ -286,6 +317,21 @@ class Model:
                 "outputs_subset", [self.t_sym, self.x_sym, self.z_sym, self.p_sym],
                 [ca.vertcat(*[expr[index[n]] for n in names])])
         return self._subsets[names]
+
+
+#: the key of an unpickled Model's serialized CasADi part, and the lock that turns it
+#: back into objects once
+_LAZY = "_symbolic_pickle"
+_MATERIALIZING = threading.Lock()
+
+
+def _is_symbolic(value) -> bool:
+    """A CasADi object, or a non-empty dict or tuple of them (Model._subsets, _implicit)."""
+    if isinstance(value, dict):
+        value = tuple(value.values())
+    if isinstance(value, tuple):
+        return bool(value) and all(_is_symbolic(v) for v in value)
+    return isinstance(value, (ca.SX, ca.MX, ca.DM, ca.Function))
 
 
 def _on_trajectory(fn: ca.Function, t, x, z, p) -> np.ndarray:
