@@ -114,13 +114,17 @@ class SensitivitySystem:
         """Values (n, k) and sensitivities (n, k, ns) of k signals on n stored points
         (t (n,), y (n, nx + nz), s (n, ns, nx + nz))."""
         fn = self.signal_function(tuple(names))
-        nx = self.model.nx
-        vals, sens = [], []
-        for tk, yk, sk in zip(t, y, s):
-            v, d = fn(tk, yk[:nx], yk[nx:], p, sk[:, :nx].T, sk[:, nx:].T)
-            vals.append(np.array(v).ravel())
-            sens.append(np.array(d))
-        return np.array(vals), np.array(sens)
+        nx, n, k = self.model.nx, len(t), len(names)
+        y, s = np.asarray(y, float), np.asarray(s, float)
+        # one call for the n points: CasADi evaluates fn on each column block of inputs
+        # n times as wide (t, x, z) or n times as many columns (S_x, S_z), and p is shared
+        sx = s[:, :, :nx].transpose(2, 0, 1).reshape(nx, n * self.ns)
+        sz = s[:, :, nx:].transpose(2, 0, 1).reshape(-1, n * self.ns)
+        v, d = fn(np.asarray(t, float).reshape(1, n), y[:, :nx].T, y[:, nx:].T,
+                  np.asarray(p, float).reshape(-1, 1), sx, sz)
+        vals = np.array(v).reshape(k, n).T
+        sens = np.array(d).reshape(k, n, self.ns).transpose(1, 0, 2)
+        return vals, sens
 
 
 def _algebraics(m: Model):
