@@ -16,6 +16,7 @@ from crashdae import crash
 from crashdae.cases import eh101 as aircraft
 from crashdae import bag
 from crashdae.app.cli import main
+from crashdae.solve.forward import sensitivity_system
 from crashdae.workflows.sensitivity import sensitivities
 
 FD_BOUND = 0.01
@@ -169,3 +170,23 @@ def test_parameter_outside_the_model_has_zero_derivative():
     assert "airbag.bag.p0_gauge_Pa" in sens.absent
     assert sens.derivative("peaks_g.pilot", "airbag.bag.p0_gauge_Pa") == 0.0
     assert np.isfinite(sens.derivative("peaks_g.pilot", "airbag.krash_spring.S3_m"))
+
+
+def test_signal_sensitivities_on_many_points_are_those_of_each_point():
+    """solve/forward.py evaluates a signal's derivative on all points in one CasADi
+    call; it must give, bitwise, what one call per point gives."""
+    case = bag.load_case("models/airbags/design1.toml")
+    m = case.model()
+    system = sensitivity_system(m, ("bag.p0_gauge_Pa", "bag.semi_axis_y_m", "bag.vent.rate_Pa_per_s"))
+    p = case.parameters(m)
+    rng = np.random.default_rng(7)
+    t = np.linspace(0.0, 0.02, 5)
+    y = rng.normal(size=(5, m.nx + m.nz))
+    s = rng.normal(size=(5, system.ns, m.nx + m.nz))
+    names = ("bag.force_N", m.state_names[0], "bag.pressure_gauge_Pa")
+    vals, sens = system.signal_sensitivities(names, t, y, s, p)
+    fn = system.signal_function(names)
+    for k in range(len(t)):
+        v, d = fn(t[k], y[k, :m.nx], y[k, m.nx:], p, s[k, :, :m.nx].T, s[k, :, m.nx:].T)
+        np.testing.assert_array_equal(vals[k], np.array(v).ravel())
+        np.testing.assert_array_equal(sens[k], np.array(d))
