@@ -37,7 +37,7 @@ demo: setup
 	$(VENV)/bin/crashdae study paper --out out/paper
 
 test: setup
-	$(PY) -m pytest -q -n auto --dist loadfile
+	$(PY) -m pytest -q -n auto --dist loadfile --no-loadscope-reorder
 
 clean:
 	rm -rf $(VENV) out

@@ -7,6 +7,25 @@ from crashdae.core.process import one_blas_thread
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
 
+#: seconds each file took in a cold suite on 2 workers (2026-12-21; files under 5 s
+#: left out).  Used only to order the files, longest first, for `make test`'s
+#: ``--dist loadfile --no-loadscope-reorder``: handed out in xdist's default order (most
+#: tests first) the calibration and matrix files came last, and one worker ran 43 s
+#: alone at the end.  A wrong figure costs balance, never a result.
+FILE_SECONDS = {
+    "test_export.py": 139, "test_optimize.py": 94, "test_cli.py": 59,
+    "test_calibration_fit.py": 57, "test_matrix.py": 55, "test_study.py": 43,
+    "test_backends.py": 32, "test_positions.py": 29, "test_crash.py": 18,
+    "test_robustness.py": 18, "test_occupant.py": 18, "test_sensitivity.py": 17,
+    "test_events.py": 13, "test_sweep.py": 10, "test_first_use.py": 10,
+    "test_keys.py": 8, "test_codegen.py": 6, "test_cache.py": 6, "test_landing_bag.py": 5,
+}
+
+
+def pytest_collection_modifyitems(items):
+    """The longest files first (a stable sort: a file's tests keep their order)."""
+    items.sort(key=lambda item: -FILE_SECONDS.get(item.path.name, 0))
+
 
 @pytest.fixture(autouse=True, scope="session")
 def _one_blas_thread():
