@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 SUNDIALS_HEADER := /usr/include/idas/idas.h
 
-.PHONY: setup demo test sundials clean
+.PHONY: setup bytecode demo test sundials clean
 
 setup: $(STAMP)
 
@@ -33,10 +33,16 @@ $(STAMP): pyproject.toml | sundials
 	$(PY) -c "import casadi, scikits.odes; from scikits.odes import dae; print('casadi', casadi.__version__, '| scikits.odes imports')"
 	touch $(STAMP)
 
-demo: setup
+# crashdae's compiled modules, brought up to date (0.05 s when they are): where
+# PYTHONDONTWRITEBYTECODE is set no import writes them, and every process of a
+# study or of the suite would compile the package again (0.19 s an import of the cli)
+bytecode: setup
+	$(PY) -m compileall -q crashdae
+
+demo: setup bytecode
 	$(VENV)/bin/crashdae study paper --out out/paper
 
-test: setup
+test: setup bytecode
 	$(PY) -m pytest -q -n auto --dist loadfile --no-loadscope-reorder
 
 clean:
