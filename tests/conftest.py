@@ -1,7 +1,12 @@
+import io
+import os
+from contextlib import redirect_stderr, redirect_stdout
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
+from crashdae.app.cli import main
 from crashdae.core.process import one_blas_thread
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,6 +43,33 @@ def _one_blas_thread():
 @pytest.fixture
 def models():
     return MODELS
+
+
+@dataclass
+class Done:
+    """What a command gave: exit code and the text of its two streams."""
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def crashdae(*args, cwd=None) -> Done:
+    """`crashdae ARGS` run by the command line's own entry (app/cli.py ``main``) in this
+    process, from ``cwd`` (default: the repository): its exit code, stdout and stderr,
+    without a new Python for every call (0.7-0.9 s of process against 0.04 s for a
+    warm `crashdae bag`).  What only a process of its own shows (the environment, a
+    terminal, an interrupt, `python -m crashdae` itself) the tests start as one."""
+    out, err, here = io.StringIO(), io.StringIO(), os.getcwd()
+    try:
+        os.chdir(cwd or ROOT)
+        with redirect_stdout(out), redirect_stderr(err):
+            try:
+                code = main([str(a) for a in args])
+            except SystemExit as exit_:               # argparse: --help, a bad option
+                code = exit_.code if isinstance(exit_.code, int) else int(exit_.code is not None)
+    finally:
+        os.chdir(here)
+    return Done(code, out.getvalue(), err.getvalue())
 
 
 def assert_forward_matches_central_differences(make_case, prm, bound=0.01, rel_step=1e-4,

@@ -11,14 +11,12 @@ import numpy as np
 import pytest
 
 from crashdae.codegen import first_use
+from conftest import crashdae
 
 ROOT = Path(__file__).resolve().parents[1]
 DESIGN1 = str(ROOT / "models" / "airbags" / "design1.toml")
 
 
-def crashdae(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "crashdae", *args], capture_output=True,
-                          text=True, cwd=cwd or ROOT, timeout=300)
 
 
 def test_every_subcommand_has_help():

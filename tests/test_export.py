@@ -21,6 +21,7 @@ import pytest
 from crashdae import bag
 from crashdae import crash
 from crashdae.workflows import verify
+from conftest import crashdae as cli
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
@@ -29,9 +30,6 @@ PEAK_TOL, HISTORY_TOL, FIXED_TOL, NATIVE_TOL = 1e-3, 1e-3, 1e-6, 1e-9
 BAG_KEYS = tuple(r.key for r in bag.SUMMARY_RULES if not r.group) + ("end_time_s",)
 
 
-def cli(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "crashdae", *args], capture_output=True,
-                          text=True, cwd=ROOT, timeout=600, **kw)
 
 
 def build(tmp, *args):
@@ -308,8 +306,10 @@ def test_export_refuses_bad_requests_and_touches_nothing(tmp_path):
     done = cli("export", "models/airbags/design1.toml", "--out", str(out))
     assert done.returncode == 2 and "holds other files" in done.stderr
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
-    done = cli("export", "models/airbags/design1.toml", "--out", str(tmp_path / "y"),
-               env={"PATH": "", "HOME": str(tmp_path)})
+    # no compiler on the PATH: a process of its own, with that environment
+    done = subprocess.run([sys.executable, "-m", "crashdae", "export", "models/airbags/design1.toml",
+                           "--out", str(tmp_path / "y")], capture_output=True, text=True, cwd=ROOT,
+                          env={"PATH": "", "HOME": str(tmp_path)}, timeout=600)
     assert done.returncode == 2 and "no cc found" in done.stderr and not (tmp_path / "y").exists()
 
 

@@ -1,8 +1,6 @@
 """Key discovery: `crashdae keys` lists exactly the keys `--set` accepts; unknown keys get
 the closest keys; switching the vent model on the command line drops the other law's keys."""
 import json
-import subprocess
-import sys
 import warnings
 from pathlib import Path
 
@@ -10,6 +8,7 @@ import pytest
 
 from crashdae import cases
 from crashdae.core.schema import ConfigError, RangeWarning
+from conftest import crashdae
 
 ROOT = Path(__file__).resolve().parents[1]
 DESIGN1 = str(ROOT / "models" / "airbags" / "design1.toml")
@@ -18,9 +17,6 @@ CASES = [(DESIGN1, {}), (EH101, {"airbags": "design1", "seats": "stroking"}),
          (EH101, {"airbags": "none"})]
 
 
-def crashdae(*args):
-    return subprocess.run([sys.executable, "-m", "crashdae", *args], capture_output=True,
-                          text=True, cwd=ROOT, timeout=120)
 
 
 def _listed(source, options) -> list[dict]:

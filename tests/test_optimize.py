@@ -3,8 +3,6 @@ optimisation end to end (files, resume, a different request refused, the optimum
 design file the crash takes), and the measures' gradients against central
 differences of full runs."""
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +13,7 @@ from crashdae.workflows.optimize.gradcheck import gradient_check
 from crashdae.workflows.optimize.problem import Evaluator
 from crashdae.workflows.optimize.spec import load_spec
 from crashdae.workflows.optimize.workflow import optimize
+from conftest import crashdae
 
 ROOT = Path(__file__).resolve().parents[1]
 EH101 = ROOT / "models" / "eh101.toml"
@@ -49,9 +48,6 @@ max_iterations = 3
 '''
 
 
-def crashdae(*args):
-    return subprocess.run([sys.executable, "-m", "crashdae", *args], capture_output=True,
-                          text=True, cwd=ROOT, timeout=600)
 
 
 @pytest.fixture(scope="module")
