@@ -29,7 +29,7 @@ from pathlib import Path
 
 from crashdae.codegen.library import (MANIFEST, build_library, compile_shared, describe,
                                       indexed, install, one_builder, valid, write_index)
-from crashdae.core.cache import CACHE_DIR
+from crashdae.core.files import CACHE_DIR
 from crashdae.core.schema import ConfigError
 from crashdae.core.terminal import waiting
 

@@ -29,8 +29,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Callable
 
-from crashdae.core.cache import CACHE_DIR
-from crashdae.core.files import atomic_open, atomic_write_text
+from crashdae.core.files import CACHE_DIR, atomic_open, atomic_write_text
 from crashdae.core.terminal import waiting
 
 MANIFEST = "library.sha1"

@@ -21,7 +21,8 @@ from typing import Callable
 
 import casadi as ca
 
-CACHE_DIR = Path(os.environ.get("CRASHDAE_CACHE", Path.home() / ".cache" / "crashdae"))
+from crashdae.core.files import CACHE_DIR
+
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
 #: the packages that decide a model and its generated C (solve/, workflows/ and app/
 #: only use them)

@@ -39,7 +39,7 @@ import numpy as np
 from crashdae.core.dae import Model
 from crashdae.codegen.ccode import LibraryFunction
 from crashdae.codegen.generate import generate_c, model_functions
-from crashdae.core.cache import CACHE_DIR
+from crashdae.core.files import CACHE_DIR
 from crashdae.codegen import first_use
 from crashdae.codegen.library import cached_library, compile_shared
 

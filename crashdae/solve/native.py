@@ -21,7 +21,7 @@ import numpy as np
 
 from crashdae.core.dae import Model
 from crashdae.core.plan import step_budget
-from crashdae.core.cache import CACHE_DIR
+from crashdae.core.files import CACHE_DIR
 from crashdae.codegen.library import LIBRARY, cached_library, build_library
 from crashdae.codegen import first_use
 from crashdae.codegen.generate import STRUCTURE_FILES, write_sources
