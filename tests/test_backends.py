@@ -8,6 +8,7 @@ from crashdae import bag
 from crashdae import crash
 from crashdae.core import plan
 from crashdae.core.result import SolverError
+from crashdae.core.schema import RangeWarning
 from crashdae.solve import ida as ida_backend, idas as idas_backend, native as native_backend
 
 #: issue bounds: all backends within 2% (fixed step 1e-5 s), IDAS vs IDA within 0.5%
@@ -113,7 +114,8 @@ def test_failures_name_backend_time_and_cause(monkeypatch):
         bag.simulate(case, solver="ida")
     assert err.value.backend == "ida" and "100 internal steps" in err.value.cause
     assert 0 < err.value.t < 0.1 and "displacement_m" in err.value.state
-    stretchy = bag.load_case("models/airbags/design1.toml", ["bag.stretch_m2_per_N=1e-3"])
+    with pytest.warns(RangeWarning, match="bag.stretch_m2_per_N"):   # 50x the validated range
+        stretchy = bag.load_case("models/airbags/design1.toml", ["bag.stretch_m2_per_N=1e-3"])
     with pytest.raises(SolverError) as err:     # the step's system turns NaN: no traceback
         bag.simulate(stretchy, solver="fixed")
     assert err.value.backend == "fixed" and "not-a-number" in err.value.cause
