@@ -17,8 +17,6 @@ ROOT = Path(__file__).resolve().parents[1]
 DESIGN1 = str(ROOT / "models" / "airbags" / "design1.toml")
 
 
-
-
 def test_every_subcommand_has_help():
     for sub in ([], ["bag"], ["springs"], ["crash"], ["study"]):
         out = crashdae(*sub, "--help")

@@ -30,8 +30,6 @@ PEAK_TOL, HISTORY_TOL, FIXED_TOL, NATIVE_TOL = 1e-3, 1e-3, 1e-6, 1e-9
 BAG_KEYS = tuple(r.key for r in bag.SUMMARY_RULES if not r.group) + ("end_time_s",)
 
 
-
-
 def build(tmp, *args):
     """Export and `make -C DIR`; returns the folder and make's stderr (warnings)."""
     out = tmp / "export"

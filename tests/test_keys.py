@@ -17,8 +17,6 @@ CASES = [(DESIGN1, {}), (EH101, {"airbags": "design1", "seats": "stroking"}),
          (EH101, {"airbags": "none"})]
 
 
-
-
 def _listed(source, options) -> list[dict]:
     flags = [f"--{k.replace('_', '-')}={v}" for k, v in options.items()]
     out = crashdae("keys", source, *flags, "--json")

@@ -48,8 +48,6 @@ max_iterations = 3
 '''
 
 
-
-
 @pytest.fixture(scope="module")
 def optimised(tmp_path_factory):
     folder = tmp_path_factory.mktemp("opt")
