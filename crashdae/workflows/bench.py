@@ -19,7 +19,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import casadi as ca
@@ -430,16 +430,18 @@ def sweep_throughput(say, repeats: int, quick: bool) -> None:
                  str(MODELS / "eh101.toml"), {"test": "1", "airbags": "design1"},
                  overrides=["scenario.t_end_s=0.05"] if quick else [],
                  keys=["airbag.bag.semi_axis_y_m"], rows=crash_rows)))
+    rounds = repeats if quick else 2 * repeats + 1    # a short sweep's rate moves by ~20%
     for title, spec in cases:
         say()
-        say(f"sweep throughput: {title}, {len(spec.rows)} runs (native; worker start-up "
-            f"included, Dask's workers preloaded with {sweep.WORKER_PRELOAD}; median of "
-            f"{repeats}, the configurations taking turns)")
+        say(f"sweep throughput: {title}, {len(spec.rows)} runs (native; each configuration "
+            f"in a new process, worker start-up included, Dask's workers preloaded with "
+            f"{sweep.WORKER_PRELOAD}; median of {rounds}, the configurations taking turns)")
         configs = {"1 process": {"workers": 1}, "2 processes": {"workers": 2},
                    "Dask LocalCluster, 2 workers": {"dask": 2}}
-        rates, runs = _interleaved_rates(spec, configs, repeats)
+        rates, runs, busy = _interleaved_rates(spec, configs, rounds)
         for label, rate in rates.items():
-            say(f"  {label:30s} {rate:8.2f} runs/s")
+            say(f"  {label:30s} {rate:8.2f} runs/s (workers busy with rows {busy[label]:.0%} "
+                f"of the wall)")
         dask = "Dask LocalCluster, 2 workers"
         say(f"  2 processes / 1 process: {rates['2 processes'] / rates['1 process']:.2f}x;  "
             f"Dask / 2 processes: {rates[dask] / rates['2 processes']:.2f}x (target >= 0.9x; "
@@ -454,24 +456,31 @@ def _long_sweep(say, spec, repeats: int) -> None:
     long = replace(spec, rows=[[repr(float(y))] for y in np.linspace(0.45, 0.6, n)])
     # its library (fewer outputs recorded) compiled once, not timed
     simulate(long.case(), solver="native", only=list(long.results.values()))
-    rates, runs = _interleaved_rates(long, {"pool": {"workers": 2}, "dask": {"dask": 2}}, repeats)
+    rates, runs, busy = _interleaved_rates(long, {"pool": {"workers": 2}, "dask": {"dask": 2}},
+                                           repeats)
     say(f"  {f'2 processes, {n} runs':30s} {rates['pool']:8.2f} runs/s (rows record only "
-        f"their columns' signals): 6,000 runs in {6000 / rates['pool'] / 60:.1f} min "
-        f"(target <= 10 min)")
-    say(f"  {f'Dask, 2 workers, {n} runs':30s} {rates['dask']:8.2f} runs/s: Dask / 2 "
+        f"their columns' signals; busy {busy['pool']:.0%}): 6,000 runs in "
+        f"{6000 / rates['pool'] / 60:.1f} min (target <= 10 min)")
+    say(f"  {f'Dask, 2 workers, {n} runs':30s} {rates['dask']:8.2f} runs/s (busy "
+        f"{busy['dask']:.0%}): Dask / 2 "
         f"processes {rates['dask'] / rates['pool']:.2f}x (target >= 0.9x; by round: "
         f"{_round_ratios(runs, 'dask', 'pool')})")
 
 
-def _interleaved_rates(spec, configs: dict, repeats: int) -> tuple[dict, dict]:
+def _interleaved_rates(spec, configs: dict, repeats: int) -> tuple[dict, dict, dict]:
     """The median rate of each configuration over ``repeats`` rounds, each round running
-    every configuration once in turn (a slow spell of the machine falls on all), and
-    each configuration's rate in every round."""
+    every configuration once in turn (a slow spell of the machine falls on all), each
+    configuration's rate in every round, and the median share of its workers' time
+    spent in rows (``_sweep_rate_here``)."""
     runs = {label: [] for label in configs}
+    busy = {label: [] for label in configs}
     for _ in range(repeats):
         for label, kw in configs.items():
-            runs[label].append(_sweep_rate(spec, **kw))
-    return {label: statistics.median(rates) for label, rates in runs.items()}, runs
+            rate, in_rows = _sweep_rate(spec, **kw)
+            runs[label].append(rate)
+            busy[label].append(in_rows)
+    median = lambda d: {label: statistics.median(v) for label, v in d.items()}
+    return median(runs), runs, median(busy)
 
 
 def _round_ratios(runs: dict, num: str, den: str) -> str:
@@ -479,8 +488,31 @@ def _round_ratios(runs: dict, num: str, den: str) -> str:
     return ", ".join(f"{a / b:.2f}" for a, b in zip(runs[num], runs[den]))
 
 
-def _sweep_rate(spec, workers: int = 1, dask: int = 0) -> float:
-    """Runs per second of ``spec`` from an empty folder."""
+def _sweep_rate(spec, workers: int = 1, dask: int = 0) -> tuple[float, float]:
+    """Runs per second of ``spec`` from an empty folder, timed in a new process (as
+    `crashdae sweep` runs, and as a Dask worker starts): a pool forked from this one
+    would inherit what the bench ran before it, the earlier configurations' rows
+    included, and a Dask worker never does."""
+    job = json.dumps({"spec": asdict(spec), "workers": workers, "dask": dask})
+    done = subprocess.run([sys.executable, "-c", "from crashdae.workflows import bench; "
+                           "bench.sweep_rate_from_stdin()"], input=job, capture_output=True,
+                          text=True)
+    if done.returncode:
+        raise RuntimeError(f"bench sweep: {(done.stderr.strip().splitlines() or ['?'])[-1]}")
+    rate, in_rows = done.stdout.split()[-2:]
+    return float(rate), float(in_rows)
+
+
+def sweep_rate_from_stdin() -> None:
+    """The child of ``_sweep_rate``: its job as JSON on stdin, its rate on stdout."""
+    job = json.loads(sys.stdin.read())
+    print(*_sweep_rate_here(sweep.SweepSpec(**job["spec"]), job["workers"], job["dask"]))
+
+
+def _sweep_rate_here(spec, workers: int, dask: int) -> tuple[float, float]:
+    """Runs per second of ``spec`` from an empty folder, in this process, and the share
+    of the workers' time spent in rows (the rows' own walls over workers x the sweep's
+    wall): what the scheduler, start-up and waiting take is the rest."""
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         if dask:
@@ -494,4 +526,6 @@ def _sweep_rate(spec, workers: int = 1, dask: int = 0) -> float:
         counts = sweep.summarise(Path(tmp), spec)
         if counts["failed"]:
             raise RuntimeError(f"bench sweep: {counts['failed']} runs failed")
-        return len(spec.rows) / (time.perf_counter() - t0)
+        wall = time.perf_counter() - t0
+        in_rows = sum(float(r["wall_s"]) for r in sweep.read_runs(tmp))
+        return len(spec.rows) / wall, in_rows / (max(workers, dask) * wall)
