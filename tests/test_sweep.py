@@ -87,16 +87,28 @@ def test_resume_refuses_a_different_request(tmp_path, capsys):
 
 
 def test_dask_local_cluster_gives_the_local_rows(tmp_path, monkeypatch):
-    """The cluster's workers start preloaded in another folder than the client's, which
-    names the bag file relative to its own (the workers get it absolute)."""
+    """The cluster's servers start preloaded (sweep.CLUSTER_PRELOADS) in another folder
+    than the client's, which names the bag file relative to its own (the workers get it
+    absolute); the preload leaves the workers without Dask's profiler and slows the
+    servers' ticks and monitors, and the rows are the local ones."""
     distributed = pytest.importorskip("distributed")
     local = tmp_path / "local"
     assert main(["sweep", BAG, *GRID, "--out", str(local), "--workers", "2", "--quiet"]) == 0
     here = Path.cwd()
     monkeypatch.chdir(tmp_path)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None, preload=[sweep.WORKER_PRELOAD]) as cluster:
+                                  dashboard_address=None, **sweep.CLUSTER_PRELOADS) as cluster:
         monkeypatch.chdir(here)
+        with distributed.Client(cluster.scheduler_address) as client:
+            # lambdas go by value: the workers, in another folder, need not import this file
+            servers = [*client.run(lambda dask_worker: {
+                           k: pc.callback_time for k, pc in dask_worker.periodic_callbacks.items()}
+                       ).values(), client.run_on_scheduler(lambda dask_scheduler: {
+                           k: pc.callback_time for k, pc in dask_scheduler.periodic_callbacks.items()})]
+        for callbacks in servers:
+            assert not set(sweep.PROFILER_CALLBACKS) & set(callbacks)
+            assert callbacks["tick"] == sweep.QUIET_CALLBACKS_MS["tick"]
+            assert callbacks["monitor"] == sweep.QUIET_CALLBACKS_MS["monitor"]
         out = tmp_path / "dask"
         assert main(["sweep", BAG, *GRID, "--out", str(out), "--scheduler",
                      cluster.scheduler_address, "--quiet"]) == 0

@@ -416,8 +416,9 @@ def sensitivity_cost(say, repeats: int, quick: bool) -> None:
 
 def sweep_throughput(say, repeats: int, quick: bool) -> None:
     """Runs per second of a sweep on 1 and 2 local processes and on a Dask LocalCluster
-    (2 workers, started with crashdae imported as sweep.WORKER_PRELOAD advises, as the
-    pool's forked workers are), for the single bag and a crash case; worker start-up
+    (2 workers, its servers preloaded as sweep.CLUSTER_PRELOADS advises: crashdae
+    imported, as the pool's forked workers have it, and Dask's diagnostics quietened),
+    for the single bag and a crash case; worker start-up
     included.  The crash also runs a long sweep (sweep.NARROW_RECORD_ROWS rows: each row
     records only its columns' signals) on 2 processes, whose rate is read as the time
     of a 6,000-run Sobol study (issue's target: 10 minutes), and on Dask: the rate a
@@ -434,7 +435,7 @@ def sweep_throughput(say, repeats: int, quick: bool) -> None:
     for title, spec in cases:
         say()
         say(f"sweep throughput: {title}, {len(spec.rows)} runs (native; each configuration "
-            f"in a new process, worker start-up included, Dask's workers preloaded with "
+            f"in a new process, worker start-up included, Dask's servers preloaded with "
             f"{sweep.WORKER_PRELOAD}; median of {rounds}, the configurations taking turns)")
         configs = {"1 process": {"workers": 1}, "2 processes": {"workers": 2},
                    "Dask LocalCluster, 2 workers": {"dask": 2}}
@@ -518,7 +519,7 @@ def _sweep_rate_here(spec, workers: int, dask: int) -> tuple[float, float]:
         if dask:
             from distributed import LocalCluster
             with LocalCluster(n_workers=dask, threads_per_worker=1, processes=True,
-                              dashboard_address=None, preload=[sweep.WORKER_PRELOAD]) as cluster:
+                              dashboard_address=None, **sweep.CLUSTER_PRELOADS) as cluster:
                 t0 = time.perf_counter()
                 sweep.run(spec, tmp, scheduler=cluster.scheduler_address, progress=False)
         else:

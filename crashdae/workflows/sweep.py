@@ -46,8 +46,19 @@ NARROW_RECORD_ROWS = 300
 #: what a Dask worker that serves sweeps imports at its start
 #: (``dask worker --preload crashdae.workflows.sweep``): otherwise its first row
 #: imports crashdae, CasADi and SciPy (0.42-0.53 s), which a local pool's workers,
-#: forked from this process, never do
+#: forked from this process, never do; its ``dask_setup`` then quietens the worker
+#: (and a nanny or scheduler preloaded with it too)
 WORKER_PRELOAD = __name__
+#: a LocalCluster's keywords for the same: `dask scheduler --preload M` and `dask worker
+#: ADDR --preload M --preload-nanny M` on the command line
+CLUSTER_PRELOADS = {"preload": [WORKER_PRELOAD], "preload_nanny": [WORKER_PRELOAD],
+                    "scheduler_kwargs": {"preload": [WORKER_PRELOAD]}}
+#: a Dask server's periodic work besides the rows (docs/performance.md item 31): the
+#: worker's statistical profiler (every 10 ms) is dropped, and these are slowed to the
+#: given milliseconds (defaults 20, 500 and 100).  An idle default 2-worker cluster
+#: took 1.0 s of CPU in 5 s, 10% of a 2-core machine that its rows then lack; 0.1 s so.
+QUIET_CALLBACKS_MS = {"tick": 1000, "monitor": 5000, "memory_monitor": 1000}
+PROFILER_CALLBACKS = ("profile", "profile-cycle")
 
 
 @dataclass
@@ -146,6 +157,19 @@ def dask_row(spec: SweepSpec, index: int) -> dict:
     """``run_row`` as a Dask task: glibc's adaptive allocation first (core/process.py)."""
     adaptive_allocation()
     return run_row(spec, index)
+
+
+def dask_setup(server) -> None:
+    """Dask's hook for a preload, on a worker, nanny or scheduler started with
+    ``--preload crashdae.workflows.sweep`` (``--preload-nanny`` for a nanny): its
+    diagnostics quietened (``QUIET_CALLBACKS_MS``) before they start.  A row's time is
+    in compiled code, which the profiler cannot see into; a memory limit is then
+    checked every second, not ten times a second."""
+    for name in PROFILER_CALLBACKS:
+        server.periodic_callbacks.pop(name, None)
+    for name, ms in QUIET_CALLBACKS_MS.items():
+        if name in server.periodic_callbacks:
+            server.periodic_callbacks[name].callback_time = ms
 
 
 def check_keys(spec: SweepSpec, origin: str) -> None:
