@@ -86,7 +86,7 @@ def test_resume_refuses_a_different_request(tmp_path, capsys):
     assert "different sweep" in capsys.readouterr().err
 
 
-def test_dask_local_cluster_gives_the_local_rows(tmp_path, monkeypatch):
+def test_dask_local_cluster_gives_the_local_rows(tmp_path, monkeypatch, capsys):
     """The cluster's servers start preloaded (sweep.CLUSTER_PRELOADS) in another folder
     than the client's, which names the bag file relative to its own (the workers get it
     absolute); the preload leaves the workers without Dask's profiler and slows the
@@ -110,13 +110,25 @@ def test_dask_local_cluster_gives_the_local_rows(tmp_path, monkeypatch):
             assert callbacks["tick"] == sweep.QUIET_CALLBACKS_MS["tick"]
             assert callbacks["monitor"] == sweep.QUIET_CALLBACKS_MS["monitor"]
         out = tmp_path / "dask"
+        capsys.readouterr()
         assert main(["sweep", BAG, *GRID, "--out", str(out), "--scheduler",
                      cluster.scheduler_address, "--quiet"]) == 0
+        assert "warning" not in capsys.readouterr().err
     a, b = _rows(local), _rows(out)
     assert sorted(a) == sorted(b) == list(range(16))
     for i in a:
         for key in RESULTS:
             assert a[i][key] == b[i][key]                  # same backend: the same digits
+
+
+def test_a_cluster_started_without_the_preload_is_named_in_one_warning():
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster.scheduler_address) as client:
+        with pytest.warns(sweep.ClusterWarning, match="1 of 1 workers were started without "
+                          "--preload crashdae.workflows.sweep"):
+            sweep.check_preloaded(client)
 
 
 def test_unreachable_scheduler_is_refused_before_any_file(tmp_path):

@@ -14,7 +14,6 @@ import sys
 import tempfile
 import time
 from contextlib import contextmanager
-from crashdae.core.schema import RangeWarning
 
 
 @contextmanager
@@ -58,10 +57,11 @@ def library_output_captured():
 
 def warning_lines(caught) -> list[str]:
     """Python warnings caught during a command, each once, as ``warning:`` lines: our
-    range warnings as they are, any other (numpy, ...) with its category and our file."""
+    own (range, cluster) as they are, any other (numpy, ...) with its category and our
+    file."""
     lines = []
     for w in caught:
-        if issubclass(w.category, RangeWarning):
+        if w.category.__module__.startswith("crashdae."):      # RangeWarning, ClusterWarning
             line = f"warning: {w.message}"
         else:
             where = os.path.relpath(w.filename, PACKAGE_ROOT) if w.filename else "?"

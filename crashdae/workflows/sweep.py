@@ -172,6 +172,22 @@ def dask_setup(server) -> None:
             server.periodic_callbacks[name].callback_time = ms
 
 
+class ClusterWarning(UserWarning):
+    """A cluster that runs a sweep slower than it could."""
+
+
+def check_preloaded(client) -> None:
+    """One warning if some of the cluster's workers run Dask's profiler, i.e. were started
+    without ``--preload`` of this module (``dask_setup``)."""
+    profiled = client.run(lambda dask_worker: bool(
+        {"profile", "profile-cycle"} & set(dask_worker.periodic_callbacks)))  # by value
+    if any(profiled.values()):
+        warnings.warn(ClusterWarning(
+            f"--scheduler: {sum(profiled.values())} of {len(profiled)} workers were started "
+            f"without --preload {WORKER_PRELOAD}: Dask's profiler and ticks take about 10% "
+            f"of a loaded machine (docs/theory.md, Sweeps)"), stacklevel=2)
+
+
 def check_keys(spec: SweepSpec, origin: str) -> None:
     """Refused before any run: no rows, a key swept twice, a swept key also given by --set,
     a key the case does not have.  A bad *value* fails only its own row."""
@@ -334,6 +350,7 @@ def for_workers(spec: SweepSpec) -> SweepSpec:
 def _run_dask(spec, todo, client, record) -> None:
     from distributed import as_completed
     try:
+        check_preloaded(client)
         held = client.scatter(for_workers(spec), broadcast=True, hash=False)   # once per worker
         futures = [client.submit(dask_row, held, i, pure=False) for i in todo]
         for fut in as_completed(futures):
