@@ -19,7 +19,7 @@ from crashdae.cases.eh101.load import airbag_design_path
 from crashdae.core.files import atomic_write_text, claim_folder, make_output_folder
 from crashdae.core.schema import ConfigError, parse_override, read_toml, toml_value
 from crashdae.workflows.optimize import report
-from crashdae.workflows.sweep import dask_client
+from crashdae.workflows.sweep import check_preloaded, dask_client
 from crashdae.workflows.optimize.front import epsilon_front
 from crashdae.workflows.optimize.problem import Evaluator, Problem
 from crashdae.workflows.optimize.search import StartResult, best, latin_starts, multistart
@@ -67,8 +67,11 @@ def optimize(spec_path, out_dir, workers: int = 1, client=None, starts: int | No
 
 
 def connect(scheduler: str):
-    """A Dask client of the cluster at ``scheduler`` (refused in one line if unreachable)."""
-    return dask_client(scheduler, CONNECT_TIMEOUT_S)
+    """A Dask client of the cluster at ``scheduler`` (refused in one line if unreachable;
+    one warning if its workers were started without the sweep's preload)."""
+    client = dask_client(scheduler, CONNECT_TIMEOUT_S)
+    check_preloaded(client)
+    return client
 
 
 def _problem(spec: OptimisationSpec, evaluator: Evaluator) -> Problem:
