@@ -179,8 +179,9 @@ class ClusterWarning(UserWarning):
 def check_preloaded(client) -> None:
     """One warning if some of the cluster's workers run Dask's profiler, i.e. were started
     without ``--preload`` of this module (``dask_setup``)."""
+    # a lambda goes by value (with the tuple it reads): no import of crashdae needed there
     profiled = client.run(lambda dask_worker: bool(
-        {"profile", "profile-cycle"} & set(dask_worker.periodic_callbacks)))  # by value
+        set(PROFILER_CALLBACKS) & set(dask_worker.periodic_callbacks)))
     if any(profiled.values()):
         warnings.warn(ClusterWarning(
             f"--scheduler: {sum(profiled.values())} of {len(profiled)} workers were started "
