@@ -185,8 +185,8 @@ def check_preloaded(client) -> None:
     if any(profiled.values()):
         warnings.warn(ClusterWarning(
             f"--scheduler: {sum(profiled.values())} of {len(profiled)} workers were started "
-            f"without --preload {WORKER_PRELOAD}: Dask's profiler and ticks take about 10% "
-            f"of a loaded machine (docs/theory.md, Sweeps)"), stacklevel=2)
+            f"without --preload {WORKER_PRELOAD}: Dask's profiler and ticks then take CPU "
+            f"from the rows (10% of a 2-core machine; docs/theory.md, Sweeps)"), stacklevel=2)
 
 
 def check_keys(spec: SweepSpec, origin: str) -> None:
