@@ -513,20 +513,28 @@ def sweep_rate_from_stdin() -> None:
 def _sweep_rate_here(spec, workers: int, dask: int) -> tuple[float, float]:
     """Runs per second of ``spec`` from an empty folder, in this process, and the share
     of the workers' time spent in rows (the rows' own walls over workers x the sweep's
-    wall): what the scheduler, start-up and waiting take is the rest."""
+    wall): what the scheduler, start-up and waiting take is the rest.  A Dask cluster
+    is started and stopped outside the timing (`crashdae sweep --scheduler` connects to
+    one that outlives the sweep; stopping it took 0.19 s, 4% of a 30-row sweep); the
+    pool is made and joined inside it, as `crashdae sweep --workers` does."""
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
         if dask:
             from distributed import LocalCluster
             with LocalCluster(n_workers=dask, threads_per_worker=1, processes=True,
                               dashboard_address=None, **sweep.CLUSTER_PRELOADS) as cluster:
-                t0 = time.perf_counter()
-                sweep.run(spec, tmp, scheduler=cluster.scheduler_address, progress=False)
+                wall = _timed_sweep(spec, tmp, scheduler=cluster.scheduler_address)
         else:
-            sweep.run(spec, tmp, workers=workers, progress=False)
-        counts = sweep.summarise(Path(tmp), spec)
-        if counts["failed"]:
-            raise RuntimeError(f"bench sweep: {counts['failed']} runs failed")
-        wall = time.perf_counter() - t0
+            wall = _timed_sweep(spec, tmp, workers=workers)
         in_rows = sum(float(r["wall_s"]) for r in sweep.read_runs(tmp))
         return len(spec.rows) / wall, in_rows / (max(workers, dask) * wall)
+
+
+def _timed_sweep(spec, out: str, **where) -> float:
+    """The wall time of one sweep into ``out``, its files summarised; no row may fail."""
+    t0 = time.perf_counter()
+    sweep.run(spec, out, progress=False, **where)
+    counts = sweep.summarise(Path(out), spec)
+    wall = time.perf_counter() - t0
+    if counts["failed"]:
+        raise RuntimeError(f"bench sweep: {counts['failed']} runs failed")
+    return wall
