@@ -20,6 +20,7 @@ import pytest
 
 from crashdae import bag
 from crashdae import crash
+from crashdae.codegen import library
 from crashdae.workflows import verify
 from conftest import crashdae as cli
 
@@ -198,6 +199,30 @@ def assert_close(got, want, rel):
 #: there (docs/validation.md, export); what holds is that the deviation is integration
 #: error (below: 4.3e-6 at 1000x tighter tolerances, 540x smaller).
 UNRESOLVED_AT_DEFAULT_TOL = {3}
+
+
+def test_an_export_of_the_same_structure_links_the_kept_objects(crash_exports, tmp_path):
+    """An export's C depends on the structure alone but for model_run.c (the run's
+    values): re-exported with another velocity, every other generated object is the one
+    the first build kept (codegen/library.py make_with_kept_objects), make compiles none
+    of them, and the program gives, bit for bit, the first program's summary with that
+    velocity set at run time."""
+    folder, _ = crash_exports["none"]
+    out = tmp_path / "again"
+    assert cli("export", "models/eh101.toml", "--test", "1", "--set",
+               "scenario.velocity_mps=9.5", "--out", str(out)).returncode == 0
+    kept = library.reuse_objects(out, generated=True)
+    generated = sorted(p.name for p in out.glob("model*.c") if p.name != "model_run.c")
+    assert {k.target.name for k in kept if not k.reused} <= {"model_run.o"}
+    planned = subprocess.run(["make", "-n", "-C", str(out), "all"], capture_output=True,
+                             text=True, check=True).stdout
+    assert not [c for c in generated if c in planned], planned
+    assert "warning" not in verify.build(out).lower()
+    again, _, table = simulate(out, out=out / "run")
+    first, _, table_first = simulate(folder, "scenario.velocity_mps=9.5", out=folder / "v9.5")
+    assert again["case"]["scenario"] == first["case"]["scenario"]   # "case" also says how it was set
+    drop = lambda s: {k: v for k, v in s.items() if k not in ("solver", "case")}
+    assert drop(again) == drop(first) and (table == table_first).all()
 
 
 @pytest.mark.parametrize("which, test, overrides", [

@@ -181,24 +181,53 @@ def reuse_object(src: Path, name: str, inputs: tuple[str, ...],
 
 #: the driver's object and what it is compiled from: the same for every model structure
 DRIVER_OBJECT = ("driver.o", ("driver.c", "driver.h", "crashdae_model.h", "summary.h", "Makefile"))
+#: what else an object of the exported Makefile may read besides its own source
+MAKE_INPUTS = ("crashdae_model.h", "driver.h", "summary.h", "Makefile")
+
+
+def reuse_objects(src: Path, cache_dir: Path = CACHE_DIR, generated: bool = False) -> list:
+    """Before a build with the exported Makefile in ``src``: the kept driver object and,
+    with ``generated``, the kept objects of the generated model files (model*.c)."""
+    objects = [reuse_object(src, *DRIVER_OBJECT, cache_dir)]
+    if generated:
+        objects += [reuse_object(src, c.with_suffix(".o").name, (c.name, *MAKE_INPUTS), cache_dir)
+                    for c in sorted(src.glob("model*.c"))]
+    return objects
+
+
+def make_with_kept_objects(directory: Path, target: str, cache_dir: Path = CACHE_DIR,
+                           make_vars: tuple = (), generated: bool = False):
+    """``make target`` in ``directory`` (the exported Makefile) with the objects kept from
+    earlier builds (``reuse_objects``); a build that fails with kept objects is run again
+    without them (a damaged entry), and a good one keeps what it compiled.  An export
+    keeps its ``generated`` objects too: its C depends on the structure alone but for
+    model_run.c (the run's values, 33 kB), so exporting another design or test of a
+    structure builds in 0.9 s instead of 8.5 s; a native library, in a folder of its
+    own per structure, keeps only the driver."""
+    kept = reuse_objects(Path(directory), cache_dir, generated and not make_vars)
+    make = ["make", "-C", str(directory), "-s", f"-j{os.cpu_count() or 1}", *make_vars, target]
+    out = subprocess.run(make, capture_output=True, text=True)
+    if out.returncode and any(k.reused for k in kept):
+        for k in kept:
+            if k.reused:
+                k.forget()
+        out = subprocess.run(make, capture_output=True, text=True)
+    if not out.returncode:
+        for k in kept:
+            k.keep()
+    return out
 
 
 def build_library(directory: Path, cache_dir: Path = CACHE_DIR, make_vars: tuple = ()) -> None:
     """``make libcrashdae_model.so`` in ``directory`` with the exported Makefile (and
     ``make_vars`` such as ``COLD_CFLAGS=-O1``); the driver's object is compiled once per
-    cache (``reuse_object``)."""
+    cache (``make_with_kept_objects``)."""
     if shutil.which("make") is None or shutil.which("cc") is None:
         raise RuntimeError("the native backend needs make and a C compiler "
                            "(apt-get install make gcc)")
-    driver = reuse_object(Path(directory), *DRIVER_OBJECT, cache_dir)
-    make = ["make", "-C", str(directory), "-s", f"-j{os.cpu_count() or 1}", *make_vars, LIBRARY]
-    out = subprocess.run(make, capture_output=True, text=True)
-    if out.returncode and driver.reused:          # a damaged kept object: compile it anew
-        driver.forget()
-        out = subprocess.run(make, capture_output=True, text=True)
+    out = make_with_kept_objects(Path(directory), LIBRARY, cache_dir, make_vars)
     if out.returncode:
         raise RuntimeError(f"building the native model failed: {out.stderr.strip()[-800:]}")
-    driver.keep()
 
 
 def compile_shared(src: Path, library: str, quick: bool = False) -> None:

@@ -13,9 +13,7 @@ failure removes what this call wrote.
 from __future__ import annotations
 
 import hashlib
-import os
 import shutil
-import subprocess
 from pathlib import Path
 
 from crashdae import cases
@@ -23,6 +21,7 @@ from crashdae.core import relations as validity
 from crashdae.core.files import atomic_write_text
 from crashdae.core.schema import ConfigError
 from crashdae.codegen.generate import DRIVER_FILES, PART_FILES, write_sources
+from crashdae.codegen.library import make_with_kept_objects
 
 #: what an export folder holds; anything else in DIR makes the request bad
 EXPORT_FILES = set(DRIVER_FILES) | set(PART_FILES) | {
@@ -116,8 +115,9 @@ def export_case(source, out_dir, options: dict | None = None, overrides=None,
 
 
 def _make(out: Path) -> None:
-    done = subprocess.run(["make", "-C", str(out), "-s", f"-j{os.cpu_count() or 1}"],
-                          capture_output=True, text=True)
+    """The program, linking the objects an earlier export of the same structure compiled
+    (codegen/library.py ``make_with_kept_objects``)."""
+    done = make_with_kept_objects(out, "all", generated=True)
     if done.returncode:
         raise ConfigError("export", str(out), "make failed: "
                           + " ".join(done.stderr.strip().splitlines()[-2:]))

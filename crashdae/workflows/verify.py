@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import subprocess
 import time
 from dataclasses import dataclass
@@ -21,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from crashdae import cases
+from crashdae.codegen.library import make_with_kept_objects
 from crashdae.workflows.export import export_case
 from crashdae.workflows.run import simulate
 
@@ -37,9 +37,9 @@ class ProgramRun:
 
 
 def build(folder: Path) -> str:
-    """``make -C folder``; returns what the compiler printed (warnings)."""
-    made = subprocess.run(["make", "-C", str(folder), f"-j{os.cpu_count() or 1}"],
-                          capture_output=True, text=True)
+    """``make -C folder`` (linking the objects an earlier export of the same structure
+    compiled); returns what the compiler printed (warnings)."""
+    made = make_with_kept_objects(Path(folder), "all", generated=True)
     if made.returncode:
         raise RuntimeError(f"make failed in {folder}: {made.stderr.strip()[-600:]}")
     return made.stderr
