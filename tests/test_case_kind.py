@@ -151,6 +151,18 @@ def test_the_drop_runs_on_every_backend(drop_file, solver):
     assert s["t_peak_s"]["peak_force_N"] == pytest.approx(QUARTER, abs=2e-5)
 
 
+def test_a_runs_summary_is_read_once_and_each_caller_gets_its_own(drop_file, monkeypatch):
+    """cases/base.py Run.summary: `crashdae crash --out` writes and prints it; the rules
+    are read once, and a caller that changes its copy changes no other."""
+    run = simulate(cases.load(drop_file), solver="idas")
+    first = run.summary()
+    monkeypatch.setattr(run, "_read_summary", lambda: pytest.fail("read again"))
+    first["t_peak_s"]["peak_force_N"] = -1.0
+    second = run.summary()
+    assert second["t_peak_s"]["peak_force_N"] == pytest.approx(QUARTER, abs=2e-5)
+    assert second == run.summary() and second is not run.summary()
+
+
 def test_the_drop_sweeps(drop_file, tmp_path):
     spec = sweep.SweepSpec(str(drop_file), keys=["drop.stiffness_N_per_m"],
                            rows=[["1e6"], ["4e6"]])

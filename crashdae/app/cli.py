@@ -16,9 +16,8 @@ from crashdae.core.schema import ConfigError
 from crashdae.core.terminal import library_output_captured, summary_line, warning_lines
 from crashdae.core.process import one_blas_thread
 from crashdae.solve.idas import MIN_ATOL, MIN_RTOL
-from crashdae.workflows import bench, keys, sweep
+from crashdae.workflows import keys
 from crashdae.workflows.export import export_case
-from crashdae.workflows.optimize.workflow import connect, optimize
 from crashdae.workflows.run import simulate
 from crashdae.workflows.sensitivity import sensitivities
 
@@ -272,7 +271,15 @@ def format_sensitivities(sens) -> str:
     return "\n".join(lines)
 
 
+def _workflow(name: str):
+    """A workflow that only its own command needs, imported when that command runs, as the
+    studies are: the sweep (tqdm, the process pool), the optimiser and the bench would
+    add 0.07 s to every `crashdae crash` (docs/performance.md item 34)."""
+    return importlib.import_module(f"crashdae.workflows.{name}")
+
+
 def _cmd_sweep(args) -> int:
+    sweep = _workflow("sweep")
     if bool(args.param) == bool(args.samples):
         raise ConfigError("--param", "", "give --param ranges or --samples FILE.csv (one of them)")
     if args.workers < 1:
@@ -306,7 +313,7 @@ def _cmd_keys(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    bench.run(quick=args.quick)
+    _workflow("bench").run(quick=args.quick)
     return 0
 
 
@@ -502,7 +509,8 @@ def _add_optimize_command(sub) -> None:
 def _cmd_optimize(args) -> int:
     if args.workers < 1:
         raise ConfigError("--workers", "", f"must be >= 1 (got {args.workers})")
-    client = connect(args.scheduler) if args.scheduler else None
+    workflow = _workflow("optimize.workflow")
+    client = workflow.connect(args.scheduler) if args.scheduler else None
 
     def progress(k, found):
         print(f"start {k}: objective {found.objective:.6g}, "
@@ -513,8 +521,9 @@ def _cmd_optimize(args) -> int:
         print(f"design {n}: {design}: " + ("running (the first design builds and compiles each "
               "case's model: up to a minute per new structure)" if wall_s is None
               else f"{wall_s:.1f} s"), file=sys.stderr, flush=True)
-    doc = optimize(args.spec, args.out, workers=args.workers, client=client, starts=args.starts,
-                   front=args.front, progress=progress, on_evaluation=evaluated)
+    doc = workflow.optimize(args.spec, args.out, workers=args.workers, client=client,
+                            starts=args.starts, front=args.front, progress=progress,
+                            on_evaluation=evaluated)
     if args.json:
         print(json.dumps({k: doc[k] for k in ("objective", "variables", "constraints", "feasible",
                                                "evaluations")}, indent=2))

@@ -11,9 +11,10 @@ the kind itself:
 """
 from __future__ import annotations
 
+import copy
 import json
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Protocol
 
@@ -78,11 +79,18 @@ class Run:
     case: Case
     model: Model
     result: Result
+    _summary: dict | None = field(default=None, init=False, repr=False, compare=False)
 
     def summary(self) -> dict:
         """summary.json: the plan's rules and readings (core/plan.py; the exported
         program writes the same from the same table), the model, how and when the run
-        ended, its events and the solver's statistics."""
+        ended, its events and the solver's statistics.  Read once (`crashdae crash --out`
+        writes it and prints it: 0.07 s each), a copy to every caller."""
+        if self._summary is None:
+            self._summary = self._read_summary()
+        return copy.deepcopy(self._summary)
+
+    def _read_summary(self) -> dict:
         r, plan = self.result, self.case.plan(self.model)
         return {"model": r.model, **read_rules(r, plan.summary_rules(), plan.settings),
                 "end_reason": r.end_reason, "end_time_s": r.t_end,
