@@ -201,8 +201,8 @@ def make_with_kept_objects(directory: Path, target: str, cache_dir: Path = CACHE
     earlier builds (``reuse_objects``); a build that fails with kept objects is run again
     without them (a damaged entry), and a good one keeps what it compiled.  An export
     keeps its ``generated`` objects too: its C depends on the structure alone but for
-    model_run.c (the run's values, 33 kB), so exporting another design or test of a
-    structure builds in 0.9 s instead of 8.5 s; a native library, in a folder of its
+    model_run.c (the run's values, 33 kB), so exporting another design or values of
+    a structure builds in 0.9 s instead of 8.5 s; a native library, in a folder of its
     own per structure, keeps only the driver."""
     kept = reuse_objects(Path(directory), cache_dir, generated and not make_vars)
     make = ["make", "-C", str(directory), "-s", f"-j{os.cpu_count() or 1}", *make_vars, target]
