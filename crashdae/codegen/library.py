@@ -179,10 +179,10 @@ def reuse_object(src: Path, name: str, inputs: tuple[str, ...],
     return KeptObject(src, name, _object_entry(src, name, inputs, cache_dir))
 
 
+#: what an object of the exported Makefile may read besides its own source
+MAKE_INPUTS = ("driver.h", "crashdae_model.h", "summary.h", "Makefile")
 #: the driver's object and what it is compiled from: the same for every model structure
-DRIVER_OBJECT = ("driver.o", ("driver.c", "driver.h", "crashdae_model.h", "summary.h", "Makefile"))
-#: what else an object of the exported Makefile may read besides its own source
-MAKE_INPUTS = ("crashdae_model.h", "driver.h", "summary.h", "Makefile")
+DRIVER_OBJECT = ("driver.o", ("driver.c", *MAKE_INPUTS))
 
 
 def reuse_objects(src: Path, cache_dir: Path = CACHE_DIR, generated: bool = False) -> list:
@@ -200,7 +200,8 @@ def make_with_kept_objects(directory: Path, target: str, cache_dir: Path = CACHE
     """``make target`` in ``directory`` (the exported Makefile) with the objects kept from
     earlier builds (``reuse_objects``); a build that fails with kept objects is run again
     without them (a damaged entry), and a good one keeps what it compiled.  An export
-    keeps its ``generated`` objects too: its C depends on the structure alone but for
+    keeps its ``generated`` objects too (built with the Makefile's own flags, no
+    ``make_vars``: the key does not hold them): its C depends on the structure alone but for
     model_run.c (the run's values, 33 kB), so exporting another design or values of
     a structure builds in 0.9 s instead of 8.5 s; a native library, in a folder of its
     own per structure, keeps only the driver."""
