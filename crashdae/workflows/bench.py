@@ -274,9 +274,11 @@ def first_use(say, repeats: int, quick: bool) -> None:
     say("first use of a structure: crashdae crash " + " ".join(args) + " (new cache, driver "
         "kept; median)")
     say(f"  optimised build first (full)  {full[0]:6.2f} s of process wall (run {full[1]:.3f} s)")
+    ready = statistics.median(wall - run for wall, run in walls["tiered"])
     say(f"  by tcc first (tiered)         {tiered[0]:6.2f} s of process wall (run {tiered[1]:.3f} "
         f"s): {tiered[0] / full[0]:.2f}x; the optimised library installed "
-        f"{statistics.median(optimised):.1f} s after the start  (target <= 5 s to a result)")
+        f"{statistics.median(optimised):.1f} s after the start")
+    say(f"  ready to run by tcc within {ready:.2f} s (the process wall less its run; target <= 5 s)")
 
 
 def _crash_command(args, cache: Path, mode: str) -> tuple[float, float]:
