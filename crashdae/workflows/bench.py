@@ -253,8 +253,9 @@ def command_line(say, repeats: int, quick: bool) -> None:
 def first_use(say, repeats: int, quick: bool) -> None:
     """``crashdae crash`` on a structure the cache has not seen (the driver's object kept
     from an earlier one): process wall to the first result (less the run: to ready to
-    run), built by tcc first (CRASHDAE_BUILD=tiered, codegen/first_use.py; until the optimised library is
-    installed in the background) or optimised in the foreground (full)."""
+    run), built by tcc first (CRASHDAE_BUILD=tiered, codegen/first_use.py; until the
+    optimised library is installed in the background) or optimised in the foreground
+    (full)."""
     args = TARGET_RUN + (["--set", "scenario.t_end_s=0.05"] if quick else [])
     with tempfile.TemporaryDirectory() as tmp:
         seed = Path(tmp) / "seed"
