@@ -2,10 +2,13 @@
 matrix, 70 cases x 4 backends to the end of every run, is `crashdae study matrix`).
 Here: all 70 cases load, every model structure runs to 2 ms on idas, the compiled and
 fixed-step backends run the structure with every component (gear down, gas bags,
-stroking seats), and IDA runs the case it used to fail on past the old failure."""
+stroking seats), and IDA agrees with IDAS on the cases it used to get wrong."""
+import numpy as np
 import pytest
 
 from crashdae.app.study import matrix
+from crashdae.components.gear import FAILURE_ONSET
+from crashdae.workflows.run import simulate
 
 SHORT_S = 0.002
 
@@ -37,9 +40,23 @@ def test_the_full_structure_runs_on_every_backend(backend):
     assert "1 runs: 1 ended, 0 failed, 0 refused" in report and "## test 3" in report
 
 
-def test_ida_passes_where_it_used_to_fail():
-    """Test 3 with design 1 gas bags: IDA failed at t = 0.047 s when the right main
-    gear's failure fraction, a rounding error below zero, grew as exp(t / tau_f) to
-    -1.7e11 (components/gear.py now counts damage >= 0 only)."""
-    r = matrix.run_one((("test 3", "design1", "gas", "rigid"), "ida", 0.06))
-    assert r["status"] == "ok" and r["end_s"] == pytest.approx(0.06), r
+@pytest.mark.parametrize("airbag_model", ["spring", "gas"])
+def test_ida_agrees_with_idas_on_test_3_with_airbags(airbag_model):
+    """Test 3 with design 1 bags to 60 ms, past where IDA's intact main legs used to
+    fail: a rounding error in a leg's failure fraction grew as exp(t / tau_f), below
+    zero to -1.7e11 (gas bags: IDA stopped at 47 ms) and above zero from 2.8e-18 at
+    47.3 ms (springs: the left main oleo force fell to 0 within 0.3 ms, 32% of the
+    passenger's largest acceleration off).  components/gear.py now propagates damage
+    above FAILURE_ONSET only.  Bound: 1e-3 of each signal's largest value, the export
+    comparison's bound for two adaptive solvers at rtol 1e-6 (measured: 4e-5)."""
+    key = ("test 3", "design1", airbag_model, "rigid")
+    case = matrix.load(key, 0.06)
+    runs = {b: simulate(case, solver=b).result for b in ("idas", "ida")}
+    assert runs["ida"].t_end == pytest.approx(0.06)
+    for signal in ("pilot_accel_g", "passenger_accel_g", "gear.main_left.oleo_force_N",
+                   "gear.main_right.oleo_force_N"):
+        ref, got = runs["idas"][signal], runs["ida"][signal]
+        assert np.abs(got - ref).max() <= 1e-3 * np.abs(ref).max(), signal
+    for leg in ("main_left", "main_right", "nose"):
+        damage = runs["ida"].states[f"gear.{leg}.failure_fraction"]
+        assert np.abs(damage).max() < FAILURE_ONSET, leg

@@ -11,11 +11,13 @@ axle and airframe attachment the oleo, stroke x = z_a + L_oleo - z_att
     A_eff = A_o + phi A_v,  phi = (1 + tanh((dP_o - P_set) / dP_w)) / 2
                                                           crash-release valve
     dP_o = rho/2 (A_h x' / (C_d A_o))^2                   pressure across the orifice
-    d' = (1 - d) (max(F_intact / F_fail - 1, 0) + d) / tau_f
-                                    failure above F_fail, then self-propagating
+    d' = (1 - d) (max(F_intact / F_fail - 1, 0) + max(d - d_on, 0)) / tau_f
+                                    failure above F_fail, self-propagating from d_on
 
 d (0 intact, 1 failed) is irreversible: once the strut has failed it carries no
-load (the paper's Fig 15a).  The extension stop holds the gas preload at full
+load (the paper's Fig 15a).  d_on = FAILURE_ONSET (1e-6) keeps an intact leg
+intact: without it d = 0 is an unstable equilibrium, and a rounding error of 1e-18 in
+d grows by e every tau_f until the leg fails (module comment below).  The extension stop holds the gas preload at full
 extension; the initial stroke sits at its equilibrium x0 = -(F0 + m_a g)/k_stop,
 so the leg starts in equilibrium and the tyre just touches the ground when the
 attachment is at the gear height.
@@ -38,6 +40,11 @@ class GearTerms:
     kinetic_energy: ca.SX
     potential_energy: ca.SX
 
+
+#: failure fraction from which a leg's failure propagates by itself: 1e12 x the
+#: rounding error that failed an intact leg, 100 x the absolute tolerance on it
+#: (scenario.atol 1e-8, unit scale), and reached within 1e-6 tau_f / overload
+FAILURE_ONSET = 1e-6
 
 #: keys of a leg's parameters in the model file ([gear.NAME])
 GEAR_KEYS = ("axle_mass_kg", "tyre_radius_m", "tyre_deflection_m", "tyre_force_N",
@@ -90,10 +97,13 @@ def add_gear(dae, name, prm, attach_z0, attach_w, attach_dw, gear_height, gravit
     # failure: started by the overload, then self-propagating (the d term), so that it
     # completes within about failure_time_s x ln(1/overload) however slowly the load
     # crossed F_fail (a failing strut does not recover).  The self-propagation counts
-    # damage >= 0 only: at damage = 0 a rounding error below zero would otherwise grow
-    # as exp(t / failure_time_s) (it did, to -1.7e11, in an IDA run of test 3)
+    # damage above FAILURE_ONSET only: at damage = 0 a rounding error would otherwise
+    # grow as exp(t / failure_time_s).  Below zero it did, to -1.7e11 in an IDA run of
+    # test 3; above zero, 2.8e-18 left by IDA's Newton update in an intact main leg
+    # (test 3, design 1 springs, t = 47.3 ms, load 12% of F_fail) failed it 0.3 ms later
     overload = ca.fmax(ca.fabs(f_intact) / prm["failure_load_N"] - 1, 0)
-    dae.derivative(damage, (1 - damage) * (overload + ca.fmax(damage, 0)) / failure_time_s)
+    propagation = ca.fmax(damage - FAILURE_ONSET, 0)
+    dae.derivative(damage, (1 - damage) * (overload + propagation) / failure_time_s)
     f_oleo = (1 - damage) * (f_intact + k_stop * ca.fmin(x, 0))
 
     dae.derivative(za, va)
