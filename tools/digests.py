@@ -73,6 +73,9 @@ RUNS: dict[str, tuple[list[str], list[str]]] = {
     "crash t3 none stroking fixed": (["crash", EH101, "--test", "3", "--seats", "stroking",
                                       "--solver", "fixed", *SHORT],
                                      ["history.csv", "summary.json"]),
+    # to the end: the gear legs fail (the oleo failure law of components/gear.py)
+    "crash t3 none native": (["crash", EH101, "--test", "3", "--solver", "native"],
+                             ["history.csv", "summary.json"]),
     "crash requirement down design2 spring native": (
         ["crash", EH101, "--test", "models/scenarios/requirement_gear_down.toml", "--airbags",
          "design2", "--airbag-model", "spring", "--seats", "stroking", "--solver", "native"],

@@ -17,7 +17,7 @@ axle and airframe attachment the oleo, stroke x = z_a + L_oleo - z_att
 d (0 intact, 1 failed) is irreversible: once the strut has failed it carries no
 load (the paper's Fig 15a).  d_on = FAILURE_ONSET (1e-6) keeps an intact leg
 intact: without it d = 0 is an unstable equilibrium, and a rounding error of 1e-18 in
-d grows by e every tau_f until the leg fails (module comment below).  The extension stop holds the gas preload at full
+d grows by e every tau_f until the leg fails (``failure_rate``).  The extension stop holds the gas preload at full
 extension; the initial stroke sits at its equilibrium x0 = -(F0 + m_a g)/k_stop,
 so the leg starts in equilibrium and the tyre just touches the ground when the
 attachment is at the gear height.
@@ -53,6 +53,20 @@ GEAR_KEYS = ("axle_mass_kg", "tyre_radius_m", "tyre_deflection_m", "tyre_force_N
              "oil_density_kg_per_m3", "valve_set_pressure_Pa", "valve_area_m2",
              "valve_width_Pa", "stroke_m", "bottoming_N_per_m", "extension_stop_N_per_m",
              "failure_load_N")
+
+
+def failure_rate(damage, f_intact, failure_load, failure_time_s):
+    """d' of the failure fraction: started by the overload, then self-propagating
+    (the d term), so that the failure completes within about failure_time_s x
+    ln(1/overload) however slowly the load crossed F_fail (a failing strut does not
+    recover).  The self-propagation counts damage above FAILURE_ONSET only: at d = 0 a
+    rounding error would otherwise grow as exp(t / failure_time_s).  Below zero it did,
+    to -1.7e11 in an IDA run of test 3; above zero, 2.8e-18 left by IDA's Newton update
+    in an intact main leg (test 3, design 1 springs, t = 47.3 ms, load 12% of F_fail)
+    failed it 0.3 ms later."""
+    overload = ca.fmax(ca.fabs(f_intact) / failure_load - 1, 0)
+    propagation = ca.fmax(damage - FAILURE_ONSET, 0)
+    return (1 - damage) * (overload + propagation) / failure_time_s
 
 
 def add_gear(dae, name, prm, attach_z0, attach_w, attach_dw, gear_height, gravity, p_atm,
@@ -94,16 +108,8 @@ def add_gear(dae, name, prm, attach_z0, attach_w, attach_dw, gear_height, gravit
     f_damp = rho * A_h**3 / (2 * (cd * A_eff) ** 2) * dx * ca.fabs(dx)
     f_bottom = prm["bottoming_N_per_m"] * ca.fmax(x - prm["stroke_m"], 0)
     f_intact = f_gas + f_damp + f_bottom
-    # failure: started by the overload, then self-propagating (the d term), so that it
-    # completes within about failure_time_s x ln(1/overload) however slowly the load
-    # crossed F_fail (a failing strut does not recover).  The self-propagation counts
-    # damage above FAILURE_ONSET only: at damage = 0 a rounding error would otherwise
-    # grow as exp(t / failure_time_s).  Below zero it did, to -1.7e11 in an IDA run of
-    # test 3; above zero, 2.8e-18 left by IDA's Newton update in an intact main leg
-    # (test 3, design 1 springs, t = 47.3 ms, load 12% of F_fail) failed it 0.3 ms later
-    overload = ca.fmax(ca.fabs(f_intact) / prm["failure_load_N"] - 1, 0)
-    propagation = ca.fmax(damage - FAILURE_ONSET, 0)
-    dae.derivative(damage, (1 - damage) * (overload + propagation) / failure_time_s)
+    dae.derivative(damage, failure_rate(damage, f_intact, prm["failure_load_N"],
+                                        failure_time_s))
     f_oleo = (1 - damage) * (f_intact + k_stop * ca.fmin(x, 0))
 
     dae.derivative(za, va)
