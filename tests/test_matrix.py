@@ -40,6 +40,20 @@ def test_the_full_structure_runs_on_every_backend(backend):
     assert "1 runs: 1 ended, 0 failed, 0 refused" in report and "## test 3" in report
 
 
+def test_the_report_marks_a_run_whose_peaks_are_off_from_idas():
+    """Ending is not agreeing: IDA's old run of test 3 with design 1 springs ended with
+    the passenger at -61.0 g against IDAS's -69.9 g."""
+    key = ("test 3", "design1", "spring", "rigid")
+    run = lambda backend, passenger: {"key": key, "backend": backend, "status": "ok",
+                                      "end": "t_end", "end_s": 0.25, "wall_s": 1.0,
+                                      "peaks_g": {"pilot": -59.7, "passenger": passenger}}
+    results = {(key, "idas"): run("idas", -69.9), (key, "ida"): run("ida", -61.0),
+               (key, "native"): run("native", -69.9 * (1 + 0.9 * matrix.PEAK_BOUND))}
+    text = matrix.report(results, quick=False)
+    assert "2 runs compared, 1 off by more than 1%, the largest deviation 12.7325%" in text
+    assert "-59.7 g, **12.7325% off** (1 s)" in text and "-59.7 g, 0.9000% (1 s)" in text
+
+
 @pytest.mark.parametrize("airbag_model", ["spring", "gas"])
 def test_ida_agrees_with_idas_on_test_3_with_airbags(airbag_model):
     """Test 3 with design 1 bags to 60 ms, past where IDA's intact main legs used to
