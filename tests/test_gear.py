@@ -36,6 +36,8 @@ def test_an_intact_leg_with_a_rounding_error_of_damage_stays_intact():
     an intact main leg of test 3 within 0.3 ms (docs/validation.md, Backends)."""
     for error in (2.8e-18, 1e-12, -1e-12, FAILURE_ONSET / 2):
         d = leg_on_the_ground(error)["leg.failure_fraction"]
+        # d' is exactly 0 below the onset without overload; 1e-6 of the error leaves
+        # room for the solver's rounding (the unstable law gives d = 1 here)
         assert abs(d[-1] - error) <= 1e-6 * abs(error), (error, d[-1])
 
 

@@ -16,11 +16,11 @@ axle and airframe attachment the oleo, stroke x = z_a + L_oleo - z_att
 
 d (0 intact, 1 failed) is irreversible: once the strut has failed it carries no
 load (the paper's Fig 15a).  d_on = FAILURE_ONSET (1e-6) keeps an intact leg
-intact: without it d = 0 is an unstable equilibrium, and a rounding error of 1e-18 in
-d grows by e every tau_f until the leg fails (``failure_rate``).  The extension stop holds the gas preload at full
-extension; the initial stroke sits at its equilibrium x0 = -(F0 + m_a g)/k_stop,
-so the leg starts in equilibrium and the tyre just touches the ground when the
-attachment is at the gear height.
+intact: without it d = 0 is an unstable equilibrium, and a rounding error of
+1e-18 in d grows by e every tau_f until the leg fails (``failure_rate``).  The
+extension stop holds the gas preload at full extension; the initial stroke sits
+at its equilibrium x0 = -(F0 + m_a g)/k_stop, so the leg starts in equilibrium
+and the tyre just touches the ground when the attachment is at the gear height.
 """
 from __future__ import annotations
 
