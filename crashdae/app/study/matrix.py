@@ -31,7 +31,8 @@ AIRBAGS = (("none", None),) + tuple((d, m) for d in ("design1", "design2", "desi
 SEATS = ("rigid", "stroking")
 BACKENDS = ("native", "idas", "ida", "fixed")
 QUICK_END_S = 0.02
-ROLES = ("pilot", "passenger")
+#: the peaks compared between backends (the occupants' seats)
+COMPARED_ROLES = ("pilot", "passenger")
 #: largest relative deviation of a run's peaks from IDAS's before the report marks it:
 #: 10x the largest the backends study measured between IDAS, IDA and the 1e-5 s fixed
 #: step where they agree (0.105%, the fixed step on test 3 without airbags)
@@ -78,7 +79,7 @@ def run_one(job) -> dict:
     else:
         peaks = run.summary()["peaks_g"]
         out.update(status="ok", end=run.result.end_reason, end_s=run.result.t_end,
-                   peaks_g={role: peaks[role] for role in ROLES})
+                   peaks_g={role: peaks[role] for role in COMPARED_ROLES})
     out["wall_s"] = time.perf_counter() - start
     return out
 
@@ -102,7 +103,7 @@ def peak_deviation(r: dict, ref: dict | None) -> float | None:
     (None unless both ended)."""
     if r["status"] != "ok" or ref is None or ref["status"] != "ok":
         return None
-    return max(abs(r["peaks_g"][k] / ref["peaks_g"][k] - 1) for k in ROLES)
+    return max(abs(r["peaks_g"][k] / ref["peaks_g"][k] - 1) for k in COMPARED_ROLES)
 
 
 def _cell(r: dict, ref: dict | None) -> str:
