@@ -309,7 +309,7 @@ def test_first_compile_says_what_it_waits_for(tmp_path, mode):
     expected = (f"compiling the model for this structure (first use; cached in "
                 f"{tmp_path / 'cache'}) ..." if mode == "full" or shutil.which("tcc") is None
                 else "compiling the model by tcc (first use of this structure; the optimised "
-                     "build follows in the background) ...")
+                     "build follows if it runs again) ...")
     assert lines[0] == expected and lines[1].startswith("  done in ")
     first_use.wait_for_builds(tmp_path / "cache")
     quiet = subprocess.run(bag, capture_output=True, text=True, cwd=ROOT, env=env)

@@ -1,5 +1,6 @@
 """A structure's first use (codegen/first_use.py): the model library by tcc at once, the
-optimised one built in the background and switched to; the same results from both."""
+optimised one built in the background from its third run on (at once for a sweep) and
+switched to; the same results from both."""
 import fcntl
 import shutil
 import subprocess
@@ -40,15 +41,22 @@ def test_the_first_use_runs_on_tcc_then_switches_to_the_optimised_build(bag, tmp
     quick_folder, optimised_folder = lib.directory, lib.optimised
     assert quick_folder.name.endswith(first_use.QUICK)
     assert optimised_folder == first_use.optimised_twin(lib.directory)
-    with monkeypatch.context() as m:
-        m.setattr(lib, "refresh", lambda: None)         # on the quick library, built or not
-        quick = _solve(lib, case, model)
+    # the runs before the RUNS_BEFORE_OPTIMISING-th start no build (in this process or
+    # another: the count is the quick folder's)
+    runs = [_solve(lib, case, model) for _ in range(first_use.RUNS_BEFORE_OPTIMISING - 1)]
+    assert not list(tmp_path.glob(".*.optimising.lock"))
+    first_use.wait_for_builds(tmp_path)
+    assert not optimised_folder.exists() and lib.directory == quick_folder
+    quick = _solve(native.NativeLibrary(model, record, tmp_path), case, model)
     first_use.wait_for_builds(tmp_path)
     assert library.valid(optimised_folder, library.LIBRARY)
+    assert lib.directory == quick_folder                # the runs above all ran on tcc's
     optimised = _solve(lib, case, model)               # refresh() switched the library
     assert lib.directory == optimised_folder and lib.optimised is None
     # the same C operations in IEEE double: the same numbers, bit for bit (x86-64)
     for name in record:
+        for earlier in runs:
+            np.testing.assert_array_equal(earlier.signals[name], quick.signals[name])
         np.testing.assert_array_equal(quick.signals[name], optimised.signals[name], err_msg=name)
     assert quick.stats["steps"] == optimised.stats["steps"]
     # a later process finds the optimised library through the index; the quick folder
@@ -59,17 +67,21 @@ def test_the_first_use_runs_on_tcc_then_switches_to_the_optimised_build(bag, tmp
 
 
 def test_quick_mode_starts_no_build_and_tiered_mode_restarts_one(bag, tmp_path, monkeypatch):
-    """CRASHDAE_BUILD=quick keeps the tcc build alone; a tiered process that finds that
-    quick library without its optimised one (a build that stopped) starts the build."""
+    """CRASHDAE_BUILD=quick keeps the tcc build alone, however often it runs; a tiered
+    process that runs on that quick library without its optimised one (a build that
+    stopped) starts the build."""
     case, model, record = bag
     monkeypatch.setenv("CRASHDAE_BUILD", "quick")
     quick = native.NativeLibrary(model, record, tmp_path)
+    for _ in range(first_use.RUNS_BEFORE_OPTIMISING):
+        _solve(quick, case, model)
     first_use.wait_for_builds(tmp_path)
     assert not library.valid(quick.optimised, library.LIBRARY)
     assert not list(tmp_path.glob(".*.optimising.lock"))
     monkeypatch.setenv("CRASHDAE_BUILD", "tiered")
     again = native.NativeLibrary(model, record, tmp_path)
     assert again.directory == quick.directory            # from the index: no C generated
+    _solve(again, case, model)
     first_use.wait_for_builds(tmp_path)
     assert library.valid(quick.optimised, library.LIBRARY)
 
@@ -121,7 +133,8 @@ def test_an_unknown_build_mode_is_refused_by_name(monkeypatch, models):
 
 
 def test_a_sweep_starts_its_workers_on_the_optimised_library(models, tmp_path, monkeypatch):
-    """sweep.warm waits for the optimised build: forked rows would run about 3x slower on tcc's."""
+    """sweep.warm starts the optimised build and waits for it: forked rows would run about
+    3x slower on tcc's."""
     monkeypatch.setenv("CRASHDAE_BUILD", "tiered")
     monkeypatch.setattr(cache, "CACHE_DIR", tmp_path)
     monkeypatch.setattr(first_use, "CACHE_DIR", tmp_path)
@@ -165,6 +178,6 @@ def test_the_ida_backend_switches_to_the_optimised_library_too(bag, tmp_path, mo
     lib = native.NativeLibrary(model, record, tmp_path)
     monkeypatch.setattr(ida, "native_library", lambda m, r: lib)
     quick_dll = lib.dll
-    first_use.wait_for_builds(tmp_path)
+    first_use.optimise(lib.directory)
     solver = ida.IdaSolver(model, rtol=1e-6, atol=1e-8, record=record)
     assert lib.optimised is None and solver._dll is lib.dll is not quick_dll

@@ -1,17 +1,19 @@
-"""A structure's first use: the model library by tcc now, the optimised one in the background.
+"""A structure's first use: the model library by tcc now, the optimised one once it runs again.
 
 gcc needs 5-8 s of a 2-core machine for a crash structure's 3 MB of generated C at
 the levels of ``codegen/c/Makefile``; tcc compiles all of it in 0.1-0.2 s, into
 code that runs about 3x slower (a crash run 0.75-0.81 s against 0.26-0.28 s).  Both
 evaluate the same C operations in IEEE double (no reassociation, no contraction on
 x86-64), so the results are the same.  A first use therefore builds the model's
-parts by tcc into ``<folder>.quick`` and runs at once, while a detached process
-(``python -m crashdae.codegen.first_use``)
-builds the optimised library from the same sources, installs it as the cache
-folder with its index entry, and the native backend switches to it at its next
-run (solve/native.py ``NativeLibrary.refresh``).  Background builds of one cache
-run one at a time; a process that needs the optimised library before a long job
-(a sweep) waits for it with ``wait_for``.
+parts by tcc into ``<folder>.quick`` and runs at once.  Every run on a quick library
+counts itself in the folder (``RUNS``, any process); at the ``RUNS_BEFORE_OPTIMISING``-th
+a detached process (``python -m crashdae.codegen.first_use``) builds the optimised
+library from the same sources, installs it as the cache folder with its index entry,
+and the native backend switches to it at its next run (solve/native.py
+``NativeLibrary.refresh``).  A structure run once or twice (a look at one case) so
+never spends gcc's 12-15 s of CPU on a library nothing would run on.  Background
+builds of one cache run one at a time; a process that needs the optimised library
+before a long job (a sweep) starts its build at once and waits for it (``optimise``).
 
 ``CRASHDAE_BUILD`` chooses: ``tiered`` (the default, as above), ``full`` (the
 optimised build in the foreground, as without tcc) or ``quick`` (tcc only, no
@@ -27,8 +29,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-from crashdae.codegen.library import (MANIFEST, build_library, compile_shared, describe,
-                                      indexed, install, one_builder, valid, write_index)
+from crashdae.codegen.library import (LIBRARY, MANIFEST, build_library, compile_shared,
+                                      describe, indexed, install, one_builder, valid,
+                                      write_index)
 from crashdae.core.files import CACHE_DIR
 from crashdae.core.schema import ConfigError
 from crashdae.core.terminal import waiting
@@ -38,6 +41,13 @@ MODES = ("tiered", "full", "quick")
 QUICK_MAKE_VARS = ("MODEL_CC=tcc", "COLD_CC=tcc", "DERIVED_CC=tcc",
                    "MODEL_CFLAGS=", "COLD_CFLAGS=", "DERIVED_CFLAGS=")
 QUICK = ".quick"
+#: runs on a quick library before its optimised build starts (the third: the build's CPU,
+#: 12-15 s, pays for itself only over tens of runs; a sweep starts it at once)
+RUNS_BEFORE_OPTIMISING = 3
+#: in a quick folder: one byte per run on its library, appended by every process
+RUNS = "runs"
+#: how a library is built, by its cache folder's prefix (codegen/library.py)
+KINDS = {"native": "make", "sens": "shared"}
 
 
 def _build(kind: str, src: Path, library: str, cache_dir: Path, quick: bool) -> None:
@@ -80,26 +90,23 @@ class FirstUse:
         self.cache_dir, self.kind, self.mode = Path(cache_dir), kind, mode()
 
     def indexed(self, index: Path | None, library: str) -> Path | None:
-        """A quick folder built earlier, its optimised build started again if it stopped."""
+        """A quick folder built earlier (its runs start the optimised build: ``ran_on``)."""
         if self.mode == "full" or index is None:
             return None
         quick = indexed(quick_twin(index), library)
-        if quick is None or not _buildable(quick):
-            return None
-        self._background(quick, optimised_twin(quick), library, index)
-        return quick
+        return quick if quick is not None and _buildable(quick) else None
 
     def build(self, src: Path, target: Path, library: str, index: Path | None) -> Path | None:
         """Build ``src`` by tcc into ``target``'s quick folder (the caller holds
-        ``target``'s lock) and start the optimised build; None (the caller builds the
-        optimised one) in ``full`` mode, without tcc, or when tcc refuses the code."""
+        ``target``'s lock); None (the caller builds the optimised one) in ``full`` mode,
+        without tcc, or when tcc refuses the code."""
         if self.mode == "full" or shutil.which("tcc") is None:
             return None
         quick = quick_twin(target)
         if not (valid(quick, library) and _buildable(quick)):
             try:
                 with waiting(f"compiling {describe(target)} by tcc (first use of this "
-                             "structure; the optimised build follows in the background)"):
+                             "structure; the optimised build follows if it runs again)"):
                     _build(self.kind, src, library, self.cache_dir, quick=True)
             except RuntimeError:                 # tcc refused the code: the optimised build
                 for built in [*src.glob("*.o"), *src.glob("*.so")]:   # (make would keep them)
@@ -108,26 +115,65 @@ class FirstUse:
             install(src, quick, library)
         if index is not None:
             write_index(quick_twin(index), quick)
-        self._background(quick, target, library, index)
         return quick
 
-    def _background(self, quick: Path, target: Path, library: str, index: Path | None) -> None:
-        """Start the optimised build of ``target`` unless it is built or being built."""
-        if self.mode != "tiered" or valid(target, library):
-            return
-        with open(_running_lock(target), "w") as lock:
-            try:
-                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                return                                   # another process builds it
-            # the build inherits the locked file and holds the lock until it is done; the
-            # shell that starts it exits at once (no child left for this process to reap)
-            argv = [sys.executable, "-m", __name__, self.kind, str(quick), str(target),
-                    library, str(index or ""), str(lock.fileno())]
-            with open(self.cache_dir / "background.log", "ab") as log:
-                subprocess.run(["sh", "-c", '"$@" &', "sh", *argv], pass_fds=(lock.fileno(),),
-                               start_new_session=True, stdin=subprocess.DEVNULL, stdout=log,
-                               stderr=log, check=True)
+
+def ran_on(quick: Path | None) -> None:
+    """One more run on the quick library of folder ``quick`` (None, or an optimised
+    folder: nothing to count); from the ``RUNS_BEFORE_OPTIMISING``-th on, in ``tiered``
+    mode, its optimised build is started unless it is built or being built."""
+    if quick is None or not quick.name.endswith(QUICK):
+        return
+    try:
+        with open(quick / RUNS, "ab") as runs:
+            runs.write(b".")
+            count = runs.tell()
+    except OSError:                                  # the cache went away: nothing to build
+        return
+    if count >= RUNS_BEFORE_OPTIMISING and mode() == "tiered":
+        _background(quick)
+
+
+def optimise(quick: Path | None) -> None:
+    """Before a long job on the quick library of ``quick``: start its optimised build now
+    (if it is not built or being built) and wait until it is installed (not in ``quick``
+    mode; in ``full`` mode a quick library is one an earlier tiered process built)."""
+    if quick is not None and quick.name.endswith(QUICK) and mode() != "quick":
+        _background(quick)
+        wait_for(optimised_twin(quick))
+
+
+def _background(quick: Path) -> None:
+    """Start the optimised build of the quick folder ``quick`` unless it is built or
+    being built, or its sources are gone."""
+    target = optimised_twin(quick)
+    if valid(target, LIBRARY) or not _buildable(quick):
+        return
+    with open(_running_lock(target), "w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return                                   # another process builds it
+        # the build inherits the locked file and holds the lock until it is done; the
+        # shell that starts it exits at once (no child left for this process to reap)
+        argv = [sys.executable, "-m", __name__, KINDS[target.name.split("-")[0]], str(quick),
+                str(target), LIBRARY, str(_index_of(quick) or ""), str(lock.fileno())]
+        with open(target.parent / "background.log", "ab") as log:
+            subprocess.run(["sh", "-c", '"$@" &', "sh", *argv], pass_fds=(lock.fileno(),),
+                           start_new_session=True, stdin=subprocess.DEVNULL, stdout=log,
+                           stderr=log, check=True)
+
+
+def _index_of(quick: Path) -> Path | None:
+    """The index entry the optimised twin of ``quick`` is to be found by: the one whose
+    quick twin names ``quick`` (none for a model without a structure digest)."""
+    for entry in (quick.parent / "index").glob(f"*{QUICK}"):
+        try:
+            if entry.read_text().strip() == quick.name:
+                return entry.with_name(entry.name[:-len(QUICK)])
+        except OSError:
+            continue
+    return None
 
 
 def _buildable(quick: Path) -> bool:

@@ -176,7 +176,7 @@ class NativeSensitivity:
         self._load(target)
 
     def _load(self, folder: Path) -> None:
-        self.dll = ctypes.CDLL(str(folder / LIBRARY))
+        self.directory, self.dll = folder, ctypes.CDLL(str(folder / LIBRARY))
         self.b = ctypes.cast(self.dll.cd_sens_b, ctypes.c_void_p).value
         self.b_work = ctypes.cast(self.dll.cd_sens_b_work, ctypes.c_void_p).value
         self._dq = LibraryFunction(self.dll, "cd_sens_dq")
@@ -188,6 +188,8 @@ class NativeSensitivity:
         """As solve/native.py ``NativeLibrary.refresh``."""
         if first_use.installed(self.optimised, LIBRARY):
             self._load(self.optimised)
+        elif self.optimised is not None:
+            first_use.ran_on(self.directory)
 
     def dq_dp(self, p) -> np.ndarray:
         """Nonzeros of dq/dp_chosen (column-major, the pattern of cd_sens_b's input 5)."""

@@ -95,10 +95,13 @@ class NativeLibrary:
         self.optimised = first_use.optimised_twin(folder)
 
     def refresh(self) -> None:
-        """Switch a quick library to the optimised one once its build is installed (a
-        stat while it is not; the quick one stays mapped for whatever still points into it)."""
+        """Before a run: switch a quick library to the optimised one once its build is
+        installed (the quick one stays mapped for whatever still points into it); while
+        it is not, count the run on the quick one (its third starts the build)."""
         if first_use.installed(self.optimised, LIBRARY):
             self._load(self.optimised)
+        elif self.optimised is not None:
+            first_use.ran_on(self.directory)
 
 
 @lru_cache(maxsize=32)

@@ -35,7 +35,7 @@ from crashdae.workflows.sensitivity import default_parameters, sensitivities
 from crashdae.workflows.verify import build
 from crashdae.codegen.ccode import LibraryFunction
 from crashdae.codegen.generate import write_sources
-from crashdae.codegen.first_use import QUICK_MAKE_VARS, wait_for_builds
+from crashdae.codegen.first_use import QUICK, QUICK_MAKE_VARS, optimise
 from crashdae.codegen.library import build_library
 from crashdae.solve.fixed import FixedStepSolver
 
@@ -269,7 +269,7 @@ def first_use(say, repeats: int, quick: bool) -> None:
                 wall, solver_s = _crash_command(args, cache, mode)
                 walls[mode].append((wall, solver_s))
                 if mode == "tiered":
-                    optimised.append(_optimised_after(cache) + wall)
+                    optimised.append(_optimised_after(cache))
     full, tiered = (sorted(walls[m])[len(walls[m]) // 2] for m in walls)
     say()
     say("first use of a structure: crashdae crash " + " ".join(args) + " (new cache, driver "
@@ -277,8 +277,8 @@ def first_use(say, repeats: int, quick: bool) -> None:
     say(f"  optimised build first (full)  {full[0]:6.2f} s of process wall (run {full[1]:.3f} s)")
     ready = statistics.median(wall - run for wall, run in walls["tiered"])
     say(f"  by tcc first (tiered)         {tiered[0]:6.2f} s of process wall (run {tiered[1]:.3f} "
-        f"s): {tiered[0] / full[0]:.2f}x; the optimised library installed "
-        f"{statistics.median(optimised):.1f} s after the start")
+        f"s): {tiered[0] / full[0]:.2f}x; its optimised build, started after it (as its "
+        f"third run or a sweep starts it), installed {statistics.median(optimised):.1f} s later")
     say(f"  ready to run by tcc within {ready:.2f} s (the process wall less its run; target <= 5 s)")
 
 
@@ -295,9 +295,11 @@ def _crash_command(args, cache: Path, mode: str) -> tuple[float, float]:
 
 
 def _optimised_after(cache: Path) -> float:
-    """Seconds until the background build in ``cache`` is installed."""
+    """Seconds from starting the optimised build of the quick library in ``cache`` (the
+    one structure a first-use command built) until it is installed."""
+    (quick,) = cache.glob(f"native-*{QUICK}")
     t0 = time.perf_counter()
-    wait_for_builds(cache)
+    optimise(quick)
     return time.perf_counter() - t0
 
 

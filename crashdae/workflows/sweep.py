@@ -289,9 +289,9 @@ def sort_when_finished(out: Path, spec: SweepSpec) -> None:
 def warm(spec: SweepSpec) -> None:
     """Build the base case's model and solver, with the library its rows use, once in
     this process: forked local workers inherit them (Dask workers build their own,
-    once each).  A structure's first use on the native backend waits for its optimised
-    library (codegen/first_use.py), not for other structures' builds: a sweep's rows
-    would run about 3x slower on the quick one."""
+    once each).  A structure's first use on the native backend starts its optimised
+    build at once and waits for it (codegen/first_use.py), not for other structures'
+    builds: a sweep's rows would run about 3x slower on the quick one."""
     try:
         case = spec.case()
         model = case.model()
@@ -299,7 +299,7 @@ def warm(spec: SweepSpec) -> None:
     except ConfigError:
         return                          # the rows themselves will say what is wrong
     library = getattr(solver, "lib", None)          # the native backend's compiled model
-    first_use.wait_for(library.optimised if library is not None else None)
+    first_use.optimise(library.directory if library is not None else None)
 
 
 #: a local pool worker's sweep, inherited at the fork: a task is then the row's index
