@@ -43,7 +43,8 @@ def test_the_first_use_runs_on_tcc_then_switches_to_the_optimised_build(bag, tmp
     assert optimised_folder == first_use.optimised_twin(lib.directory)
     # the runs before the RUNS_BEFORE_OPTIMISING-th start no build (in this process or
     # another: the count is the quick folder's)
-    runs = [_solve(lib, case, model) for _ in range(first_use.RUNS_BEFORE_OPTIMISING - 1)]
+    before = first_use.RUNS_BEFORE_OPTIMISING["native"] - 1
+    runs = [_solve(lib, case, model) for _ in range(before)]
     assert not list(tmp_path.glob(".*.optimising.lock"))
     first_use.wait_for_builds(tmp_path)
     assert not optimised_folder.exists() and lib.directory == quick_folder
@@ -73,7 +74,7 @@ def test_quick_mode_starts_no_build_and_tiered_mode_restarts_one(bag, tmp_path, 
     case, model, record = bag
     monkeypatch.setenv("CRASHDAE_BUILD", "quick")
     quick = native.NativeLibrary(model, record, tmp_path)
-    for _ in range(first_use.RUNS_BEFORE_OPTIMISING):
+    for _ in range(first_use.RUNS_BEFORE_OPTIMISING["native"]):
         _solve(quick, case, model)
     first_use.wait_for_builds(tmp_path)
     assert not library.valid(quick.optimised, library.LIBRARY)

@@ -6,11 +6,11 @@ code that runs about 3x slower (a crash run 0.75-0.81 s against 0.26-0.28 s).  B
 evaluate the same C operations in IEEE double (no reassociation, no contraction on
 x86-64), so the results are the same.  A first use therefore builds the model's
 parts by tcc into ``<folder>.quick`` and runs at once.  Every run on a quick library
-counts itself in the folder (``RUNS``, any process); at the ``RUNS_BEFORE_OPTIMISING``-th
-a detached process (``python -m crashdae.codegen.first_use``) builds the optimised
-library from the same sources, installs it as the cache folder with its index entry,
-and the native backend switches to it at its next run (solve/native.py
-``NativeLibrary.refresh``).  A structure run once or twice (a look at one case) so
+counts itself in the folder (``RUNS``, any process); at the third (a model library; the
+80th for a sensitivity library: ``RUNS_BEFORE_OPTIMISING``) a detached process
+(``python -m crashdae.codegen.first_use``) builds the optimised library from the same
+sources, installs it as the cache folder with its index entry, and the native backend
+switches to it at its next run (solve/native.py ``NativeLibrary.refresh``).  A structure run once or twice (a look at one case) so
 never spends gcc's 12-15 s of CPU on a library nothing would run on.  Background
 builds of one cache run one at a time; a process that needs the optimised library
 before a long job (a sweep) starts its build at once and waits for it (``optimise``).
@@ -41,9 +41,13 @@ MODES = ("tiered", "full", "quick")
 QUICK_MAKE_VARS = ("MODEL_CC=tcc", "COLD_CC=tcc", "DERIVED_CC=tcc",
                    "MODEL_CFLAGS=", "COLD_CFLAGS=", "DERIVED_CFLAGS=")
 QUICK = ".quick"
-#: runs on a quick library before its optimised build starts (the third: the build's CPU,
-#: 12-15 s, pays for itself only over tens of runs; a sweep starts it at once)
-RUNS_BEFORE_OPTIMISING = 3
+#: runs on a quick library before its optimised build starts, by its folder's prefix (a
+#: sweep starts it at once).  The model library (a crash run about 0.5 s slower on tcc's
+#: code; the build 12-15 s of CPU): at the third, so that a look at one case builds
+#: nothing and a script's loop loses two slow runs.  The sensitivity library (its dF/dp by
+#: tcc adds 0.02-0.1 s to a 0.8 s sensitivity run; the build about 4 s of CPU): once
+#: the runs on it have cost about what the build does (4 s / 0.05 s)
+RUNS_BEFORE_OPTIMISING = {"native": 3, "sens": 80}
 #: in a quick folder: one byte per run on its library, appended by every process
 RUNS = "runs"
 #: how a library is built, by its cache folder's prefix (codegen/library.py)
@@ -120,7 +124,7 @@ class FirstUse:
 
 def ran_on(quick: Path | None) -> None:
     """One more run on the quick library of folder ``quick`` (None, or an optimised
-    folder: nothing to count); from the ``RUNS_BEFORE_OPTIMISING``-th on, in ``tiered``
+    folder: nothing to count); from its ``RUNS_BEFORE_OPTIMISING``-th on, in ``tiered``
     mode, its optimised build is started unless it is built or being built."""
     if quick is None or not quick.name.endswith(QUICK):
         return
@@ -130,7 +134,7 @@ def ran_on(quick: Path | None) -> None:
             count = runs.tell()
     except OSError:                                  # the cache went away: nothing to build
         return
-    if count >= RUNS_BEFORE_OPTIMISING and mode() == "tiered":
+    if count >= RUNS_BEFORE_OPTIMISING[quick.name.split("-")[0]] and mode() == "tiered":
         _background(quick)
 
 
