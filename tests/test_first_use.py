@@ -36,6 +36,7 @@ def _solve(lib: native.NativeLibrary, case, model):
 def test_the_first_use_runs_on_tcc_then_switches_to_the_optimised_build(bag, tmp_path,
                                                                         monkeypatch):
     monkeypatch.setenv("CRASHDAE_BUILD", "tiered")
+    monkeypatch.setattr(first_use, "_idle_core", lambda: True)
     case, model, record = bag
     lib = native.NativeLibrary(model, record, tmp_path)
     quick_folder, optimised_folder = lib.directory, lib.optimised
@@ -43,7 +44,7 @@ def test_the_first_use_runs_on_tcc_then_switches_to_the_optimised_build(bag, tmp
     assert optimised_folder == first_use.optimised_twin(lib.directory)
     # the runs before the RUNS_BEFORE_OPTIMISING-th start no build (in this process or
     # another: the count is the quick folder's)
-    before = first_use.RUNS_BEFORE_OPTIMISING["native"] - 1
+    before = first_use.RUNS_BEFORE_OPTIMISING - 1
     runs = [_solve(lib, case, model) for _ in range(before)]
     assert not list(tmp_path.glob(".*.optimising.lock"))
     first_use.wait_for_builds(tmp_path)
@@ -74,7 +75,8 @@ def test_quick_mode_starts_no_build_and_tiered_mode_restarts_one(bag, tmp_path, 
     case, model, record = bag
     monkeypatch.setenv("CRASHDAE_BUILD", "quick")
     quick = native.NativeLibrary(model, record, tmp_path)
-    for _ in range(first_use.RUNS_BEFORE_OPTIMISING["native"]):
+    monkeypatch.setattr(first_use, "_idle_core", lambda: True)
+    for _ in range(first_use.RUNS_BEFORE_OPTIMISING):
         _solve(quick, case, model)
     first_use.wait_for_builds(tmp_path)
     assert not library.valid(quick.optimised, library.LIBRARY)
@@ -85,6 +87,27 @@ def test_quick_mode_starts_no_build_and_tiered_mode_restarts_one(bag, tmp_path, 
     _solve(again, case, model)
     first_use.wait_for_builds(tmp_path)
     assert library.valid(quick.optimised, library.LIBRARY)
+
+
+def test_on_a_busy_machine_the_build_waits_until_the_slow_runs_cost_it(bag, tmp_path,
+                                                                       monkeypatch):
+    """No idle core: the runs on tcc's build must first lose about the optimised build's
+    CPU (QUICK_EXCESS of their wall against BUILD_CPU_S_PER_MB of the sources)."""
+    monkeypatch.setenv("CRASHDAE_BUILD", "tiered")
+    monkeypatch.setattr(first_use, "_idle_core", lambda: False)
+    case, model, record = bag
+    lib = native.NativeLibrary(model, record, tmp_path)
+    for _ in range(first_use.RUNS_BEFORE_OPTIMISING + 2):
+        _solve(lib, case, model)                         # a few ms each: far below the build
+    walls = [float(w) for w in (lib.directory / first_use.RUNS).read_text().split()]
+    build = first_use._build_cpu_s(lib.directory)
+    assert len(walls) == first_use.RUNS_BEFORE_OPTIMISING + 2
+    assert first_use.QUICK_EXCESS["native"] * sum(walls) < build
+    assert not list(tmp_path.glob(".*.optimising.lock"))
+    # a run long enough to bring the loss to the build's CPU starts it
+    first_use.ran_on(lib.directory, build / first_use.QUICK_EXCESS["native"])
+    first_use.wait_for_builds(tmp_path)
+    assert library.valid(lib.optimised, library.LIBRARY)
 
 
 def test_full_mode_builds_the_optimised_library_in_the_foreground(bag, tmp_path, monkeypatch):

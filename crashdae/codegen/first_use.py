@@ -6,12 +6,14 @@ code that runs about 3x slower (a crash run 0.75-0.81 s against 0.26-0.28 s).  B
 evaluate the same C operations in IEEE double (no reassociation, no contraction on
 x86-64), so the results are the same.  A first use therefore builds the model's
 parts by tcc into ``<folder>.quick`` and runs at once.  Every run on a quick library
-counts itself in the folder (``RUNS``, any process); at the third (a model library; the
-80th for a sensitivity library: ``RUNS_BEFORE_OPTIMISING``) a detached process
-(``python -m crashdae.codegen.first_use``) builds the optimised library from the same
-sources, installs it as the cache folder with its index entry, and the native backend
-switches to it at its next run (solve/native.py ``NativeLibrary.refresh``).  A structure run once or twice (a look at one case) so
-never spends gcc's 12-15 s of CPU on a library nothing would run on.  Background
+records itself in the folder (``RUNS``, any process).  From the third run on (``ran_on``)
+a detached process (``python -m crashdae.codegen.first_use``) builds the optimised
+library from the same sources, installs it as the cache folder with its index entry,
+and the native backend switches to it at its next run (solve/native.py
+``NativeLibrary.refresh``): at once where a core is idle, else once the slower runs
+have cost about the build's CPU.  A structure run once or twice (a look at one case)
+so never spends gcc's 12-15 s of CPU, and on a busy machine (the test suite) a
+structure run a few times does not take that CPU from the work that runs.  Background
 builds of one cache run one at a time; a process that needs the optimised library
 before a long job (a sweep) starts its build at once and waits for it (``optimise``).
 
@@ -41,14 +43,17 @@ MODES = ("tiered", "full", "quick")
 QUICK_MAKE_VARS = ("MODEL_CC=tcc", "COLD_CC=tcc", "DERIVED_CC=tcc",
                    "MODEL_CFLAGS=", "COLD_CFLAGS=", "DERIVED_CFLAGS=")
 QUICK = ".quick"
-#: runs on a quick library before its optimised build starts, by its folder's prefix (a
-#: sweep starts it at once).  The model library (a crash run about 0.5 s slower on tcc's
-#: code; the build 12-15 s of CPU): at the third, so that a look at one case builds
-#: nothing and a script's loop loses two slow runs.  The sensitivity library (its dF/dp by
-#: tcc adds 0.02-0.1 s to a 0.8 s sensitivity run; the build about 4 s of CPU): once
-#: the runs on it have cost about what the build does (4 s / 0.05 s)
-RUNS_BEFORE_OPTIMISING = {"native": 3, "sens": 80}
-#: in a quick folder: one byte per run on its library, appended by every process
+#: runs on a quick library before its optimised build may start (a sweep starts it at
+#: once): a look at one case or two builds nothing
+RUNS_BEFORE_OPTIMISING = 3
+#: what a run on a quick library loses against the optimised one, as a share of its wall,
+#: by the folder's prefix: the model's code by tcc runs about 3x slower (a crash run 0.8
+#: against 0.27 s); a sensitivity library's dF/dp by tcc adds 0.02-0.1 s to a 0.8 s run
+QUICK_EXCESS = {"native": 2 / 3, "sens": 0.06}
+#: the optimised build's CPU per MB of generated C (measured: 11.4 s for a crash model's
+#: 3.1 MB, 4.2 s for a sensitivity library's 1.3 MB)
+BUILD_CPU_S_PER_MB = 3.5
+#: in a quick folder: one line per run on its library (its solver wall, s), any process
 RUNS = "runs"
 #: how a library is built, by its cache folder's prefix (codegen/library.py)
 KINDS = {"native": "make", "sens": "shared"}
@@ -122,20 +127,37 @@ class FirstUse:
         return quick
 
 
-def ran_on(quick: Path | None) -> None:
-    """One more run on the quick library of folder ``quick`` (None, or an optimised
-    folder: nothing to count); from its ``RUNS_BEFORE_OPTIMISING``-th on, in ``tiered``
-    mode, its optimised build is started unless it is built or being built."""
+def ran_on(quick: Path | None, wall_s: float) -> None:
+    """A run of ``wall_s`` on the quick library of folder ``quick`` (None, or an optimised
+    folder: nothing to count).  From its ``RUNS_BEFORE_OPTIMISING``-th run on, in
+    ``tiered`` mode, its optimised build starts (unless it is built or being built) when
+    a core is idle, where the build's CPU costs nothing else, or else once the runs on the
+    quick library have lost about the build's CPU (rent or buy: within 2x of the better
+    choice whatever the number of runs still to come)."""
     if quick is None or not quick.name.endswith(QUICK):
         return
     try:
-        with open(quick / RUNS, "ab") as runs:
-            runs.write(b".")
-            count = runs.tell()
-    except OSError:                                  # the cache went away: nothing to build
+        with open(quick / RUNS, "a") as runs:
+            runs.write(f"{wall_s:.4f}\n")
+        walls = [float(w) for w in (quick / RUNS).read_text().split()]
+    except (OSError, ValueError):                # the cache went away: nothing to build
         return
-    if count >= RUNS_BEFORE_OPTIMISING[quick.name.split("-")[0]] and mode() == "tiered":
+    if len(walls) < RUNS_BEFORE_OPTIMISING or mode() != "tiered":
+        return
+    lost = QUICK_EXCESS[quick.name.split("-")[0]] * sum(walls)
+    if _idle_core() or lost >= _build_cpu_s(quick):
         _background(quick)
+
+
+def _idle_core() -> bool:
+    """The machine has a core to spare: its load over the last minute a core below its
+    count."""
+    return os.getloadavg()[0] <= len(os.sched_getaffinity(0)) - 1
+
+
+def _build_cpu_s(quick: Path) -> float:
+    """The optimised build's CPU for the sources of ``quick`` (``BUILD_CPU_S_PER_MB``)."""
+    return BUILD_CPU_S_PER_MB * sum(c.stat().st_size for c in quick.glob("*.c")) / 1e6
 
 
 def optimise(quick: Path | None) -> None:

@@ -188,8 +188,11 @@ class NativeSensitivity:
         """As solve/native.py ``NativeLibrary.refresh``."""
         if first_use.installed(self.optimised, LIBRARY):
             self._load(self.optimised)
-        elif self.optimised is not None:
-            first_use.ran_on(self.directory)
+
+    def ran(self, wall_s: float) -> None:
+        """As solve/native.py ``NativeLibrary.ran``."""
+        if self.optimised is not None:
+            first_use.ran_on(self.directory, wall_s)
 
     def dq_dp(self, p) -> np.ndarray:
         """Nonzeros of dq/dp_chosen (column-major, the pattern of cd_sens_b's input 5)."""

@@ -114,6 +114,7 @@ class IdaSolver:
         result = self._dense_output(np.array(T), np.array(Y), np.array(YP), p,
                                     events.hits_until(t_last), end_reason, t_last)
         stats["wall_s"] = time.perf_counter() - wall0
+        native_library(m, self.record).ran(stats["wall_s"])     # a quick library counts it
         result.stats = stats
         result.step_times = np.array(T)         # IDA's own steps (step-size studies)
         return result

@@ -96,12 +96,16 @@ class NativeLibrary:
 
     def refresh(self) -> None:
         """Before a run: switch a quick library to the optimised one once its build is
-        installed (the quick one stays mapped for whatever still points into it); while
-        it is not, count the run on the quick one (its third starts the build)."""
+        installed (a stat while it is not; the quick one stays mapped for whatever still
+        points into it)."""
         if first_use.installed(self.optimised, LIBRARY):
             self._load(self.optimised)
-        elif self.optimised is not None:
-            first_use.ran_on(self.directory)
+
+    def ran(self, wall_s: float) -> None:
+        """After a run of ``wall_s`` on this library: a quick one records it (its runs
+        start the optimised build, codegen/first_use.py ``ran_on``)."""
+        if self.optimised is not None:
+            first_use.ran_on(self.directory, wall_s)
 
 
 @lru_cache(maxsize=32)
@@ -151,6 +155,9 @@ class NativeSolver:
         res = _Result()
         self.lib.refresh()
         self.lib.dll.cd_simulate(p.ctypes.data_as(_dp), ctypes.byref(opt), ctypes.byref(res))
+        self.lib.ran(res.wall_s)
+        if names:
+            keep_alive[-1].ran(res.wall_s)            # the sensitivity library
         try:
             if res.status:
                 names = m.state_names + m.alg_names
