@@ -110,6 +110,46 @@ def test_on_a_busy_machine_the_build_waits_until_the_slow_runs_cost_it(bag, tmp_
     assert library.valid(lib.optimised, library.LIBRARY)
 
 
+def test_the_build_starts_once_the_slow_runs_cost_it_or_at_a_third_run_on_an_idle_core(
+        tmp_path, monkeypatch):
+    """ran_on's rule alone (the build itself recorded, not run): 1 MB of sources is a
+    build of BUILD_CPU_S_PER_MB seconds; a model library's run loses 2/3 of its wall."""
+    started = []
+    monkeypatch.setattr(first_use, "_background", started.append)
+    monkeypatch.setenv("CRASHDAE_BUILD", "tiered")
+
+    def folder(name):
+        quick = tmp_path / f"native-{name}{first_use.QUICK}"
+        quick.mkdir()
+        (quick / "model.c").write_bytes(b" " * 1_000_000)
+        return quick
+    build = first_use.BUILD_CPU_S_PER_MB
+    excess = first_use.QUICK_EXCESS["native"]
+    monkeypatch.setattr(first_use, "_idle_core", lambda: False)
+    busy = folder("busy")
+    for _ in range(first_use.RUNS_BEFORE_OPTIMISING + 1):
+        first_use.ran_on(busy, 0.1 * build / excess)     # each loses a tenth of the build
+    assert started == []
+    first_use.ran_on(busy, 0.7 * build / excess)         # 1.1 builds lost in all
+    assert started == [busy]
+    long = folder("long")
+    first_use.ran_on(long, 1.01 * build / excess)        # one run that costs the build
+    assert started == [busy, long]
+    monkeypatch.setattr(first_use, "_idle_core", lambda: True)
+    idle = folder("idle")
+    for _ in range(first_use.RUNS_BEFORE_OPTIMISING - 1):
+        first_use.ran_on(idle, 0.001)
+    assert started == [busy, long]
+    first_use.ran_on(idle, 0.001)
+    assert started == [busy, long, idle]
+    monkeypatch.setenv("CRASHDAE_BUILD", "quick")        # quick mode: counted, never built
+    never = folder("never")
+    first_use.ran_on(never, 10 * build / excess)
+    assert started == [busy, long, idle] and (never / first_use.RUNS).read_text() != ""
+    first_use.ran_on(tmp_path / "native-optimised", 1.0)  # an optimised folder: nothing
+    assert not (tmp_path / "native-optimised").exists()
+
+
 def test_full_mode_builds_the_optimised_library_in_the_foreground(bag, tmp_path, monkeypatch):
     monkeypatch.setenv("CRASHDAE_BUILD", "full")
     case, model, record = bag

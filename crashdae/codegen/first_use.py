@@ -6,14 +6,14 @@ code that runs about 3x slower (a crash run 0.75-0.81 s against 0.26-0.28 s).  B
 evaluate the same C operations in IEEE double (no reassociation, no contraction on
 x86-64), so the results are the same.  A first use therefore builds the model's
 parts by tcc into ``<folder>.quick`` and runs at once.  Every run on a quick library
-records itself in the folder (``RUNS``, any process).  From the third run on (``ran_on``)
-a detached process (``python -m crashdae.codegen.first_use``) builds the optimised
+records itself in the folder (``RUNS``, any process).  Once the slower runs have cost
+about the build's CPU, or from the third run on where a core is idle (``ran_on``), a
+detached process (``python -m crashdae.codegen.first_use``) builds the optimised
 library from the same sources, installs it as the cache folder with its index entry,
 and the native backend switches to it at its next run (solve/native.py
-``NativeLibrary.refresh``): at once where a core is idle, else once the slower runs
-have cost about the build's CPU.  A structure run once or twice (a look at one case)
-so never spends gcc's 12-15 s of CPU, and on a busy machine (the test suite) a
-structure run a few times does not take that CPU from the work that runs.  Background
+``NativeLibrary.refresh``).  A short look at a structure (a run or two) so spends
+none of gcc's 12-15 s of CPU, and on a busy machine (the test suite) a structure run
+a few times does not take that CPU from the work that runs.  Background
 builds of one cache run one at a time; a process that needs the optimised library
 before a long job (a sweep) starts its build at once and waits for it (``optimise``).
 
@@ -43,8 +43,8 @@ MODES = ("tiered", "full", "quick")
 QUICK_MAKE_VARS = ("MODEL_CC=tcc", "COLD_CC=tcc", "DERIVED_CC=tcc",
                    "MODEL_CFLAGS=", "COLD_CFLAGS=", "DERIVED_CFLAGS=")
 QUICK = ".quick"
-#: runs on a quick library before its optimised build may start (a sweep starts it at
-#: once): a look at one case or two builds nothing
+#: runs on a quick library before an idle core starts its optimised build (a sweep starts
+#: it at once): a look at one case or two builds nothing
 RUNS_BEFORE_OPTIMISING = 3
 #: what a run on a quick library loses against the optimised one, as a share of its wall,
 #: by the folder's prefix: the model's code by tcc runs about 3x slower (a crash run 0.8
@@ -129,11 +129,11 @@ class FirstUse:
 
 def ran_on(quick: Path | None, wall_s: float) -> None:
     """A run of ``wall_s`` on the quick library of folder ``quick`` (None, or an optimised
-    folder: nothing to count).  From its ``RUNS_BEFORE_OPTIMISING``-th run on, in
-    ``tiered`` mode, its optimised build starts (unless it is built or being built) when
-    a core is idle, where the build's CPU costs nothing else, or else once the runs on the
-    quick library have lost about the build's CPU (rent or buy: within 2x of the better
-    choice whatever the number of runs still to come)."""
+    folder: nothing to count).  In ``tiered`` mode its optimised build starts (unless it
+    is built or being built) once the runs on the quick library have lost about the
+    build's CPU (rent or buy: within 2x of the better choice whatever the number of runs
+    still to come), or from its ``RUNS_BEFORE_OPTIMISING``-th run on when a core is idle,
+    where the build's CPU costs nothing else."""
     if quick is None or not quick.name.endswith(QUICK):
         return
     try:
@@ -142,10 +142,10 @@ def ran_on(quick: Path | None, wall_s: float) -> None:
         walls = [float(w) for w in (quick / RUNS).read_text().split()]
     except (OSError, ValueError):                # the cache went away: nothing to build
         return
-    if len(walls) < RUNS_BEFORE_OPTIMISING or mode() != "tiered":
+    if mode() != "tiered":
         return
     lost = QUICK_EXCESS[quick.name.split("-")[0]] * sum(walls)
-    if _idle_core() or lost >= _build_cpu_s(quick):
+    if lost >= _build_cpu_s(quick) or len(walls) >= RUNS_BEFORE_OPTIMISING and _idle_core():
         _background(quick)
 
 
