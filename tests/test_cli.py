@@ -1,6 +1,7 @@
 """Command line: outputs, and one-line errors with exit code 2 for bad input."""
 import csv
 import json
+import os
 import subprocess
 import sys
 import shutil
@@ -345,6 +346,27 @@ def test_history_output_step(tmp_path):
     bad = crashdae(*short, "--out", str(tmp_path / "bad"), "--output-step", "1.5e-5")
     assert bad.returncode == 2 and bad.stderr == (
         "error: --output-step: 1.5e-05 s is not a whole multiple of the output step 1e-05 s\n")
+
+
+@pytest.mark.parametrize("chosen, seen", [(None, "eager"), ("full", "full")])
+def test_a_study_starts_its_optimised_builds_after_the_first_run(tmp_path, monkeypatch,
+                                                                  chosen, seen):
+    """`crashdae study` runs in CRASHDAE_BUILD=eager unless the caller chose a mode
+    (codegen/first_use.py), and leaves the environment as it found it."""
+    import crashdae.app.study.bag_validation as study
+    modes = []
+
+    def run(out, **options):
+        modes.append(os.environ.get("CRASHDAE_BUILD"))
+        return out
+    monkeypatch.setattr(study, "run", run)
+    if chosen is None:
+        monkeypatch.delenv("CRASHDAE_BUILD", raising=False)
+    else:
+        monkeypatch.setenv("CRASHDAE_BUILD", chosen)
+    assert crashdae("study", "bag", "--out", str(tmp_path / "s")).returncode == 0
+    assert modes == [seen]
+    assert os.environ.get("CRASHDAE_BUILD") == chosen
 
 
 def test_the_same_study_may_run_again_with_other_display_options(tmp_path):

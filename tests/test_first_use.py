@@ -142,6 +142,12 @@ def test_the_build_starts_once_the_slow_runs_cost_it_or_at_a_third_run_on_an_idl
     assert started == [busy, long]
     first_use.ran_on(idle, 0.001)
     assert started == [busy, long, idle]
+    monkeypatch.setenv("CRASHDAE_BUILD", "eager")        # eager mode: at the first run
+    monkeypatch.setattr(first_use, "_idle_core", lambda: False)
+    first = folder("eager")
+    first_use.ran_on(first, 0.001)
+    assert started == [busy, long, idle, first]
+    started.remove(first)
     monkeypatch.setenv("CRASHDAE_BUILD", "quick")        # quick mode: counted, never built
     never = folder("never")
     first_use.ran_on(never, 10 * build / excess)
@@ -193,7 +199,7 @@ def test_an_unknown_build_mode_is_refused_by_name(monkeypatch, models):
                           capture_output=True, text=True)
     assert done.returncode == 2
     assert done.stderr.strip().splitlines()[-1] == (
-        "error: environment: CRASHDAE_BUILD: 'fast' is not one of tiered, full, quick")
+        "error: environment: CRASHDAE_BUILD: 'fast' is not one of tiered, eager, full, quick")
 
 
 def test_a_sweep_starts_its_workers_on_the_optimised_library(models, tmp_path, monkeypatch):

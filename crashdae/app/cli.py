@@ -15,6 +15,7 @@ from crashdae.core.result import SolverError
 from crashdae.core.schema import ConfigError
 from crashdae.core.terminal import library_output_captured, summary_line, warning_lines
 from crashdae.core.process import one_blas_thread
+from crashdae.codegen import first_use
 from crashdae.solve.idas import MIN_ATOL, MIN_RTOL
 from crashdae.workflows import keys
 from crashdae.workflows.export import export_case
@@ -199,7 +200,10 @@ def _cmd_study(args) -> int:
     request = {k: v for k, v in options.items() if k not in ("progress", "jobs")}  # not results
     claim_folder(args.out, "study.json", {"study": args.name, **request}, "study")
     study = importlib.import_module(f"crashdae.app.study.{STUDIES[args.name]}")
-    print(f"wrote {study.run(args.out, **options)}")
+    # a study runs its structures again, and is run again: each structure's optimised
+    # build starts after its first run (codegen/first_use.py), unless the caller chose
+    with first_use.mode_unless_chosen("eager"):
+        print(f"wrote {study.run(args.out, **options)}")
     return 0
 
 

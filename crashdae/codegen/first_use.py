@@ -17,8 +17,10 @@ a few times does not take that CPU from the work that runs.  Background
 builds of one cache run one at a time; a process that needs the optimised library
 before a long job (a sweep) starts its build at once and waits for it (``optimise``).
 
-``CRASHDAE_BUILD`` chooses: ``tiered`` (the default, as above), ``full`` (the
-optimised build in the foreground, as without tcc) or ``quick`` (tcc only, no
+``CRASHDAE_BUILD`` chooses: ``tiered`` (the default, as above), ``eager`` (as tiered,
+the optimised build started after the first run: a job that will run its structures
+again, such as ``crashdae study``, which sets it unless the caller chose), ``full``
+(the optimised build in the foreground, as without tcc) or ``quick`` (tcc only, no
 background build: for a cache that serves one short job).
 """
 from __future__ import annotations
@@ -29,6 +31,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 from crashdae.codegen.library import (LIBRARY, MANIFEST, build_library, compile_shared,
@@ -38,7 +41,7 @@ from crashdae.core.files import CACHE_DIR
 from crashdae.core.schema import ConfigError
 from crashdae.core.terminal import waiting
 
-MODES = ("tiered", "full", "quick")
+MODES = ("tiered", "eager", "full", "quick")
 #: every generated part by tcc, unoptimised (the driver stays gcc's: it is kept compiled)
 QUICK_MAKE_VARS = ("MODEL_CC=tcc", "COLD_CC=tcc", "DERIVED_CC=tcc",
                    "MODEL_CFLAGS=", "COLD_CFLAGS=", "DERIVED_CFLAGS=")
@@ -74,6 +77,20 @@ def mode() -> str:
         raise ConfigError("environment", "CRASHDAE_BUILD",
                           f"{chosen!r} is not one of {', '.join(MODES)}")
     return chosen
+
+
+@contextmanager
+def mode_unless_chosen(default: str):
+    """``CRASHDAE_BUILD`` as ``default`` within (and in the processes started there),
+    unless it is set."""
+    if "CRASHDAE_BUILD" in os.environ:
+        yield
+        return
+    os.environ["CRASHDAE_BUILD"] = default
+    try:
+        yield
+    finally:
+        os.environ.pop("CRASHDAE_BUILD", None)
 
 
 def quick_twin(path: Path) -> Path:
@@ -133,7 +150,7 @@ def ran_on(quick: Path | None, wall_s: float) -> None:
     is built or being built) once the runs on the quick library have lost about the
     build's CPU (rent or buy: within 2x of the better choice whatever the number of runs
     still to come), or from its ``RUNS_BEFORE_OPTIMISING``-th run on when a core is idle,
-    where the build's CPU costs nothing else."""
+    where the build's CPU costs nothing else; in ``eager`` mode at once."""
     if quick is None or not quick.name.endswith(QUICK):
         return
     try:
@@ -142,11 +159,13 @@ def ran_on(quick: Path | None, wall_s: float) -> None:
         walls = [float(w) for w in (quick / RUNS).read_text().split()]
     except (OSError, ValueError):                # the cache went away: nothing to build
         return
-    if mode() != "tiered":
-        return
-    lost = QUICK_EXCESS[quick.name.split("-")[0]] * sum(walls)
-    if lost >= _build_cpu_s(quick) or len(walls) >= RUNS_BEFORE_OPTIMISING and _idle_core():
+    chosen = mode()
+    if chosen == "eager":
         _background(quick)
+    elif chosen == "tiered":
+        lost = QUICK_EXCESS[quick.name.split("-")[0]] * sum(walls)
+        if lost >= _build_cpu_s(quick) or len(walls) >= RUNS_BEFORE_OPTIMISING and _idle_core():
+            _background(quick)
 
 
 def _idle_core() -> bool:
