@@ -253,9 +253,9 @@ def command_line(say, repeats: int, quick: bool) -> None:
 def first_use(say, repeats: int, quick: bool) -> None:
     """``crashdae crash`` on a structure the cache has not seen (the driver's object kept
     from an earlier one): process wall to the first result (less the run: to ready to
-    run), built by tcc first (CRASHDAE_BUILD=tiered, codegen/first_use.py; until the
-    optimised library is installed in the background) or optimised in the foreground
-    (full)."""
+    run), built by tcc first (CRASHDAE_BUILD=tiered, codegen/first_use.py; its
+    optimised build then started as a sweep starts it, and timed to its install) or
+    optimised in the foreground (full)."""
     args = TARGET_RUN + (["--set", "scenario.t_end_s=0.05"] if quick else [])
     with tempfile.TemporaryDirectory() as tmp:
         seed = Path(tmp) / "seed"
@@ -277,8 +277,8 @@ def first_use(say, repeats: int, quick: bool) -> None:
     say(f"  optimised build first (full)  {full[0]:6.2f} s of process wall (run {full[1]:.3f} s)")
     ready = statistics.median(wall - run for wall, run in walls["tiered"])
     say(f"  by tcc first (tiered)         {tiered[0]:6.2f} s of process wall (run {tiered[1]:.3f} "
-        f"s): {tiered[0] / full[0]:.2f}x; its optimised build, started after it (as its "
-        f"third run or a sweep starts it), installed {statistics.median(optimised):.1f} s later")
+        f"s): {tiered[0] / full[0]:.2f}x; its optimised build, started after it (as a sweep "
+        f"or enough runs start it), installed {statistics.median(optimised):.1f} s later")
     say(f"  ready to run by tcc within {ready:.2f} s (the process wall less its run; target <= 5 s)")
 
 
