@@ -190,6 +190,11 @@ def test_a_failed_background_build_says_why_in_the_cache_log(tmp_path):
     assert done.returncode == 1
     assert done.stderr.startswith(f"error: optimised build of {tmp_path / 'native-0'}: ")
     assert not (tmp_path / "native-0").exists()
+    # the quick folder remembers it: its runs do not start the build again
+    assert (quick / first_use.FAILED).read_text().strip() in done.stderr
+    (quick / "model.c").write_text("")                   # sources: buildable but for that
+    first_use._background(quick)
+    assert not list(tmp_path.glob(".*.optimising.lock"))
 
 
 def test_an_unknown_build_mode_is_refused_by_name(monkeypatch, models):

@@ -58,6 +58,8 @@ QUICK_EXCESS = {"native": 2 / 3, "sens": 0.06}
 BUILD_CPU_S_PER_MB = 3.5
 #: in a quick folder: one line per run on its library (its solver wall, s), any process
 RUNS = "runs"
+#: in a quick folder: its optimised build failed (the reason; not started again)
+FAILED = "optimise.failed"
 #: how a library is built, by its cache folder's prefix (codegen/library.py)
 KINDS = {"native": "make", "sens": "shared"}
 
@@ -190,9 +192,10 @@ def optimise(quick: Path | None) -> None:
 
 def _background(quick: Path) -> None:
     """Start the optimised build of the quick folder ``quick`` unless it is built or
-    being built, or its sources are gone."""
+    being built, its sources are gone, or it failed (``FAILED``: the reason is in the
+    cache's background.log; delete the quick folder to try again)."""
     target = optimised_twin(quick)
-    if valid(target, LIBRARY) or not _buildable(quick):
+    if valid(target, LIBRARY) or not _buildable(quick) or (quick / FAILED).exists():
         return
     with open(_running_lock(target), "w") as lock:
         try:
@@ -282,6 +285,10 @@ def main(argv: list[str]) -> int:
         build_optimised(kind, Path(quick), Path(target), library, Path(index) if index else None)
     except (OSError, RuntimeError) as err:           # the cache went away, or gcc failed
         print(f"error: optimised build of {target}: {err}", file=sys.stderr)
+        try:                                 # not tried again at every run on the quick one
+            (Path(quick) / FAILED).write_text(f"{err}\n")
+        except OSError:
+            pass
         return 1
     finally:
         os.close(int(fd))
