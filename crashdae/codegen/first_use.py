@@ -171,9 +171,13 @@ def ran_on(quick: Path | None, wall_s: float) -> None:
 
 
 def _idle_core() -> bool:
-    """The machine has a core to spare: its load over the last minute a core below its
-    count."""
-    return os.getloadavg()[0] <= len(os.sched_getaffinity(0)) - 1
+    """The machine has a core to spare: its load over the last minute a core below the
+    cores this process may use (no load average known: not idle)."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    try:
+        return os.getloadavg()[0] <= (cores or 1) - 1
+    except (OSError, AttributeError):
+        return False
 
 
 def _build_cpu_s(quick: Path) -> float:
