@@ -13,7 +13,7 @@ import pytest
 from crashdae import cases
 from crashdae.codegen import first_use, library
 from crashdae.core import cache
-from crashdae.solve import ida, native
+from crashdae.solve import forward, ida, native
 from crashdae.workflows import sweep
 from crashdae.workflows.run import plan_of
 
@@ -256,3 +256,21 @@ def test_the_ida_backend_switches_to_the_optimised_library_too(bag, tmp_path, mo
     first_use.optimise(lib.directory)
     solver = ida.IdaSolver(model, rtol=1e-6, atol=1e-8, record=record)
     assert lib.optimised is None and solver._dll is lib.dll is not quick_dll
+
+
+def test_a_sensitivity_library_switches_to_its_optimised_build(bag, tmp_path, monkeypatch):
+    """The sensitivity library has a name of its own (library.SENS_LIBRARY): its optimised
+    build installs that library, and refresh() finds it and switches; the same dF/dp."""
+    monkeypatch.setenv("CRASHDAE_BUILD", "tiered")
+    case, model, record = bag
+    names = ("bag.semi_axis_y_m",)
+    lib = forward.NativeSensitivity(model, record, names, tmp_path)
+    quick_folder = lib.directory
+    assert quick_folder.name.startswith("sens-") and quick_folder.name.endswith(first_use.QUICK)
+    p = case.parameters(model)
+    dq_quick = lib.dq_dp(p)
+    first_use.optimise(lib.directory)
+    assert library.valid(lib.optimised, library.SENS_LIBRARY)
+    lib.refresh()
+    assert lib.directory == first_use.optimised_twin(quick_folder) and lib.optimised is None
+    np.testing.assert_array_equal(lib.dq_dp(p), dq_quick)

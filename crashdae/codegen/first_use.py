@@ -34,9 +34,9 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
-from crashdae.codegen.library import (LIBRARY, MANIFEST, build_library, compile_shared,
-                                      describe, indexed, install, one_builder, valid,
-                                      write_index)
+from crashdae.codegen.library import (LIBRARY, MANIFEST, SENS_LIBRARY, build_library,
+                                      compile_shared, describe, indexed, install,
+                                      one_builder, valid, write_index)
 from crashdae.core.files import CACHE_DIR
 from crashdae.core.schema import ConfigError
 from crashdae.core.terminal import waiting
@@ -60,8 +60,9 @@ BUILD_CPU_S_PER_MB = 3.5
 RUNS = "runs"
 #: in a quick folder: its optimised build failed (the reason; not started again)
 FAILED = "optimise.failed"
-#: how a library is built, by its cache folder's prefix (codegen/library.py)
-KINDS = {"native": "make", "sens": "shared"}
+#: how a library is built and what it is called, by its cache folder's prefix
+#: (codegen/library.py)
+KINDS = {"native": ("make", LIBRARY), "sens": ("shared", SENS_LIBRARY)}
 
 
 def _build(kind: str, src: Path, library: str, cache_dir: Path, quick: bool) -> None:
@@ -110,12 +111,36 @@ def installed(folder: Path | None, library: str) -> bool:
     return folder is not None and folder.is_dir() and valid(folder, library)
 
 
+class Switching:
+    """A loaded library that may be a quick one: ``directory`` (its folder) and
+    ``optimised`` (its optimised twin, None once loaded) kept by ``_load(folder)``."""
+
+    directory: Path
+    optimised: Path | None
+
+    def refresh(self) -> None:
+        """Before a run: switch a quick library to the optimised one once its build is
+        installed (a stat while it is not; the quick one stays mapped for whatever still
+        points into it)."""
+        if self.optimised is not None and installed(self.optimised, _kind(self.optimised)[1]):
+            self._load(self.optimised)
+
+    def ran(self, wall_s: float) -> None:
+        """After a run of ``wall_s`` on this library: a quick one records it (its runs
+        start the optimised build: ``ran_on``)."""
+        if self.optimised is not None:
+            ran_on(self.directory, wall_s)
+
+    def _load(self, folder: Path) -> None:
+        raise NotImplementedError
+
+
 class FirstUse:
     """``codegen/library.py`` ``cached_library``'s stand-in for a library that is not
-    built yet, built the ``kind`` way (``_build``)."""
+    built yet, built the way of its folder's prefix (``KINDS``, ``_build``)."""
 
-    def __init__(self, cache_dir: Path, kind: str = "make"):
-        self.cache_dir, self.kind, self.mode = Path(cache_dir), kind, mode()
+    def __init__(self, cache_dir: Path):
+        self.cache_dir, self.mode = Path(cache_dir), mode()
 
     def indexed(self, index: Path | None, library: str) -> Path | None:
         """A quick folder built earlier (its runs start the optimised build: ``ran_on``)."""
@@ -135,7 +160,7 @@ class FirstUse:
             try:
                 with waiting(f"compiling {describe(target)} by tcc (first use of this "
                              "structure; the optimised build follows if it runs again)"):
-                    _build(self.kind, src, library, self.cache_dir, quick=True)
+                    _build(_kind(target)[0], src, library, self.cache_dir, quick=True)
             except RuntimeError:                 # tcc refused the code: the optimised build
                 for built in [*src.glob("*.o"), *src.glob("*.so")]:   # (make would keep them)
                     built.unlink()
@@ -199,7 +224,8 @@ def _background(quick: Path) -> None:
     being built, its sources are gone, or it failed (``FAILED``: the reason is in the
     cache's background.log; delete the quick folder to try again)."""
     target = optimised_twin(quick)
-    if valid(target, LIBRARY) or not _buildable(quick) or (quick / FAILED).exists():
+    kind, library = _kind(target)
+    if valid(target, library) or not _buildable(quick) or (quick / FAILED).exists():
         return
     with open(_running_lock(target), "w") as lock:
         try:
@@ -208,12 +234,17 @@ def _background(quick: Path) -> None:
             return                                   # another process builds it
         # the build inherits the locked file and holds the lock until it is done; the
         # shell that starts it exits at once (no child left for this process to reap)
-        argv = [sys.executable, "-m", __name__, KINDS[target.name.split("-")[0]], str(quick),
-                str(target), LIBRARY, str(_index_of(quick) or ""), str(lock.fileno())]
+        argv = [sys.executable, "-m", __name__, kind, str(quick), str(target), library,
+                str(_index_of(quick) or ""), str(lock.fileno())]
         with open(target.parent / "background.log", "ab") as log:
             subprocess.run(["sh", "-c", '"$@" &', "sh", *argv], pass_fds=(lock.fileno(),),
                            start_new_session=True, stdin=subprocess.DEVNULL, stdout=log,
                            stderr=log, check=True)
+
+
+def _kind(target: Path) -> tuple[str, str]:
+    """How the library of the cache folder ``target`` is built, and its name (``KINDS``)."""
+    return KINDS[target.name.split("-")[0]]
 
 
 def _index_of(quick: Path) -> Path | None:

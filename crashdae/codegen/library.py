@@ -35,6 +35,8 @@ from crashdae.core.terminal import waiting
 MANIFEST = "library.sha1"
 #: the model library that the exported Makefile builds (solve/native.py loads it)
 LIBRARY = "libcrashdae_model.so"
+#: the sensitivity library (solve/forward.py loads it)
+SENS_LIBRARY = "libcrashdae_sens.so"
 #: what a build compiles, by its folder's prefix (the line shown while it compiles)
 WHAT = {"native": "the model", "sens": "the model's sensitivity equations"}
 

@@ -41,9 +41,7 @@ from crashdae.codegen.ccode import LibraryFunction
 from crashdae.codegen.generate import generate_c, model_functions
 from crashdae.core.files import CACHE_DIR
 from crashdae.codegen import first_use
-from crashdae.codegen.library import cached_library, compile_shared
-
-LIBRARY = "libcrashdae_sens.so"
+from crashdae.codegen.library import SENS_LIBRARY as LIBRARY, cached_library, compile_shared
 
 
 class SensitivitySystem:
@@ -149,7 +147,7 @@ class StateSensitivities:
 
 
 # -- the native backend's generated dF/dp ----------------------------------------------
-class NativeSensitivity:
+class NativeSensitivity(first_use.Switching):
     """``cd_sens_b(t, y, y', p, q, dq/dp) -> dF/dp`` of the chosen parameters, compiled:
     dF/dp_j = dF/dp_j|q + dF/dq dq/dp_j over the q's that depend on the p_j.
 
@@ -171,7 +169,7 @@ class NativeSensitivity:
         key = None if digest is None else hashlib.sha1(
             f"{digest}\0{record!r}\0{names!r}".encode()).hexdigest()[:16]
         target = cached_library("sens", LIBRARY, write, lambda src: compile_shared(src, LIBRARY),
-                                key, cache_dir, first_use.FirstUse(cache_dir, "shared"))
+                                key, cache_dir, first_use.FirstUse(cache_dir))
         self._nx = m.nx
         self._load(target)
 
@@ -183,16 +181,6 @@ class NativeSensitivity:
         self._dx0 = LibraryFunction(self.dll, "cd_sens_dx0")
         #: the optimised library a quick one (codegen/first_use.py) waits for, or None
         self.optimised = first_use.optimised_twin(folder)
-
-    def refresh(self) -> None:
-        """As solve/native.py ``NativeLibrary.refresh``."""
-        if first_use.installed(self.optimised, LIBRARY):
-            self._load(self.optimised)
-
-    def ran(self, wall_s: float) -> None:
-        """As solve/native.py ``NativeLibrary.ran``."""
-        if self.optimised is not None:
-            first_use.ran_on(self.directory, wall_s)
 
     def dq_dp(self, p) -> np.ndarray:
         """Nonzeros of dq/dp_chosen (column-major, the pattern of cd_sens_b's input 5)."""

@@ -61,7 +61,7 @@ class _Result(ctypes.Structure):
         ("outputs_borrowed", ctypes.c_int)]
 
 
-class NativeLibrary:
+class NativeLibrary(first_use.Switching):
     """The shared library of one model structure and recorded-output set."""
 
     def __init__(self, model: Model, record: tuple[str, ...], cache_dir: Path = CACHE_DIR):
@@ -93,19 +93,6 @@ class NativeLibrary:
         self.directory, self.dll = folder, dll
         #: the optimised library a quick one (codegen/first_use.py) waits for, or None
         self.optimised = first_use.optimised_twin(folder)
-
-    def refresh(self) -> None:
-        """Before a run: switch a quick library to the optimised one once its build is
-        installed (a stat while it is not; the quick one stays mapped for whatever still
-        points into it)."""
-        if first_use.installed(self.optimised, LIBRARY):
-            self._load(self.optimised)
-
-    def ran(self, wall_s: float) -> None:
-        """After a run of ``wall_s`` on this library: a quick one records it (its runs
-        start the optimised build, codegen/first_use.py ``ran_on``)."""
-        if self.optimised is not None:
-            first_use.ran_on(self.directory, wall_s)
 
 
 @lru_cache(maxsize=32)
