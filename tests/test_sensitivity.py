@@ -17,6 +17,7 @@ from crashdae.cases import eh101 as aircraft
 from crashdae import bag
 from crashdae.app.cli import main
 from crashdae.solve.forward import sensitivity_system
+from crashdae.solve.native import NativeSolver
 from crashdae.workflows.sensitivity import sensitivities
 
 FD_BOUND = 0.01
@@ -125,6 +126,49 @@ def test_native_and_casadi_forward_sensitivities_agree():
                 assert x is None and y is None, key
                 continue
             assert abs(x - y) <= 1e-3 * abs(y), (key, prm, x, y)
+
+
+def _gas_crash():
+    return crash.load("models/eh101.toml", test=1, airbags="design1", airbag_model="gas")
+
+
+def test_a_sensitivity_run_takes_the_plain_runs_steps():
+    """The driver's exact corrector solves each step's (linear) sensitivity system in one
+    Newton step on that step's own matrix and never fails, so IDAS takes the plain run's
+    steps: a sensitivity run's results are the plain run's, bit for bit (IDAS's corrector,
+    iterating on the states' older matrix, failed 53 times on this run and moved 20 of its
+    21 values by up to 1e-5)."""
+    case = _gas_crash()
+    sens = sensitivities(case)
+    stats = sens.run.result.stats
+    assert stats["sens_newton_iters"] == stats["steps"]
+    assert stats["sens_newton_conv_fails"] == 0
+    plain = crash.simulate(case, solver="native")
+    assert plain.result.stats["steps"] == stats["steps"]
+    drop = lambda s: {k: v for k, v in s.items() if k != "solver"}
+    assert drop(sens.run.summary()) == drop(plain.summary())
+
+
+def test_the_exact_corrector_agrees_with_idas_own(monkeypatch):
+    """IDAS's own corrector (kept for `crashdae bench`'s side-by-side ratio) and the exact
+    one differ by IDAS's iteration error (its test stops within about rtol) and by the
+    steps its failures change, whose integration error in s, not error-tested, is not
+    bounded by rtol: at rtol 1e-9 the bound is 1e-6 relative, 1000 rtol (measured: 1.8e-8
+    at most, 4.9e-10 the median)."""
+    case, params = _gas_crash(), GAS[:2]
+    exact = sensitivities(case, params, rtol=1e-9, atol=1e-11)
+    monkeypatch.setattr(NativeSolver, "sensitivity_corrector", "idas")
+    idas = sensitivities(case, params, rtol=1e-9, atol=1e-11)
+    assert idas.run.result.stats["sens_newton_iters"] > exact.run.result.stats["steps"]
+    compared = []
+    for key in exact.results:
+        for prm in params:
+            a, b = exact.derivative(key, prm), idas.derivative(key, prm)
+            if a is None or b is None or b == 0:
+                assert a == b, (key, prm)
+                continue
+            compared.append(abs(a - b) / abs(b))
+    assert len(compared) >= 20 and max(compared) <= 1e-6, max(compared)
 
 
 def test_values_equal_the_run_summary():

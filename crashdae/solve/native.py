@@ -36,7 +36,7 @@ _dp, _ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
 class _Sensitivity(ctypes.Structure):
     _fields_ = [("ns", ctypes.c_int), ("s0", _dp), ("pbar", _dp), ("dq_dp", _dp),
                 ("b", ctypes.c_void_p), ("b_work", ctypes.c_void_p), ("error_control", ctypes.c_int),
-                ("s_keep", _dp), ("s_keep_cap", ctypes.c_long)]
+                ("idas_corrector", ctypes.c_int), ("s_keep", _dp), ("s_keep_cap", ctypes.c_long)]
 
 
 class _Options(ctypes.Structure):
@@ -108,6 +108,10 @@ class NativeSolver:
     #: on a gas-bag crash), and the sensitivities still agree with central differences
     #: of full runs to the tolerance the suite checks (tests/test_sensitivity.py)
     sensitivity_error_control = False
+    #: the sensitivities' corrector: "exact" (the driver's: one Newton step on the step's
+    #: own matrix, the BDF sensitivities to rounding, and the steps the plain run takes)
+    #: or "idas" (IDAS's, iterating on the states' older matrix; `crashdae bench` compares)
+    sensitivity_corrector = "exact"
 
     def __init__(self, model: Model, rtol: float = 1e-8, atol: float = 1e-8,
                  max_step_s: float | None = None, output_step_s: float = 1e-4,
@@ -186,7 +190,7 @@ class NativeSolver:
         ptr = lambda a: a.ctypes.data_as(_dp)
         sens = _Sensitivity(ns, ptr(s0), ptr(pbar), ptr(dq if dq.size else np.zeros(1)),
                             lib.b, lib.b_work, int(self.sensitivity_error_control),
-                            ptr(s_keep), cap)
+                            int(self.sensitivity_corrector == "idas"), ptr(s_keep), cap)
         return sens, s_keep, s0, pbar, dq, lib
 
     def _output_buffers(self, opt: _Options, t0: float, t_end: float) -> dict:

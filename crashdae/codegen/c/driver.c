@@ -36,6 +36,7 @@
 #include <idas/idas.h>
 #include <nvector/nvector_serial.h>
 #include <sunlinsol/sunlinsol_klu.h>
+#include <sundials/sundials_nonlinearsolver.h>
 #include <sunmatrix/sunmatrix_sparse.h>
 
 #include "crashdae_model.h"
@@ -166,7 +167,9 @@ typedef struct {
   fun sens_b;
   double *jac0, *b;                /* dF/dy (pattern above) and dF/dp of the chosen parameters */
   double sens_t, *sens_y;          /* the point jac0 and b belong to (IDAS asks several times) */
+  long sens_point;                 /* counts the points jac0 was evaluated at */
   N_Vector *yS;                    /* work: sensitivities at an output point */
+  SUNNonlinearSolver corrector;    /* the sensitivities' (exact_corrector) */
   dbuf s_keep;
   long sens_residual_evals;
 } run;
@@ -324,12 +327,92 @@ static int fast_linear_combination_array(int nvec, int nsum, realtype *c, N_Vect
   return 0;
 }
 
+/* SUNDIALS' serial vector kernels as Debian builds them run unoptimised (-O0: every
+ * operand loaded from and stored to the stack), and IDAS's own vector work was a third
+ * of a sensitivity run's instructions.  The operations below compute what
+ * nvector_serial.c computes, case by case (special values of the coefficients take
+ * fewer operations there, and so round differently), compiled with the driver. */
+
+/* z = a x + b y (z may be x or y) */
+static void linear_sum(sunindextype n, double a, const double *x, double b, const double *y,
+                       double *z) {
+  sunindextype i;
+  if (a == 1.0 && b == 1.0)        for (i = 0; i < n; i++) z[i] = x[i] + y[i];
+  else if (a == 1.0 && b == -1.0)  for (i = 0; i < n; i++) z[i] = x[i] - y[i];
+  else if (a == -1.0 && b == 1.0)  for (i = 0; i < n; i++) z[i] = y[i] - x[i];
+  else if (a == 1.0)               for (i = 0; i < n; i++) z[i] = b * y[i] + x[i];
+  else if (b == 1.0)               for (i = 0; i < n; i++) z[i] = a * x[i] + y[i];
+  else if (a == -1.0)              for (i = 0; i < n; i++) z[i] = b * y[i] - x[i];
+  else if (b == -1.0)              for (i = 0; i < n; i++) z[i] = a * x[i] - y[i];
+  else if (a == b)                 for (i = 0; i < n; i++) z[i] = a * (x[i] + y[i]);
+  else if (a == -b)                for (i = 0; i < n; i++) z[i] = a * (x[i] - y[i]);
+  else                             for (i = 0; i < n; i++) z[i] = a * x[i] + b * y[i];
+}
+
+static void fast_linear_sum(realtype a, N_Vector x, realtype b, N_Vector y, N_Vector z) {
+  linear_sum(NV_LENGTH_S(z), a, NV_DATA_S(x), b, NV_DATA_S(y), NV_DATA_S(z));
+}
+
+static int fast_linear_sum_array(int nvec, realtype a, N_Vector *X, realtype b, N_Vector *Y,
+                                 N_Vector *Z) {
+  for (int j = 0; j < nvec; j++)
+    linear_sum(NV_LENGTH_S(Z[j]), a, NV_DATA_S(X[j]), b, NV_DATA_S(Y[j]), NV_DATA_S(Z[j]));
+  return 0;
+}
+
+/* z = c x: 1 x and -1 x are x and -x exactly, the copy and negation nvector_serial.c makes */
+static void scale(sunindextype n, double c, const double *x, double *z) {
+  if (c == 1.0) { if (z != x) memmove(z, x, n * sizeof(double)); return; }
+  for (sunindextype i = 0; i < n; i++) z[i] = c * x[i];
+}
+
+static void fast_scale(realtype c, N_Vector x, N_Vector z) {
+  scale(NV_LENGTH_S(z), c, NV_DATA_S(x), NV_DATA_S(z));
+}
+
+static int fast_scale_array(int nvec, realtype *c, N_Vector *X, N_Vector *Z) {
+  for (int j = 0; j < nvec; j++) scale(NV_LENGTH_S(Z[j]), c[j], NV_DATA_S(X[j]), NV_DATA_S(Z[j]));
+  return 0;
+}
+
+static void fast_const(realtype c, N_Vector z) {
+  double *zd = NV_DATA_S(z);
+  for (sunindextype i = 0, n = NV_LENGTH_S(z); i < n; i++) zd[i] = c;
+}
+
+static void fast_abs(N_Vector x, N_Vector z) {
+  const double *xd = NV_DATA_S(x);
+  double *zd = NV_DATA_S(z);
+  for (sunindextype i = 0, n = NV_LENGTH_S(z); i < n; i++) zd[i] = fabs(xd[i]);
+}
+
+static void fast_inv(N_Vector x, N_Vector z) {
+  const double *xd = NV_DATA_S(x);
+  double *zd = NV_DATA_S(z);
+  for (sunindextype i = 0, n = NV_LENGTH_S(z); i < n; i++) zd[i] = 1.0 / xd[i];
+}
+
 static void fast_vector_ops(N_Vector v) {
   N_VEnableFusedOps_Serial(v, SUNTRUE);
   v->ops->nvlinearcombination = fast_linear_combination;
   v->ops->nvlinearcombinationvectorarray = fast_linear_combination_array;
   v->ops->nvwsqrsumlocal = fast_wsqrsum;
   v->ops->nvwrmsnorm = fast_wrmsnorm;
+  v->ops->nvlinearsum = fast_linear_sum;
+  v->ops->nvlinearsumvectorarray = fast_linear_sum_array;
+  v->ops->nvscale = fast_scale;
+  v->ops->nvscalevectorarray = fast_scale_array;
+  v->ops->nvconst = fast_const;
+  v->ops->nvabs = fast_abs;
+  v->ops->nvinv = fast_inv;
+}
+
+/* SUNMatZero_Sparse's work (values, row indices and column pointers to zero) */
+static int fast_matrix_zero(SUNMatrix A) {
+  memset(SM_DATA_S(A), 0, SM_NNZ_S(A) * sizeof(realtype));
+  memset(SM_INDEXVALS_S(A), 0, SM_NNZ_S(A) * sizeof(sunindextype));
+  memset(SM_INDEXPTRS_S(A), 0, (SM_NP_S(A) + 1) * sizeof(sunindextype));
+  return 0;
 }
 
 /* ---- IDA callbacks -------------------------------------------------------------- */
@@ -388,6 +471,7 @@ static int ida_sens_residual(int ns, realtype t, N_Vector yy, N_Vector yp, N_Vec
     const double *bin[6] = {&t, y, ypd, r->p, r->q, r->sens->dq_dp};
     if (fun_call(&r->sens_b, bin, 6, &r->b, 1)) return -1;
     r->sens_t = t;
+    r->sens_point++;
     memcpy(r->sens_y, y, ny * sizeof(double));
     memcpy(r->sens_y + ny, ypd, ny * sizeof(double));
   }
@@ -415,6 +499,151 @@ static int ida_sens_residual(int ns, realtype t, N_Vector yy, N_Vector yp, N_Vec
     for (int i = 0; i < ny; i++)
       if (!isfinite(out[j][i])) return 1;      /* recoverable: IDAS retries a shorter step */
   return 0;
+}
+
+/* ---- the sensitivities' corrector: one exact Newton step ------------------------
+ * With the states of a step converged, IDAS's BDF discretisation of eq. (1) of
+ * solve/forward.py, s' = s'_pred + cj (s - s_pred), is linear in the correction
+ * c = s - s_pred:  (dF/dy + cj dF/dy') c = -(residual at c = 0), the matrix taken at the
+ * converged state.  IDAS's own corrector iterates on it with the states' iteration matrix,
+ * formed at an earlier state and cj, until its rate test passes (two iterations a step on a
+ * crash, ten KLU solves for five parameters).  This corrector factors the matrix of the
+ * step itself (dF/dy is the cj = 0 Jacobian ida_sens_residual evaluates anyway; dF/dy' is
+ * the identity on the x rows) and solves for all parameters at once: the BDF
+ * sensitivities, to rounding, in one iteration, with no rate to guess. */
+typedef struct { N_Vector *vecs; int nvecs; booleantype own_vecs; } senswrapper;  /* SUNDIALS 6's
+                                   sensitivity wrapper vector (header not installed) */
+typedef struct {
+  run *r;
+  SUNNonlinSolSysFn residual;      /* IDAS's: s = s_pred + c, s' = s'_pred + cj c, then (1) */
+  N_Vector delta;                  /* a wrapper like the correction's */
+  klu_l_symbolic *symbolic;
+  klu_l_numeric *numeric;
+  klu_l_common common;
+  double *matrix, *rhs, factored_cj;
+  long factored_point;             /* r->sens_point of the factored matrix (0: none) */
+  sunindextype *x_diagonal;        /* where dF/dy' = 1 sits in the pattern */
+  int iters, fails;                /* of the last solve: IDAS adds them up */
+} exact_corrector;
+
+static int exact_factor(exact_corrector *c, double cj) {
+  run *r = c->r;
+  memcpy(c->matrix, r->jac0, r->jac_nnz * sizeof(double));
+  for (int i = 0; i < cd_nx; i++) c->matrix[c->x_diagonal[i]] += cj;
+  SuiteSparse_long *colptr = (SuiteSparse_long *)r->jac_colptr;
+  SuiteSparse_long *rowval = (SuiteSparse_long *)r->jac_rowval;
+  if (c->numeric && klu_l_refactor(colptr, rowval, c->matrix, c->symbolic, c->numeric,
+                                   &c->common) && klu_l_rcond(c->symbolic, c->numeric, &c->common)
+      && c->common.rcond > 3.7e-11)        /* SUNLinSol_KLU's limit, uround^(2/3) */
+    return 0;
+  if (c->numeric) klu_l_free_numeric(&c->numeric, &c->common);
+  c->numeric = klu_l_factor(colptr, rowval, c->matrix, c->symbolic, &c->common);
+  return c->numeric == NULL;
+}
+
+/* the step's matrix factored, once per point and cj (0) or not (1: singular) */
+static int exact_matrix(exact_corrector *c, double cj) {
+  run *r = c->r;
+  if (r->sens_point == c->factored_point && cj == c->factored_cj) return 0;
+  c->factored_point = 0;
+  if (exact_factor(c, cj)) return 1;
+  c->factored_point = r->sens_point;
+  c->factored_cj = cj;
+  return 0;
+}
+
+static int exact_solve(SUNNonlinearSolver nls, N_Vector y0, N_Vector ycor, N_Vector w,
+                       realtype tol, booleantype setup, void *mem) {
+  exact_corrector *c = nls->content;
+  run *r = c->r;
+  int ny = r->ny, ns = r->sens->ns;
+  double cj;
+  (void)y0; (void)w; (void)tol; (void)setup;
+  c->iters = c->fails = 0;
+  if (!c->delta && !(c->delta = N_VClone(ycor))) return SUN_NLS_MEM_FAIL;
+  senswrapper *wrapper = c->delta->content;
+  if (wrapper->nvecs != ns) return SUN_NLS_ILL_INPUT;  /* not SUNDIALS 6's wrapper */
+  int flag = c->residual(ycor, c->delta, mem);      /* also sets r->jac0 at this state */
+  if (flag) return flag;
+  IDAGetCurrentCj(mem, &cj);
+  N_Vector *d = wrapper->vecs;
+  for (int j = 0; j < ns; j++) {
+    const double *dj = N_VGetArrayPointer(d[j]);
+    for (int i = 0; i < ny; i++) c->rhs[(long)j * ny + i] = -dj[i];
+  }
+  if (exact_matrix(c, cj) || !klu_l_solve(c->symbolic, c->numeric, ny, ns, c->rhs, &c->common)) {
+    c->fails = 1;
+    return SUN_NLS_CONV_RECVR;                        /* singular: IDAS tries a shorter step */
+  }
+  for (int j = 0; j < ns; j++)
+    memcpy(N_VGetArrayPointer(d[j]), c->rhs + (long)j * ny, ny * sizeof(double));
+  N_VLinearSum(1.0, ycor, 1.0, c->delta, ycor);
+  c->iters = 1;
+  return SUN_NLS_SUCCESS;
+}
+
+static SUNNonlinearSolver_Type exact_type(SUNNonlinearSolver nls) {
+  (void)nls;
+  return SUNNONLINEARSOLVER_ROOTFIND;
+}
+static int exact_set_residual(SUNNonlinearSolver nls, SUNNonlinSolSysFn fn) {
+  ((exact_corrector *)nls->content)->residual = fn;
+  return 0;
+}
+static int exact_num_iters(SUNNonlinearSolver nls, long *n) {
+  *n = ((exact_corrector *)nls->content)->iters;
+  return 0;
+}
+static int exact_cur_iter(SUNNonlinearSolver nls, int *n) {
+  *n = ((exact_corrector *)nls->content)->iters;
+  return 0;
+}
+static int exact_num_fails(SUNNonlinearSolver nls, long *n) {
+  *n = ((exact_corrector *)nls->content)->fails;
+  return 0;
+}
+
+static int exact_free(SUNNonlinearSolver nls) {
+  if (!nls) return 0;
+  exact_corrector *c = nls->content;
+  if (c) {
+    if (c->delta) N_VDestroy(c->delta);
+    if (c->numeric) klu_l_free_numeric(&c->numeric, &c->common);
+    if (c->symbolic) klu_l_free_symbolic(&c->symbolic, &c->common);
+    free(c->matrix); free(c->rhs); free(c->x_diagonal); free(c);
+  }
+  SUNNonlinSolFreeEmpty(nls);
+  return 0;
+}
+
+/* the corrector for run r, or NULL where dF/dy' = 1 has no place in the pattern */
+static SUNNonlinearSolver exact_corrector_new(run *r, SUNContext ctx) {
+  sunindextype *diagonal = alloc(cd_nx > 0 ? cd_nx : 1, sizeof(sunindextype));
+  for (int i = 0; i < cd_nx; i++) {
+    diagonal[i] = -1;
+    for (sunindextype k = r->jac_colptr[i]; k < r->jac_colptr[i + 1]; k++)
+      if (r->jac_rowval[k] == i) diagonal[i] = k;
+    if (diagonal[i] < 0) { free(diagonal); return NULL; }
+  }
+  SUNNonlinearSolver nls = need(SUNNonlinSolNewEmpty(ctx), "SUNNonlinSolNewEmpty");
+  exact_corrector *c = alloc(1, sizeof(exact_corrector));
+  memset(c, 0, sizeof *c);
+  c->r = r;
+  c->x_diagonal = diagonal;
+  c->matrix = alloc(r->jac_nnz, sizeof(double));
+  c->rhs = alloc((long)r->ny * r->sens->ns, sizeof(double));
+  klu_l_defaults(&c->common);
+  c->symbolic = need(klu_l_analyze(r->ny, (SuiteSparse_long *)r->jac_colptr,
+                                   (SuiteSparse_long *)r->jac_rowval, &c->common), "klu_l_analyze");
+  nls->content = c;
+  nls->ops->gettype = exact_type;
+  nls->ops->solve = exact_solve;
+  nls->ops->free = exact_free;
+  nls->ops->setsysfn = exact_set_residual;
+  nls->ops->getnumiters = exact_num_iters;
+  nls->ops->getcuriter = exact_cur_iter;
+  nls->ops->getnumconvfails = exact_num_fails;
+  return nls;
 }
 
 /* IDAS's sensitivities at time t (within the last step) onto the kept points */
@@ -479,6 +708,8 @@ static int init_sensitivities(run *r, void *mem, SUNContext ctx, N_Vector yy, N_
   fun_init(&r->sens_b, S->b, S->b_work);
   int flag = consistent_sensitivities(r, ctx, yy, yp, s0, sp0, rS) ? IDA_ILL_INPUT : 0;
   if (!flag) flag = IDASensInit(mem, ns, IDA_STAGGERED, ida_sens_residual, s0, sp0);
+  if (!S->idas_corrector) r->corrector = exact_corrector_new(r, ctx);
+  if (!flag && r->corrector) flag = IDASetNonlinearSolverSensStg(mem, r->corrector);
   if (!flag) flag = IDASetSensParams(mem, NULL, (realtype *)S->pbar, NULL);
   if (!flag) flag = IDASensEEtolerances(mem);
   if (!flag) flag = IDASetSensErrCon(mem, S->error_control ? SUNTRUE : SUNFALSE);
@@ -517,6 +748,7 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
   SETUP(IDASetStopTime(mem, o->t_end));
   if (o->max_step > 0) SETUP(IDASetMaxStep(mem, o->max_step));
   SUNMatrix A = csc_matrix(cd_jacobian_sparsity_out(0), ctx);
+  A->ops->zero = fast_matrix_zero;
   r->jac_nnz = SM_NNZ_S(A);
   r->jac_colptr = alloc(ny + 1, sizeof(sunindextype));
   r->jac_rowval = alloc(r->jac_nnz, sizeof(sunindextype));
@@ -648,6 +880,7 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
   }
   free(dirs); free(found); free(r->jac_colptr); free(r->jac_rowval);
   IDAFree(&mem); SUNLinSolFree(LS); SUNMatDestroy(A);
+  if (r->corrector) SUNNonlinSolFree(r->corrector);
   N_VDestroy(yy); N_VDestroy(yp); N_VDestroy(atol); N_VDestroy(id);
   return status;
 }

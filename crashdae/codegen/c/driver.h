@@ -8,7 +8,7 @@
 #include "crashdae_model.h"
 
 /* Forward sensitivities s_j = dy/dp_j of ns chosen parameters (IDAS, staggered
- * corrector).  The sensitivity residual is dF/dy s_j + dF/dy' s_j' + dF/dp_j, with
+ * corrector: by default one exact Newton step a step, driver.c exact_corrector).  The sensitivity residual is dF/dy s_j + dF/dy' s_j' + dF/dp_j, with
  * dF/dy from cd_jacobian at cj = 0, dF/dy' s' = [s_x'; 0] (the residual is
  * [x' - f; g]) and dF/dp_j (total, through q) from `b`, a Function generated for
  * the chosen parameters (crashdae/solve/forward.py). */
@@ -21,6 +21,8 @@ typedef struct {
   const double *dq_dp;      /* nonzeros of dq/dp_chosen in the pattern of b's input 5 */
   cd_eval_fn b; cd_work_fn b_work;   /* (t, y, y', p, q, dq/dp) -> dF/dp (ny x ns, dense) */
   int error_control;        /* 1: sensitivities take part in IDAS's error test */
+  int idas_corrector;       /* 1: IDAS's own corrector, iterating on the states' iteration
+                             * matrix, instead of the driver's exact one (driver.c) */
   /* optional: the caller's buffer for s on the kept points (s_keep_cap doubles); the
    * result's s_keep is then NULL and the caller reads its own buffer */
   double *s_keep; long s_keep_cap;
