@@ -17,7 +17,6 @@ from crashdae.cases import eh101 as aircraft
 from crashdae import bag
 from crashdae.app.cli import main
 from crashdae.solve.forward import sensitivity_system
-from crashdae.solve.native import NativeSolver
 from crashdae.workflows.sensitivity import sensitivities
 
 FD_BOUND = 0.01
@@ -149,7 +148,7 @@ def test_a_sensitivity_run_takes_the_plain_runs_steps():
     assert drop(sens.run.summary()) == drop(plain.summary())
 
 
-def test_the_exact_corrector_agrees_with_idas_own(monkeypatch):
+def test_the_exact_corrector_agrees_with_idas_own():
     """IDAS's own corrector (kept for `crashdae bench`'s side-by-side ratio) and the exact
     one differ by IDAS's iteration error (its test stops within about rtol) and by the
     steps its failures change, whose integration error in s, not error-tested, is not
@@ -157,8 +156,7 @@ def test_the_exact_corrector_agrees_with_idas_own(monkeypatch):
     at most, 4.9e-10 the median)."""
     case, params = _gas_crash(), GAS[:2]
     exact = sensitivities(case, params, rtol=1e-9, atol=1e-11)
-    monkeypatch.setattr(NativeSolver, "sensitivity_corrector", "idas")
-    idas = sensitivities(case, params, rtol=1e-9, atol=1e-11)
+    idas = sensitivities(case, params, rtol=1e-9, atol=1e-11, corrector="idas")
     assert idas.run.result.stats["sens_newton_iters"] > exact.run.result.stats["steps"]
     compared = []
     for key in exact.results:

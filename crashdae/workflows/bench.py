@@ -399,7 +399,8 @@ def run_overhead(say, repeats: int, quick: bool) -> None:
 
 def sensitivity_cost(say, repeats: int, quick: bool) -> None:
     """All default bag-parameter sensitivities of one gas-bag crash run against one
-    plain run and against the 2 x n plain runs of the central differences they replace."""
+    plain run and against the 2 x n plain runs of the central differences they replace,
+    with the driver's exact corrector and with IDAS's own, side by side."""
     overrides = ["scenario.t_end_s=0.05"] if quick else []
     for test in ((1,) if quick else (1, 2)):
         c = _crash(test, "design1", "gas", overrides)
@@ -407,16 +408,22 @@ def sensitivity_cost(say, repeats: int, quick: bool) -> None:
         simulate(c, solver="native")
         sensitivities(c)                               # builds the sensitivity library once
         timed = lambda result: (result.stats["wall_s"], result.stats)
-        plain = _median(lambda: timed(simulate(c, solver="native").result), repeats)
-        sens = _median(lambda: timed(sensitivities(c).run.result), repeats)
+        runs = {"plain run": lambda: timed(simulate(c, solver="native").result),
+                "sensitivities": lambda: timed(sensitivities(c).run.result),
+                "IDAS's corrector": lambda: timed(sensitivities(c, corrector="idas").run.result)}
+        rounds = [{name: once() for name, once in runs.items()} for _ in range(repeats)]
+        row = {name: (statistics.median(r[name][0] for r in rounds), rounds[-1][name][1])
+               for name in runs}
         say()
         say(f"sensitivities: crash test {test} design1 (gas), the {n} default bag parameters"
-            + (" (to 0.05 s)" if quick else ""))
-        for name, (wall, st) in (("plain run", plain), ("with sensitivities", sens)):
+            + (" (to 0.05 s)" if quick else "") + f"; medians of {repeats}, the three in turn")
+        for name, (wall, st) in row.items():
             say(f"  {name:20s} {wall:8.4f} s  {st['steps']:6d} steps  {st['residual_evals']:6d} "
-                f"residual evals  {st.get('sens_residual_evals', 0):6d} sensitivity residual evals")
-        say(f"  sensitivities / plain: {sens[0] / plain[0]:.2f}x (target <= 3x);  central "
-            f"differences ({2 * n} plain runs) / sensitivities: {2 * n * plain[0] / sens[0]:.2f}x")
+                f"residual evals  {st.get('sens_newton_iters', 0):6d} sensitivity iterations")
+        plain, sens, idas = (row[name][0] for name in runs)
+        say(f"  sensitivities / plain: {sens / plain:.2f}x (target <= 3x; IDAS's corrector "
+            f"{idas / plain:.2f}x);  central differences ({2 * n} plain runs) / sensitivities: "
+            f"{2 * n * plain / sens:.2f}x")
 
 
 def sweep_throughput(say, repeats: int, quick: bool) -> None:

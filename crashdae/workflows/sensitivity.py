@@ -27,6 +27,8 @@ from crashdae.solve import plan_solver
 from crashdae.solve.forward import sensitivity_system
 
 SOLVERS = ("native", "idas")
+#: the native backend's sensitivity correctors (solve/native.py, codegen/c/driver.c)
+CORRECTORS = ("exact", "idas")
 
 
 def default_parameters(case, model) -> list[str]:
@@ -131,14 +133,17 @@ def _check_parameters(model, names, numeric, settings) -> tuple[list[str], set[s
 
 def sensitivities(case, params=None, solver: str = "native", rtol: float | None = None,
                   atol: float | None = None, keep_every: int | None = None,
-                  error_control: bool = False) -> Sensitivities:
+                  error_control: bool = False, corrector: str = "exact") -> Sensitivities:
     """Solve ``case`` (any Case, cases/base.py) with the forward sensitivities of
     ``params`` (default: ``default_parameters``) and differentiate its results.
     ``keep_every``: store states and sensitivities on every k-th output point (default:
     the case's plan); between stored points s is a cubic, so a result read inside a
     transient shorter than the spacing needs a finer one.  ``error_control``: the
     sensitivities take part in IDAS's error test (native; about 2x the steps): needed
-    where a result reads s inside a sharp transient (the gear's contact and failure)."""
+    where a result reads s inside a sharp transient (the gear's contact and failure).
+    ``corrector`` (native): "exact", one Newton step a step on that step's own matrix
+    (the BDF sensitivities to rounding; IDAS then takes the plain run's steps), or
+    "idas", IDAS's own iteration on the states' older matrix (`crashdae bench` compares)."""
     if solver not in SOLVERS:
         raise ConfigError("--solver", "", f"sensitivities need {' or '.join(SOLVERS)} "
                                           f"(got {solver!r})")
@@ -155,6 +160,10 @@ def sensitivities(case, params=None, solver: str = "native", rtol: float | None 
     backend = plan_solver(solver, model, plan)
     if error_control and hasattr(backend, "sensitivity_error_control"):
         backend.sensitivity_error_control = True
+    if corrector not in CORRECTORS:
+        raise ValueError(f"corrector: {' or '.join(CORRECTORS)} (got {corrector!r})")
+    if hasattr(backend, "sensitivity_corrector"):
+        backend.sensitivity_corrector = corrector
     result = backend.solve(p, plan.t_end_s, set(plan.terminal), sensitivities=inside)
     by_rule = {(r.group, r.key): r.path for r in plan.rules}
     if inside:
