@@ -147,6 +147,8 @@ def sensitivities(case, params=None, solver: str = "native", rtol: float | None 
     if solver not in SOLVERS:
         raise ConfigError("--solver", "", f"sensitivities need {' or '.join(SOLVERS)} "
                                           f"(got {solver!r})")
+    if corrector not in CORRECTORS:
+        raise ValueError(f"corrector: {' or '.join(CORRECTORS)} (got {corrector!r})")
     model = case.model()
     plan, p, values = case.plan(model, rtol, atol), case.parameters(model), case.values()
     if keep_every is not None:
@@ -160,8 +162,6 @@ def sensitivities(case, params=None, solver: str = "native", rtol: float | None 
     backend = plan_solver(solver, model, plan)
     if error_control and hasattr(backend, "sensitivity_error_control"):
         backend.sensitivity_error_control = True
-    if corrector not in CORRECTORS:
-        raise ValueError(f"corrector: {' or '.join(CORRECTORS)} (got {corrector!r})")
     if hasattr(backend, "sensitivity_corrector"):
         backend.sensitivity_corrector = corrector
     result = backend.solve(p, plan.t_end_s, set(plan.terminal), sensitivities=inside)

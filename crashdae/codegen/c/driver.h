@@ -7,9 +7,10 @@
 
 #include "crashdae_model.h"
 
-/* Forward sensitivities s_j = dy/dp_j of ns chosen parameters (IDAS, staggered
- * corrector: by default one exact Newton step a step, driver.c exact_corrector).  The sensitivity residual is dF/dy s_j + dF/dy' s_j' + dF/dp_j, with
- * dF/dy from cd_jacobian at cj = 0, dF/dy' s' = [s_x'; 0] (the residual is
+/* Forward sensitivities s_j = dy/dp_j of ns chosen parameters (IDAS, staggered;
+ * by default the driver's corrector, one exact Newton step a step: driver.c,
+ * exact_corrector).  The sensitivity residual is dF/dy s_j + dF/dy' s_j' + dF/dp_j,
+ * with dF/dy from cd_jacobian at cj = 0, dF/dy' s' = [s_x'; 0] (the residual is
  * [x' - f; g]) and dF/dp_j (total, through q) from `b`, a Function generated for
  * the chosen parameters (crashdae/solve/forward.py). */
 typedef struct {
