@@ -168,6 +168,7 @@ typedef struct {
   double *jac0, *b;                /* dF/dy (pattern above) and dF/dp of the chosen parameters */
   double sens_t, *sens_y;          /* the point jac0 and b belong to (IDAS asks several times) */
   long sens_point;                 /* counts the points jac0 was evaluated at */
+  double *sens_work;               /* ny x ns: the sensitivity residual being summed */
   N_Vector *yS;                    /* work: sensitivities at an output point */
   SUNNonlinearSolver corrector;    /* the sensitivities' (exact_corrector) */
   dbuf s_keep;
@@ -477,28 +478,27 @@ static int ida_sens_residual(int ns, realtype t, N_Vector yy, N_Vector yp, N_Vec
   }
   /* out_j = dF/dp_j + [s_j'; 0] + dF/dy s_j: one pass over dF/dy's compressed columns
    * for all j (each nonzero read once, not once per parameter) */
-  double *out[ns], *s[ns], sc[ns];
+  double *acc = r->sens_work, sc[ns];       /* row-major: a row's ns sums side by side */
   for (int j = 0; j < ns; j++) {
-    out[j] = N_VGetArrayPointer(rS[j]);
-    s[j] = N_VGetArrayPointer(yS[j]);
-    const double *sp = N_VGetArrayPointer(ypS[j]);
-    memcpy(out[j], r->b + (long)j * ny, ny * sizeof(double));
-    for (int i = 0; i < cd_nx; i++) out[j][i] += sp[i];
+    const double *b = r->b + (long)j * ny, *sp = N_VGetArrayPointer(ypS[j]);
+    for (int i = 0; i < cd_nx; i++) acc[(long)i * ns + j] = b[i] + sp[i];
+    for (int i = cd_nx; i < ny; i++) acc[(long)i * ns + j] = b[i];
   }
   for (int col = 0; col < ny; col++) {
     int any = 0;
-    for (int j = 0; j < ns; j++) any |= (sc[j] = s[j][col]) != 0.0;
+    for (int j = 0; j < ns; j++) any |= (sc[j] = NV_Ith_S(yS[j], col)) != 0.0;
     if (!any) continue;
     for (sunindextype k = r->jac_colptr[col]; k < r->jac_colptr[col + 1]; k++) {
-      double v = r->jac0[k];
-      sunindextype row = r->jac_rowval[k];
-      for (int j = 0; j < ns; j++) out[j][row] += v * sc[j];
+      double v = r->jac0[k], *a = acc + (long)r->jac_rowval[k] * ns;
+      for (int j = 0; j < ns; j++) a[j] += v * sc[j];
     }
   }
-  for (int j = 0; j < ns; j++)
-    for (int i = 0; i < ny; i++)
-      if (!isfinite(out[j][i])) return 1;      /* recoverable: IDAS retries a shorter step */
-  return 0;
+  int finite = 1;
+  for (int j = 0; j < ns; j++) {
+    double *out = N_VGetArrayPointer(rS[j]);
+    for (int i = 0; i < ny; i++) finite &= isfinite(out[i] = acc[(long)i * ns + j]) != 0;
+  }
+  return finite ? 0 : 1;                      /* 1, recoverable: IDAS retries a shorter step */
 }
 
 /* ---- the sensitivities' corrector: one exact Newton step ------------------------
@@ -704,6 +704,7 @@ static int init_sensitivities(run *r, void *mem, SUNContext ctx, N_Vector yy, N_
   r->jac0 = alloc(r->jac_nnz, sizeof(double));
   r->b = alloc((long)ny * ns, sizeof(double));
   r->sens_y = alloc(2 * ny, sizeof(double));
+  r->sens_work = alloc((long)ny * ns, sizeof(double));
   r->sens_t = NAN;
   fun_init(&r->sens_b, S->b, S->b_work);
   int flag = consistent_sensitivities(r, ctx, yy, yp, s0, sp0, rS) ? IDA_ILL_INPUT : 0;
@@ -876,7 +877,7 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
   }
   if (r->sens) {
     N_VDestroyVectorArray(r->yS, r->sens->ns);
-    free(r->jac0); free(r->b); free(r->sens_y); fun_free(&r->sens_b);
+    free(r->jac0); free(r->b); free(r->sens_y); free(r->sens_work); fun_free(&r->sens_b);
   }
   free(dirs); free(found); free(r->jac_colptr); free(r->jac_rowval);
   IDAFree(&mem); SUNLinSolFree(LS); SUNMatDestroy(A);
