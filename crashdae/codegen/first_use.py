@@ -31,6 +31,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from abc import ABC, abstractmethod
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -111,7 +112,7 @@ def installed(folder: Path | None, library: str) -> bool:
     return folder is not None and folder.is_dir() and valid(folder, library)
 
 
-class Switching:
+class Switching(ABC):
     """A loaded library that may be a quick one: ``directory`` (its folder) and
     ``optimised`` (its optimised twin, None once loaded) kept by ``_load(folder)``."""
 
@@ -131,8 +132,9 @@ class Switching:
         if self.optimised is not None:
             ran_on(self.directory, wall_s)
 
+    @abstractmethod
     def _load(self, folder: Path) -> None:
-        raise NotImplementedError
+        """Load the library built in ``folder`` (each loader binds its own entry points)."""
 
 
 class FirstUse:
