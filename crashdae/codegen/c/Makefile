@@ -4,6 +4,7 @@
 #   make [-j2]                   -> ./simulate
 #   make libcrashdae_model.so    -> the model and driver as a shared library
 CFLAGS       ?= -O2 -Wall
+DRIVER_CFLAGS ?= -O3 -Wall
 # the generated model is long straight-line code, cut into parts (model_part*.c) that
 # compile side by side: -O1 compiles in half the time of -O2 and runs as fast; the
 # parts of the functions a run calls seldom (model_cold*.c: the iteration matrix and
@@ -47,6 +48,12 @@ $(COLD): %.o: %.c
 
 model_derived.o: model_derived.c
 	$(DERIVED_CC) $(CPPFLAGS) $(DERIVED_CFLAGS) -fPIC -c -o $@ $<
+
+# the driver's vector kernels (driver.c, fast_vector_ops) are loops of unknown length
+# that only -O3's cost model vectorises (SSE2 on x86-64: the same operations per element,
+# so the same values bit for bit); compiled once per cache, its time does not count
+driver.o: driver.c crashdae_model.h driver.h
+	$(CC) $(CPPFLAGS) $(DRIVER_CFLAGS) -fPIC -c -o $@ $<
 
 %.o: %.c crashdae_model.h driver.h summary.h
 	$(CC) $(CPPFLAGS) $(CFLAGS) -fPIC -c -o $@ $<

@@ -169,6 +169,9 @@ typedef struct {
   double sens_t, *sens_y;          /* the point jac0 and b belong to (IDAS asks several times) */
   long sens_point;                 /* counts the points jac0 was evaluated at */
   double *sens_work;               /* ny x ns: the sensitivity residual being summed */
+  double partial_cj;               /* not NAN: ida_sens_residual gives exact_solve's
+                                      right-hand side (partial_sens_residual) */
+  double *s_at;                    /* ny x ns: the s that right-hand side was taken at */
   N_Vector *yS;                    /* work: sensitivities at an output point */
   SUNNonlinearSolver corrector;    /* the sensitivities' (exact_corrector) */
   dbuf s_keep;
@@ -453,29 +456,54 @@ static int ida_roots(realtype t, N_Vector yy, N_Vector yp, realtype *g, void *da
   return 0;
 }
 
+/* dF/dy and dF/dp at (t, y, y'): evaluated once a point, since they depend on it alone
+ * and the staggered corrector's iterations at one step share them */
+static int sens_point_derivatives(run *r, realtype t, const double *y, const double *ypd) {
+  int ny = r->ny;
+  double zero = 0.0;
+  if (t == r->sens_t && !memcmp(y, r->sens_y, ny * sizeof(double)) &&
+      !memcmp(ypd, r->sens_y + ny, ny * sizeof(double)))
+    return 0;
+  const double *jin[6] = {&t, y, ypd, r->p, &zero, r->q};
+  if (fun_call(&r->jacobian, jin, 6, &r->jac0, 1)) return -1;
+  const double *bin[6] = {&t, y, ypd, r->p, r->q, r->sens->dq_dp};
+  if (fun_call(&r->sens_b, bin, 6, &r->b, 1)) return -1;
+  r->sens_t = t;
+  r->sens_point++;
+  memcpy(r->sens_y, y, ny * sizeof(double));
+  memcpy(r->sens_y + ny, ypd, ny * sizeof(double));
+  return 0;
+}
+
+/* the sensitivity residual less its part linear in s at the step's cj,
+ * F_s - (dF/dy + cj dF/dy') s = dF/dp_j + [s_j' - cj s_j; 0]: exact_solve's right-hand side,
+ * with no product by dF/dy (s is kept in r->s_at) */
+static int partial_sens_residual(run *r, int ns, N_Vector *yS, N_Vector *ypS, N_Vector *rS) {
+  int ny = r->ny, finite = 1;
+  double cj = r->partial_cj;
+  for (int j = 0; j < ns; j++) {
+    const double *b = r->b + (long)j * ny, *s = N_VGetArrayPointer(yS[j]);
+    const double *sp = N_VGetArrayPointer(ypS[j]);
+    double *out = N_VGetArrayPointer(rS[j]);
+    for (int i = 0; i < cd_nx; i++) out[i] = b[i] + (sp[i] - cj * s[i]);
+    for (int i = cd_nx; i < ny; i++) out[i] = b[i];
+    for (int i = 0; i < ny; i++) finite &= isfinite(out[i]) != 0;
+    memcpy(r->s_at + (long)j * ny, s, ny * sizeof(double));
+  }
+  return finite ? 0 : 1;
+}
+
 /* dF/dy s_j + dF/dy' s_j' + dF/dp_j for each chosen parameter j (driver.h) */
 static int ida_sens_residual(int ns, realtype t, N_Vector yy, N_Vector yp, N_Vector rr,
                              N_Vector *yS, N_Vector *ypS, N_Vector *rS, void *data,
                              N_Vector t1, N_Vector t2, N_Vector t3) {
   run *r = data;
   int ny = r->ny;
-  double zero = 0.0;
   const double *y = N_VGetArrayPointer(yy), *ypd = N_VGetArrayPointer(yp);
-  const double *jin[6] = {&t, y, ypd, r->p, &zero, r->q};
   (void)rr; (void)t1; (void)t2; (void)t3;
   r->sens_residual_evals++;
-  /* dF/dy and dF/dp depend on (t, y, y') only: the staggered corrector's iterations
-   * at one step share them */
-  if (t != r->sens_t || memcmp(y, r->sens_y, ny * sizeof(double)) ||
-      memcmp(ypd, r->sens_y + ny, ny * sizeof(double))) {
-    if (fun_call(&r->jacobian, jin, 6, &r->jac0, 1)) return -1;
-    const double *bin[6] = {&t, y, ypd, r->p, r->q, r->sens->dq_dp};
-    if (fun_call(&r->sens_b, bin, 6, &r->b, 1)) return -1;
-    r->sens_t = t;
-    r->sens_point++;
-    memcpy(r->sens_y, y, ny * sizeof(double));
-    memcpy(r->sens_y + ny, ypd, ny * sizeof(double));
-  }
+  if (sens_point_derivatives(r, t, y, ypd)) return -1;
+  if (!isnan(r->partial_cj)) return partial_sens_residual(r, ns, yS, ypS, rS);
   /* out_j = dF/dp_j + [s_j'; 0] + dF/dy s_j: one pass over dF/dy's compressed columns
    * for all j (each nonzero read once, not once per parameter) */
   double *acc = r->sens_work, sc[ns];       /* row-major: a row's ns sums side by side */
@@ -563,9 +591,11 @@ static int exact_solve(SUNNonlinearSolver nls, N_Vector y0, N_Vector ycor, N_Vec
   if (!c->delta && !(c->delta = N_VClone(ycor))) return SUN_NLS_MEM_FAIL;
   senswrapper *wrapper = c->delta->content;
   if (wrapper->nvecs != ns) return SUN_NLS_ILL_INPUT;  /* not SUNDIALS 6's wrapper */
-  int flag = c->residual(ycor, c->delta, mem);      /* also sets r->jac0 at this state */
-  if (flag) return flag;
   IDAGetCurrentCj(mem, &cj);
+  r->partial_cj = cj;
+  int flag = c->residual(ycor, c->delta, mem);  /* the right-hand side; sets r->jac0 here */
+  r->partial_cj = NAN;
+  if (flag) return flag;
   N_Vector *d = wrapper->vecs;
   for (int j = 0; j < ns; j++) {
     const double *dj = N_VGetArrayPointer(d[j]);
@@ -575,8 +605,11 @@ static int exact_solve(SUNNonlinearSolver nls, N_Vector y0, N_Vector ycor, N_Vec
     c->fails = 1;
     return SUN_NLS_CONV_RECVR;                        /* singular: IDAS tries a shorter step */
   }
-  for (int j = 0; j < ns; j++)
-    memcpy(N_VGetArrayPointer(d[j]), c->rhs + (long)j * ny, ny * sizeof(double));
+  for (int j = 0; j < ns; j++) {                     /* the correction: s - s at ycor */
+    double *dj = N_VGetArrayPointer(d[j]);
+    const double *s = c->rhs + (long)j * ny, *s_at = r->s_at + (long)j * ny;
+    for (int i = 0; i < ny; i++) dj[i] = s[i] - s_at[i];
+  }
   N_VLinearSum(1.0, ycor, 1.0, c->delta, ycor);
   c->iters = 1;
   return SUN_NLS_SUCCESS;
@@ -705,7 +738,9 @@ static int init_sensitivities(run *r, void *mem, SUNContext ctx, N_Vector yy, N_
   r->b = alloc((long)ny * ns, sizeof(double));
   r->sens_y = alloc(2 * ny, sizeof(double));
   r->sens_work = alloc((long)ny * ns, sizeof(double));
+  r->s_at = alloc((long)ny * ns, sizeof(double));
   r->sens_t = NAN;
+  r->partial_cj = NAN;
   fun_init(&r->sens_b, S->b, S->b_work);
   int flag = consistent_sensitivities(r, ctx, yy, yp, s0, sp0, rS) ? IDA_ILL_INPUT : 0;
   if (!flag) flag = IDASensInit(mem, ns, IDA_STAGGERED, ida_sens_residual, s0, sp0);
@@ -877,7 +912,8 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
   }
   if (r->sens) {
     N_VDestroyVectorArray(r->yS, r->sens->ns);
-    free(r->jac0); free(r->b); free(r->sens_y); free(r->sens_work); fun_free(&r->sens_b);
+    free(r->jac0); free(r->b); free(r->sens_y); free(r->sens_work); free(r->s_at);
+    fun_free(&r->sens_b);
   }
   free(dirs); free(found); free(r->jac_colptr); free(r->jac_rowval);
   IDAFree(&mem); SUNLinSolFree(LS); SUNMatDestroy(A);
