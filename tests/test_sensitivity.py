@@ -153,7 +153,7 @@ def test_the_exact_corrector_agrees_with_idas_own():
     one differ by IDAS's iteration error (its test stops within about rtol) and by the
     steps its failures change, whose integration error in s, not error-tested, is not
     bounded by rtol: at rtol 1e-9 the bound is 1e-6 relative, 1000 rtol (measured: 1.8e-8
-    at most, 4.9e-10 the median)."""
+    at most, 4.1e-10 the median)."""
     case, params = _gas_crash(), GAS[:2]
     exact = sensitivities(case, params, rtol=1e-9, atol=1e-11)
     idas = sensitivities(case, params, rtol=1e-9, atol=1e-11, corrector="idas")
