@@ -538,7 +538,9 @@ static int ida_sens_residual(int ns, realtype t, N_Vector yy, N_Vector yp, N_Vec
  * crash, ten KLU solves for five parameters).  This corrector factors the matrix of the
  * step itself (dF/dy is the cj = 0 Jacobian ida_sens_residual evaluates anyway; dF/dy' is
  * the identity on the x rows) and solves for all parameters at once: the BDF
- * sensitivities, to rounding, in one iteration, with no rate to guess. */
+ * sensitivities, to rounding, in one iteration, with no rate to guess.  It solves for s
+ * itself, (dF/dy + cj dF/dy') s = -(dF/dp + [s'_pred - cj s_pred; 0]), a right-hand side
+ * with no product by dF/dy (partial_sens_residual), and returns c = s - s_pred. */
 typedef struct { N_Vector *vecs; int nvecs; booleantype own_vecs; } senswrapper;  /* SUNDIALS 6's
                                    sensitivity wrapper vector (header not installed) */
 typedef struct {
