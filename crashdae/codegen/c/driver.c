@@ -167,7 +167,6 @@ typedef struct {
   fun sens_b;
   double *jac0, *b;                /* dF/dy (pattern above) and dF/dp of the chosen parameters */
   double sens_t, *sens_y;          /* the point jac0 and b belong to (IDAS asks several times) */
-  long sens_point;                 /* counts the points jac0 was evaluated at */
   double *sens_work;               /* ny x ns: the sensitivity residual being summed */
   double partial_cj;               /* not NAN: ida_sens_residual gives exact_solve's
                                       right-hand side (partial_sens_residual) */
@@ -469,7 +468,6 @@ static int sens_point_derivatives(run *r, realtype t, const double *y, const dou
   const double *bin[6] = {&t, y, ypd, r->p, r->q, r->sens->dq_dp};
   if (fun_call(&r->sens_b, bin, 6, &r->b, 1)) return -1;
   r->sens_t = t;
-  r->sens_point++;
   memcpy(r->sens_y, y, ny * sizeof(double));
   memcpy(r->sens_y + ny, ypd, ny * sizeof(double));
   return 0;
@@ -550,12 +548,12 @@ typedef struct {
   klu_l_symbolic *symbolic;
   klu_l_numeric *numeric;
   klu_l_common common;
-  double *matrix, *rhs, factored_cj;
-  long factored_point;             /* r->sens_point of the factored matrix (0: none) */
+  double *matrix, *rhs;
   sunindextype *x_diagonal;        /* where dF/dy' = 1 sits in the pattern */
   int iters, fails;                /* of the last solve: IDAS adds them up */
 } exact_corrector;
 
+/* the step's matrix factored (0) or not (1: singular) */
 static int exact_factor(exact_corrector *c, double cj) {
   run *r = c->r;
   memcpy(c->matrix, r->jac0, r->jac_nnz * sizeof(double));
@@ -569,17 +567,6 @@ static int exact_factor(exact_corrector *c, double cj) {
   if (c->numeric) klu_l_free_numeric(&c->numeric, &c->common);
   c->numeric = klu_l_factor(colptr, rowval, c->matrix, c->symbolic, &c->common);
   return c->numeric == NULL;
-}
-
-/* the step's matrix factored, once per point and cj (0) or not (1: singular) */
-static int exact_matrix(exact_corrector *c, double cj) {
-  run *r = c->r;
-  if (r->sens_point == c->factored_point && cj == c->factored_cj) return 0;
-  c->factored_point = 0;
-  if (exact_factor(c, cj)) return 1;
-  c->factored_point = r->sens_point;
-  c->factored_cj = cj;
-  return 0;
 }
 
 static int exact_solve(SUNNonlinearSolver nls, N_Vector y0, N_Vector ycor, N_Vector w,
@@ -603,7 +590,7 @@ static int exact_solve(SUNNonlinearSolver nls, N_Vector y0, N_Vector ycor, N_Vec
     const double *dj = N_VGetArrayPointer(d[j]);
     for (int i = 0; i < ny; i++) c->rhs[(long)j * ny + i] = -dj[i];
   }
-  if (exact_matrix(c, cj) || !klu_l_solve(c->symbolic, c->numeric, ny, ns, c->rhs, &c->common)) {
+  if (exact_factor(c, cj) || !klu_l_solve(c->symbolic, c->numeric, ny, ns, c->rhs, &c->common)) {
     c->fails = 1;
     return SUN_NLS_CONV_RECVR;                        /* singular: IDAS tries a shorter step */
   }
