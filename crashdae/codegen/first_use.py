@@ -15,7 +15,8 @@ and the native backend switches to it at its next run (solve/native.py
 none of gcc's 12-15 s of CPU, and on a busy machine (the test suite) a structure run
 a few times does not take that CPU from the work that runs.  Background
 builds of one cache run one at a time; a process that needs the optimised library
-before a long job (a sweep) starts its build at once and waits for it (``optimise``).
+before a long job (a sweep, a calibration: workflows/run.py ``prepare``) starts its
+build at once and waits for it (``optimise``).
 
 ``CRASHDAE_BUILD`` chooses: ``tiered`` (the default, as above), ``eager`` (as tiered,
 the optimised build started after the first run: a job that will run its structures

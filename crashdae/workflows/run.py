@@ -10,6 +10,7 @@ from dataclasses import replace
 
 from crashdae.analysis.summary import signals_read
 from crashdae.cases.base import Case, Run
+from crashdae.codegen import first_use
 from crashdae.core.result import SolverError
 from crashdae.solve import plan_solver
 
@@ -33,6 +34,19 @@ def simulate(case: Case, solver: str = "idas", dt: float = 1e-5, rtol: float | N
             err.run = case.run(model, err.partial)
         raise
     return case.run(model, result)
+
+
+def prepare(case: Case, solver: str = "native", rtol: float | None = None,
+            only: list[str] | None = None) -> None:
+    """Before many runs of ``case``'s structure (a sweep, a calibration): its model and
+    backend built once in this process, and on the native backend its optimised
+    library: a structure's first use starts its build at once and waits for it
+    (codegen/first_use.py ``optimise``), not for other structures' builds, where the
+    runs would otherwise start on the tcc build, about 3x slower."""
+    model = case.model()
+    backend = plan_solver(solver, model, plan_of(case, model, rtol, only=only))
+    library = getattr(backend, "lib", None)          # the native backend's compiled model
+    first_use.optimise(library.directory if library is not None else None)
 
 
 def plan_of(case: Case, model, rtol: float | None = None, atol: float | None = None,

@@ -32,9 +32,7 @@ from crashdae.core.result import SolverError
 from crashdae.core.schema import ConfigError
 from crashdae.core.terminal import warning_lines
 from crashdae.core.process import adaptive_allocation, one_blas_thread
-from crashdae.solve import plan_solver
-from crashdae.workflows.run import plan_of, simulate
-from crashdae.codegen import first_use
+from crashdae.workflows.run import prepare, simulate
 
 SPEC_FILE = "sweep.json"
 RUNS_FILE = "runs.csv"
@@ -288,18 +286,12 @@ def sort_when_finished(out: Path, spec: SweepSpec) -> None:
 
 def warm(spec: SweepSpec) -> None:
     """Build the base case's model and solver, with the library its rows use, once in
-    this process: forked local workers inherit them (Dask workers build their own,
-    once each).  A structure's first use on the native backend starts its optimised
-    build at once and waits for it (codegen/first_use.py), not for other structures'
-    builds: a sweep's rows would run about 3x slower on the quick one."""
+    this process (workflows/run.py ``prepare``, the optimised library first): forked
+    local workers inherit them (Dask workers build their own, once each)."""
     try:
-        case = spec.case()
-        model = case.model()
-        solver = plan_solver(spec.solver, model, plan_of(case, model, only=_only(spec)))
+        prepare(spec.case(), spec.solver, only=_only(spec))
     except ConfigError:
         return                          # the rows themselves will say what is wrong
-    library = getattr(solver, "lib", None)          # the native backend's compiled model
-    first_use.optimise(library.directory if library is not None else None)
 
 
 #: a local pool worker's sweep, inherited at the fork: a task is then the row's index

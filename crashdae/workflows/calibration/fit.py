@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from crashdae.cases import eh101
-from crashdae.workflows.run import simulate
+from crashdae.workflows.run import prepare, simulate
 from crashdae.analysis.derivatives import Trajectory
 from crashdae.workflows.calibration.measure import Signals
 from crashdae.cases.eh101.calibration_ranges import BY_KEY
@@ -101,6 +101,7 @@ class Problem:
     excluded: set = field(default_factory=set)     # peak rows not fitted (on the cut)
     evaluations: int = 0
     sensitivity_runs: int = 0
+    prepared: set = field(default_factory=set, repr=False)     # tests built for many runs
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         return (np.log([BY_KEY[k].low for k in self.keys]),
@@ -123,6 +124,9 @@ class Problem:
         signals, peak_grads, runs = {}, {}, {}
         for test in TESTS:
             case = self.case(test, x)
+            if test not in self.prepared:          # many runs of each test follow
+                prepare(case, self.solver, self.rtol)
+                self.prepared.add(test)
             if jacobian:
                 signals[test], peak_grads[test] = self._differentiated(test, case)
             else:
