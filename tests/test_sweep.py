@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
+from hypothesis import given, strategies as st
 
 from crashdae import bag
 from crashdae.workflows import sweep
@@ -84,6 +85,17 @@ def test_resume_refuses_a_different_request(tmp_path, capsys):
     assert main(["sweep", BAG, "--param", "bag.semi_axis_y_m=0.45:0.6:2", "--out", str(out),
                  "--workers", "1", "--quiet"]) == 2
     assert "different sweep" in capsys.readouterr().err
+
+
+@given(st.lists(st.integers(0, 10_000), unique=True, max_size=400), st.integers(1, 8))
+def test_a_dask_sweep_runs_every_row_once_in_chunks_that_shrink_to_one(todo, workers):
+    chunks = sweep.dask_chunks(todo, workers)
+    assert [i for chunk in chunks for i in chunk] == todo          # each once, in order
+    sizes = [len(c) for c in chunks]
+    assert all(1 <= n <= sweep.DASK_CHUNK_ROWS for n in sizes)
+    assert sizes == sorted(sizes, reverse=True)
+    # the last chunks are single rows: each worker's last task is one row long
+    assert not todo or sizes[-min(workers, len(todo)):] == [1] * min(workers, len(todo))
 
 
 def test_dask_local_cluster_gives_the_local_rows(tmp_path, monkeypatch, capsys):

@@ -57,6 +57,11 @@ CLUSTER_PRELOADS = {"preload": [WORKER_PRELOAD], "preload_nanny": [WORKER_PRELOA
 #: took 1.0 s of CPU in 5 s, 10% of a 2-core machine that its rows then lack; 0.1 s so.
 QUIET_CALLBACKS_MS = {"tick": 1000, "monitor": 5000, "memory_monitor": 1000}
 PROFILER_CALLBACKS = ("profile", "profile-cycle")
+#: a Dask sweep's rows a task (``dask_chunks``): at most this many (an interrupted sweep
+#: runs the chunks it had not recorded again), a quarter of a worker's share of the rows
+#: left at most
+DASK_CHUNK_ROWS = 16
+DASK_CHUNKS_PER_WORKER = 4
 
 
 @dataclass
@@ -151,10 +156,26 @@ def run_row(spec: SweepSpec, index: int) -> dict:
     return out
 
 
-def dask_row(spec: SweepSpec, index: int) -> dict:
-    """``run_row`` as a Dask task: glibc's adaptive allocation first (core/process.py)."""
+def dask_rows(spec: SweepSpec, indices: list[int]) -> list[dict]:
+    """``run_row`` of each of ``indices`` as one Dask task (``dask_chunks``): glibc's
+    adaptive allocation first (core/process.py)."""
     adaptive_allocation()
-    return run_row(spec, index)
+    return [run_row(spec, i) for i in indices]
+
+
+def dask_chunks(todo: list[int], workers: int) -> list[list[int]]:
+    """``todo`` cut into a Dask sweep's tasks: a task costs the scheduler, the client
+    and the worker's own loop some milliseconds of CPU besides its rows, which on a
+    2-core machine the rows lack (docs/performance.md item 41), so rows go in chunks;
+    each chunk is ``1 / DASK_CHUNKS_PER_WORKER`` of a worker's share of what is left
+    (at most ``DASK_CHUNK_ROWS``), so the last ones are single rows and the workers
+    end together."""
+    chunks, left = [], list(todo)
+    while left:
+        size = min(DASK_CHUNK_ROWS, -(-len(left) // (DASK_CHUNKS_PER_WORKER * max(workers, 1))))
+        chunks.append(left[:size])
+        left = left[size:]
+    return chunks
 
 
 def dask_setup(server) -> None:
@@ -345,9 +366,12 @@ def _run_dask(spec, todo, client, record) -> None:
     try:
         check_preloaded(client)
         held = client.scatter(for_workers(spec), broadcast=True, hash=False)   # once per worker
-        futures = [client.submit(dask_row, held, i, pure=False) for i in todo]
+        workers = sum(client.nthreads().values())
+        futures = [client.submit(dask_rows, held, chunk, pure=False)
+                   for chunk in dask_chunks(todo, workers)]
         for fut in as_completed(futures):
-            record(fut.result())
+            for row in fut.result():
+                record(row)
     finally:
         client.close()
 
