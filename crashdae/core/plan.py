@@ -133,8 +133,10 @@ class RunPlan:
     def summary_rules(self) -> tuple[SummaryRule, ...]:
         """Every rule of summary.json in its order: the case block, the results, the
         other readings (Python and the exported program write the same)."""
-        first = tuple(r for r in self.readings if r.group.split(".")[0] == "case")
-        return first + self.rules + tuple(r for r in self.readings if r not in first)
+        case_block = [r.group.split(".")[0] == "case" for r in self.readings]
+        first = tuple(r for r, case in zip(self.readings, case_block) if case)
+        return first + self.rules + tuple(r for r, case in zip(self.readings, case_block)
+                                          if not case)
 
     @property
     def settings(self) -> tuple[float, float, float, float, float]:
