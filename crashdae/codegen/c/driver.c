@@ -655,6 +655,9 @@ static SUNNonlinearSolver exact_corrector_new(run *r, SUNContext ctx) {
   c->matrix = alloc(r->jac_nnz, sizeof(double));
   c->rhs = alloc((long)r->ny * r->sens->ns, sizeof(double));
   klu_l_defaults(&c->common);
+  /* no row scaling: its pass over the matrix cost a third of each refactorisation
+     (docs/performance.md item 43); the states' own solver keeps KLU's default */
+  c->common.scale = -1;
   c->symbolic = need(klu_l_analyze(r->ny, (SuiteSparse_long *)r->jac_colptr,
                                    (SuiteSparse_long *)r->jac_rowval, &c->common), "klu_l_analyze");
   nls->content = c;
