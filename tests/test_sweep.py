@@ -203,7 +203,7 @@ def test_each_row_computes_with_one_blas_thread(tmp_path, monkeypatch):
 def test_a_dask_task_keeps_numpy_arrays_on_the_heap():
     """core/process.py: a process started with MALLOC_TRIM_THRESHOLD_ set (as a Dask
     nanny starts its worker) maps every 200 kB numpy temporary afresh, 49 pages each
-    (two a loop: y * 2 and + 1); after adaptive_allocation(), which dask_row calls, the
+    (two a loop: y * 2 and + 1); after adaptive_allocation(), which dask_rows calls, the
     heap keeps them: fewer page faults than loops."""
     code = ("import resource, numpy as np\n"
             "from crashdae.core.process import adaptive_allocation\n"

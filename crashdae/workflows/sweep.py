@@ -57,9 +57,9 @@ CLUSTER_PRELOADS = {"preload": [WORKER_PRELOAD], "preload_nanny": [WORKER_PRELOA
 #: took 1.0 s of CPU in 5 s, 10% of a 2-core machine that its rows then lack; 0.1 s so.
 QUIET_CALLBACKS_MS = {"tick": 1000, "monitor": 5000, "memory_monitor": 1000}
 PROFILER_CALLBACKS = ("profile", "profile-cycle")
-#: a Dask sweep's rows a task (``dask_chunks``): at most this many (an interrupted sweep
-#: runs the chunks it had not recorded again), a quarter of a worker's share of the rows
-#: left at most
+#: a Dask sweep's task is a chunk of rows (``dask_chunks``): at most DASK_CHUNK_ROWS (an
+#: interrupted sweep runs the chunks it had not recorded again) and at most
+#: 1 / DASK_CHUNKS_PER_WORKER of a worker's share of the rows left
 DASK_CHUNK_ROWS = 16
 DASK_CHUNKS_PER_WORKER = 4
 
@@ -170,11 +170,12 @@ def dask_chunks(todo: list[int], workers: int) -> list[list[int]]:
     each chunk is ``1 / DASK_CHUNKS_PER_WORKER`` of a worker's share of what is left
     (at most ``DASK_CHUNK_ROWS``), so the last ones are single rows and the workers
     end together."""
-    chunks, left = [], list(todo)
-    while left:
-        size = min(DASK_CHUNK_ROWS, -(-len(left) // (DASK_CHUNKS_PER_WORKER * max(workers, 1))))
-        chunks.append(left[:size])
-        left = left[size:]
+    chunks, start = [], 0
+    while start < len(todo):
+        left = len(todo) - start
+        size = min(DASK_CHUNK_ROWS, -(-left // (DASK_CHUNKS_PER_WORKER * max(workers, 1))))
+        chunks.append(todo[start:start + size])
+        start += size
     return chunks
 
 
