@@ -553,6 +553,8 @@ typedef struct {
   int iters, fails;                /* of the last solve: IDAS adds them up */
 } exact_corrector;
 
+#define KLU_DEFAULT_SCALE 2        /* klu_l_defaults': each row by its largest entry */
+
 /* the step's matrix factored (0) or not (1: singular) */
 static int exact_factor(exact_corrector *c, double cj) {
   run *r = c->r;
@@ -560,11 +562,17 @@ static int exact_factor(exact_corrector *c, double cj) {
   for (int i = 0; i < cd_nx; i++) c->matrix[c->x_diagonal[i]] += cj;
   SuiteSparse_long *colptr = (SuiteSparse_long *)r->jac_colptr;
   SuiteSparse_long *rowval = (SuiteSparse_long *)r->jac_rowval;
+  /* a refactorisation keeps the factorisation's pivots, so the rows' scaling changes
+     its rounding alone: it goes without (KLU then drops the scale; its pass over the
+     matrix was 7% of a sensitivity run, docs/performance.md item 43), and a new
+     factorisation pivots on the rows scaled, KLU's default */
+  c->common.scale = -1;
   if (c->numeric && klu_l_refactor(colptr, rowval, c->matrix, c->symbolic, c->numeric,
                                    &c->common) && klu_l_rcond(c->symbolic, c->numeric, &c->common)
       && c->common.rcond > 3.7e-11)        /* SUNLinSol_KLU's limit, uround^(2/3) */
     return 0;
   if (c->numeric) klu_l_free_numeric(&c->numeric, &c->common);
+  c->common.scale = KLU_DEFAULT_SCALE;
   c->numeric = klu_l_factor(colptr, rowval, c->matrix, c->symbolic, &c->common);
   return c->numeric == NULL;
 }
@@ -655,9 +663,6 @@ static SUNNonlinearSolver exact_corrector_new(run *r, SUNContext ctx) {
   c->matrix = alloc(r->jac_nnz, sizeof(double));
   c->rhs = alloc((long)r->ny * r->sens->ns, sizeof(double));
   klu_l_defaults(&c->common);
-  /* no row scaling: its pass over the matrix cost a third of each refactorisation
-     (docs/performance.md item 43); the states' own solver keeps KLU's default */
-  c->common.scale = -1;
   c->symbolic = need(klu_l_analyze(r->ny, (SuiteSparse_long *)r->jac_colptr,
                                    (SuiteSparse_long *)r->jac_rowval, &c->common), "klu_l_analyze");
   nls->content = c;
