@@ -549,11 +549,10 @@ typedef struct {
   klu_l_numeric *numeric;
   klu_l_common common;
   double *matrix, *rhs;
+  int factor_scale;                /* KLU's row scaling for a new factorisation (its default) */
   sunindextype *x_diagonal;        /* where dF/dy' = 1 sits in the pattern */
   int iters, fails;                /* of the last solve: IDAS adds them up */
 } exact_corrector;
-
-#define KLU_DEFAULT_SCALE 2        /* klu_l_defaults': each row by its largest entry */
 
 /* the step's matrix factored (0) or not (1: singular) */
 static int exact_factor(exact_corrector *c, double cj) {
@@ -572,7 +571,7 @@ static int exact_factor(exact_corrector *c, double cj) {
       && c->common.rcond > 3.7e-11)        /* SUNLinSol_KLU's limit, uround^(2/3) */
     return 0;
   if (c->numeric) klu_l_free_numeric(&c->numeric, &c->common);
-  c->common.scale = KLU_DEFAULT_SCALE;
+  c->common.scale = c->factor_scale;
   c->numeric = klu_l_factor(colptr, rowval, c->matrix, c->symbolic, &c->common);
   return c->numeric == NULL;
 }
@@ -663,6 +662,7 @@ static SUNNonlinearSolver exact_corrector_new(run *r, SUNContext ctx) {
   c->matrix = alloc(r->jac_nnz, sizeof(double));
   c->rhs = alloc((long)r->ny * r->sens->ns, sizeof(double));
   klu_l_defaults(&c->common);
+  c->factor_scale = c->common.scale;
   c->symbolic = need(klu_l_analyze(r->ny, (SuiteSparse_long *)r->jac_colptr,
                                    (SuiteSparse_long *)r->jac_rowval, &c->common), "klu_l_analyze");
   nls->content = c;
