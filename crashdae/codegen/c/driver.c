@@ -410,11 +410,12 @@ static void fast_vector_ops(N_Vector v) {
   v->ops->nvinv = fast_inv;
 }
 
-/* SUNMatZero_Sparse's work (values, row indices and column pointers to zero) */
+/* SUNMatZero for the iteration matrix: nothing to do.  IDAS zeroes the matrix only
+ * in idaLsSetup, right before ida_jacobian, which writes every entry of the pattern
+ * (a generated Function writes all its output's nonzeros); the pattern, set once by
+ * csc_matrix, is never changed (KLU reads it). */
 static int fast_matrix_zero(SUNMatrix A) {
-  memset(SM_DATA_S(A), 0, SM_NNZ_S(A) * sizeof(realtype));
-  memset(SM_INDEXVALS_S(A), 0, SM_NNZ_S(A) * sizeof(sunindextype));
-  memset(SM_INDEXPTRS_S(A), 0, (SM_NP_S(A) + 1) * sizeof(sunindextype));
+  (void)A;
   return 0;
 }
 
@@ -434,9 +435,6 @@ static int ida_jacobian(realtype t, realtype cj, N_Vector yy, N_Vector yp, N_Vec
                         SUNMatrix J, void *data, N_Vector t1, N_Vector t2, N_Vector t3) {
   run *r = data;
   double *out = SM_DATA_S(J);
-  /* IDA zeroes the sparse matrix, pattern included, before asking for it */
-  memcpy(SM_INDEXPTRS_S(J), r->jac_colptr, (r->ny + 1) * sizeof(sunindextype));
-  memcpy(SM_INDEXVALS_S(J), r->jac_rowval, r->jac_nnz * sizeof(sunindextype));
   const double *in[6] = {&t, N_VGetArrayPointer(yy), N_VGetArrayPointer(yp), r->p, &cj, r->q};
   (void)rr; (void)t1; (void)t2; (void)t3;
   r->jacobian_evals++;
