@@ -12,6 +12,7 @@ Bounds (issue 8):
 * the native backend's peaks within 1e-9 of the program's (the same code).
 """
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -259,6 +260,35 @@ def test_crash_fixed_step_reproduces_python_fixed(crash_exports):
     assert_close(crash_peaks(summary, run), crash_peaks(run.summary(), run), FIXED_TOL)
     dev = history_deviation(run.result, header, table)
     assert max(dev.values()) < FIXED_TOL, dev
+
+
+def test_the_drivers_avx2_loops_give_the_baselines_values_bit_for_bit(crash_exports, tmp_path):
+    """The driver's element-wise loops (codegen/c/driver.c, WIDE_LOOPS) run with AVX2 where
+    the processor has it; the program built with the baseline's loops alone
+    (-DWIDE_LOOPS=) writes the same history and summary, bit for bit: the same operations
+    per element, and no fused multiply-add."""
+    if "avx2" not in Path("/proc/cpuinfo").read_text():
+        pytest.skip("this processor has no AVX2: both builds would run the baseline")
+    wide, _ = crash_exports["gas"]
+    base = tmp_path / "baseline"
+    base.mkdir()
+    for path in wide.iterdir():
+        if path.is_file() and path.name not in ("driver.o", "simulate"):
+            shutil.copy2(path, base)
+    subprocess.run(["make", "-C", str(base), "-s", "simulate",
+                    "DRIVER_CFLAGS=-O3 -Wall -DWIDE_LOOPS="], check=True, capture_output=True)
+    symbols = {f: subprocess.run(["nm", str(f / "driver.o")], capture_output=True, text=True,
+                                 check=True).stdout for f in (wide, base)}
+    assert "hermite.avx2" in symbols[wide] and "avx2" not in symbols[base]
+    runs = [verify.run_program(folder, out=folder / "bitwise") for folder in (wide, base)]
+    files = [(folder / "bitwise" / "history.csv").read_bytes() for folder in (wide, base)]
+    assert files[0] == files[1]
+    # the summaries less their timings and the folder each program read its numbers from
+    untimed = [{**r.summary, "solver": {k: v for k, v in r.summary["solver"].items()
+                                        if "wall" not in k},
+                "case": {k: v for k, v in r.summary["case"].items() if k != "parameters_file"}}
+               for r in runs]
+    assert untimed[0] == untimed[1]
 
 
 @pytest.mark.parametrize("which, test", [("none", 1), ("gas", 3)])

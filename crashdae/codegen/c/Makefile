@@ -51,7 +51,9 @@ model_derived.o: model_derived.c
 
 # the driver's vector kernels (driver.c, fast_vector_ops) are loops of unknown length
 # that only -O3's cost model vectorises (SSE2 on x86-64: the same operations per element,
-# so the same values bit for bit); compiled once per cache, its time does not count
+# so the same values bit for bit), built a second time for AVX2 where the compiler can
+# (driver.c WIDE_LOOPS; DRIVER_CFLAGS="-O3 -Wall -DWIDE_LOOPS=" builds SSE2 alone);
+# compiled once per cache, its time does not count
 driver.o: driver.c crashdae_model.h driver.h
 	$(CC) $(CPPFLAGS) $(DRIVER_CFLAGS) -fPIC -c -o $@ $<
 

@@ -284,8 +284,24 @@ static int initial_values(run *r, SUNContext ctx, double *y, double *yp) {
 }
 
 /* ---- faster serial vector kernels for IDA's hottest operations ------------------ */
+/* WIDE_LOOPS: the element-wise loops marked so are built twice where the compiler can
+ * (GCC's and clang's function multiversioning; x86-64 with glibc's ifunc), with AVX2
+ * (4 doubles an instruction) and for the baseline (SSE2, 2), the one the processor runs
+ * picked at load time.  The same operations per element in either, and AVX2 alone brings
+ * no fused multiply-add, so the values are the same bit for bit. */
+#ifndef WIDE_LOOPS                                /* -DWIDE_LOOPS= builds the baseline alone */
+#if defined(__x86_64__) && defined(__GLIBC__) && !defined(__TINYC__) && defined(__has_attribute)
+#if __has_attribute(target_clones)
+#define WIDE_LOOPS __attribute__((target_clones("avx2", "default")))
+#endif
+#endif
+#endif
+#ifndef WIDE_LOOPS
+#define WIDE_LOOPS
+#endif
+
 /* z = sum_j c[j] X[j]: IDA's predictor and step completion */
-static int fast_linear_combination(int nvec, realtype *c, N_Vector *X, N_Vector z) {
+WIDE_LOOPS static int fast_linear_combination(int nvec, realtype *c, N_Vector *X, N_Vector z) {
   sunindextype n = NV_LENGTH_S(z);
   double *zd = NV_DATA_S(z);            /* may be X[0] */
   const double *x0 = NV_DATA_S(X[0]);
@@ -337,8 +353,8 @@ static int fast_linear_combination_array(int nvec, int nsum, realtype *c, N_Vect
  * fewer operations there, and so round differently), compiled with the driver. */
 
 /* z = a x + b y (z may be x or y) */
-static void linear_sum(sunindextype n, double a, const double *x, double b, const double *y,
-                       double *z) {
+WIDE_LOOPS static void linear_sum(sunindextype n, double a, const double *x, double b,
+                                  const double *y, double *z) {
   sunindextype i;
   if (a == 1.0 && b == 1.0)        for (i = 0; i < n; i++) z[i] = x[i] + y[i];
   else if (a == 1.0 && b == -1.0)  for (i = 0; i < n; i++) z[i] = x[i] - y[i];
@@ -364,7 +380,7 @@ static int fast_linear_sum_array(int nvec, realtype a, N_Vector *X, realtype b, 
 }
 
 /* z = c x: 1 x and -1 x are x and -x exactly, the copy and negation nvector_serial.c makes */
-static void scale(sunindextype n, double c, const double *x, double *z) {
+WIDE_LOOPS static void scale(sunindextype n, double c, const double *x, double *z) {
   if (c == 1.0) { if (z != x) memmove(z, x, n * sizeof(double)); return; }
   for (sunindextype i = 0; i < n; i++) z[i] = c * x[i];
 }
@@ -378,18 +394,18 @@ static int fast_scale_array(int nvec, realtype *c, N_Vector *X, N_Vector *Z) {
   return 0;
 }
 
-static void fast_const(realtype c, N_Vector z) {
+WIDE_LOOPS static void fast_const(realtype c, N_Vector z) {
   double *zd = NV_DATA_S(z);
   for (sunindextype i = 0, n = NV_LENGTH_S(z); i < n; i++) zd[i] = c;
 }
 
-static void fast_abs(N_Vector x, N_Vector z) {
+WIDE_LOOPS static void fast_abs(N_Vector x, N_Vector z) {
   const double *xd = NV_DATA_S(x);
   double *zd = NV_DATA_S(z);
   for (sunindextype i = 0, n = NV_LENGTH_S(z); i < n; i++) zd[i] = fabs(xd[i]);
 }
 
-static void fast_inv(N_Vector x, N_Vector z) {
+WIDE_LOOPS static void fast_inv(N_Vector x, N_Vector z) {
   const double *xd = NV_DATA_S(x);
   double *zd = NV_DATA_S(z);
   for (sunindextype i = 0, n = NV_LENGTH_S(z); i < n; i++) zd[i] = 1.0 / xd[i];
@@ -474,7 +490,8 @@ static int sens_point_derivatives(run *r, realtype t, const double *y, const dou
 /* the sensitivity residual less its part linear in s at the step's cj,
  * F_s - (dF/dy + cj dF/dy') s = dF/dp_j + [s_j' - cj s_j; 0]: exact_solve's right-hand side,
  * with no product by dF/dy (s is kept in r->s_at) */
-static int partial_sens_residual(run *r, int ns, N_Vector *yS, N_Vector *ypS, N_Vector *rS) {
+WIDE_LOOPS static int partial_sens_residual(run *r, int ns, N_Vector *yS, N_Vector *ypS,
+                                            N_Vector *rS) {
   int ny = r->ny, finite = 1;
   double cj = r->partial_cj;
   for (int j = 0; j < ns; j++) {
@@ -574,8 +591,8 @@ static int exact_factor(exact_corrector *c, double cj) {
   return c->numeric == NULL;
 }
 
-static int exact_solve(SUNNonlinearSolver nls, N_Vector y0, N_Vector ycor, N_Vector w,
-                       realtype tol, booleantype setup, void *mem) {
+WIDE_LOOPS static int exact_solve(SUNNonlinearSolver nls, N_Vector y0, N_Vector ycor,
+                                  N_Vector w, realtype tol, booleantype setup, void *mem) {
   exact_corrector *c = nls->content;
   run *r = c->r;
   int ny = r->ny, ns = r->sens->ns;
@@ -751,6 +768,15 @@ static int init_sensitivities(run *r, void *mem, SUNContext ctx, N_Vector yy, N_
 }
 
 /* the output grid: t0 + k step, k = 0..n, cut before the end, then the end (as ida.py) */
+/* y(t_last + s h) on the cubic Hermite interpolant of (y, y') at a step's two ends */
+WIDE_LOOPS static void hermite(int ny, double s, double h, const double *y_a, const double *yp_a,
+                               const double *y_b, const double *yp_b, double *y) {
+  double s2 = s * s, s3 = s2 * s;
+  double h00 = 2 * s3 - 3 * s2 + 1, h10 = (s3 - 2 * s2 + s) * h;
+  double h01 = -2 * s3 + 3 * s2, h11 = (s3 - s2) * h;
+  for (int i = 0; i < ny; i++) y[i] = h00 * y_a[i] + h10 * yp_a[i] + h01 * y_b[i] + h11 * yp_b[i];
+}
+
 static double grid_time(const cd_options *o, long k) { return o->t0 + o->output_step * (double)k; }
 
 static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
@@ -871,11 +897,7 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
     for (; k <= n_grid; k++) {
       double tk = grid_time(o, k);
       if (tk > tret || !(tk < t_stop - 1e-15)) break;
-      double s = (tk - t_last) / h, s2 = s * s, s3 = s2 * s;
-      double h00 = 2 * s3 - 3 * s2 + 1, h10 = (s3 - 2 * s2 + s) * h;
-      double h01 = -2 * s3 + 3 * s2, h11 = (s3 - s2) * h;
-      for (int i = 0; i < ny; i++)
-        yk[i] = h00 * y_prev[i] + h10 * yp_prev[i] + h01 * y0[i] + h11 * yp0[i];
+      hermite(ny, (tk - t_last) / h, h, y_prev, yp_prev, y0, yp0, yk);
       int keep = (k % o->keep_every) == 0;
       record(r, tk, yk, keep);
       if (keep) keep_sensitivities(r, mem, tk);
