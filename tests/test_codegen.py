@@ -3,8 +3,12 @@ Functions' parts apart, null tests dropped) computes bitwise what CasADi's own
 code computes: the same operations in the same order (codegen/chunks.py,
 codegen/generate.py)."""
 import ctypes
+import ctypes.util
 import functools
+import itertools
+import platform
 import shutil
+import struct
 import subprocess
 
 import casadi as ca
@@ -65,3 +69,27 @@ def test_cut_cold_and_unchecked_code_is_bitwise_casadis(models, tmp_path, monkey
         got, want = a(*inputs), b(*inputs)
         for g, w in zip(got, want):
             assert np.array_equal(g, w, equal_nan=True), name
+
+
+@pytest.mark.skipif(platform.machine() != "x86_64", reason="the rule is x86-64 glibc's")
+def test_inline_fmax_and_fmin_are_libms_bit_for_bit(tmp_path):
+    """generate._COMPARISONS (CasADi's casadi_fmax and casadi_fmin without the call into
+    libm) against libm's fmax and fmin on signed zeros, infinities, NaN and equal and
+    unequal numbers: the same bits in every order."""
+    bodies = {f"ours_{name}": inline for name, inline in
+              zip(("fmax", "fmin"), generate._COMPARISONS.values())}
+    src = tmp_path / "cmp.c"
+    src.write_text("".join(f"double {fn}(double x, double y) {{ {body} }}\n"
+                           for fn, body in bodies.items()))
+    subprocess.run(["cc", "-O1", "-fPIC", "-shared", "-o", str(tmp_path / "cmp.so"), str(src)],
+                   check=True)
+    ours, libm = ctypes.CDLL(str(tmp_path / "cmp.so")), ctypes.CDLL(ctypes.util.find_library("m"))
+    for lib, name in ((ours, "ours_fmax"), (ours, "ours_fmin"), (libm, "fmax"), (libm, "fmin")):
+        getattr(lib, name).restype = ctypes.c_double
+        getattr(lib, name).argtypes = (ctypes.c_double, ctypes.c_double)
+    values = [0.0, -0.0, 1.0, -1.0, 2.5, 1e-308, 5e-324, np.inf, -np.inf, np.nan]
+    bits = lambda v: struct.pack("<d", v)
+    for x, y in itertools.product(values, repeat=2):
+        for name in ("fmax", "fmin"):
+            got, want = getattr(ours, f"ours_{name}")(x, y), getattr(libm, name)(x, y)
+            assert bits(got) == bits(want) or (np.isnan(got) and np.isnan(want)), (name, x, y)

@@ -276,7 +276,7 @@ def generate_c(out: Path, name: str, functions, cut: bool = False,
         cg.add(fn)
     cg.generate(str(out) + os.sep)
     source = out / name
-    code = _without_null_checks(_inline_helpers(source.read_text()))
+    code = _without_null_checks(_comparisons_inline(_inline_helpers(source.read_text())))
     if cut:
         stem = name[:-len(".c")]
         code, parts = chunks.split_functions(code, stem, cold=cold)
@@ -291,6 +291,23 @@ def _inline_helpers(code: str) -> str:
     inlining them (12% of a crash run)."""
     return re.sub(r"^(casadi_real casadi_\w+\(casadi_real x[^)]*\) \{)", r"static inline \1",
                   code, flags=re.M)
+
+
+#: fmax and fmin as x86-64's glibc computes them (maxsd / minsd, which return y when the two
+#: compare equal, as for +0 and -0, and the operand that is not NaN): written out so
+#: that gcc need not call libm, whose calls were 1.2% of a crash run's instructions and
+#: make the straight-line code around them save its registers
+_COMPARISONS = {"return fmax(x, y);": "return x > y || y != y ? x : y;",
+                "return fmin(x, y);": "return x < y || y != y ? x : y;"}
+
+
+def _comparisons_inline(code: str) -> str:
+    """CasADi's casadi_fmax and casadi_fmin without the call into libm (_COMPARISONS):
+    the same values bit for bit on x86-64 (on other processors libm's fmax may return
+    +0 where these return -0, the only case in which they can differ)."""
+    for call, inline in _COMPARISONS.items():
+        code = code.replace(call, inline)
+    return code
 
 
 def _without_null_checks(code: str) -> str:
