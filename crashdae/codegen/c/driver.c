@@ -767,7 +767,6 @@ static int init_sensitivities(run *r, void *mem, SUNContext ctx, N_Vector yy, N_
   return flag;
 }
 
-/* the output grid: t0 + k step, k = 0..n, cut before the end, then the end (as ida.py) */
 /* y(t_last + s h) on the cubic Hermite interpolant of (y, y') at a step's two ends */
 WIDE_LOOPS static void hermite(int ny, double s, double h, const double *y_a, const double *yp_a,
                                const double *y_b, const double *yp_b, double *y) {
@@ -777,6 +776,7 @@ WIDE_LOOPS static void hermite(int ny, double s, double h, const double *y_a, co
   for (int i = 0; i < ny; i++) y[i] = h00 * y_a[i] + h10 * yp_a[i] + h01 * y_b[i] + h11 * yp_b[i];
 }
 
+/* the output grid: t0 + k step, k = 0..n, cut before the end, then the end (as ida.py) */
 static double grid_time(const cd_options *o, long k) { return o->t0 + o->output_step * (double)k; }
 
 static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
