@@ -563,17 +563,21 @@ typedef struct {
   klu_l_symbolic *symbolic;
   klu_l_numeric *numeric;
   klu_l_common common;
-  double *matrix, *rhs;
+  double *rhs;
   int factor_scale;                /* KLU's row scaling for a new factorisation (its default) */
   sunindextype *x_diagonal;        /* where dF/dy' = 1 sits in the pattern */
   int iters, fails;                /* of the last solve: IDAS adds them up */
 } exact_corrector;
 
-/* the step's matrix factored (0) or not (1: singular) */
+/* the step's matrix factored (0) or not (1: singular).  It is formed in place of the
+ * cj = 0 Jacobian, which this step needs for nothing else (the right-hand side has no
+ * product by dF/dy); the point it belonged to is forgotten, so that a later call there
+ * evaluates it again. */
 static int exact_factor(exact_corrector *c, double cj) {
   run *r = c->r;
-  memcpy(c->matrix, r->jac0, r->jac_nnz * sizeof(double));
-  for (int i = 0; i < cd_nx; i++) c->matrix[c->x_diagonal[i]] += cj;
+  double *matrix = r->jac0;
+  for (int i = 0; i < cd_nx; i++) matrix[c->x_diagonal[i]] += cj;
+  r->sens_t = NAN;
   SuiteSparse_long *colptr = (SuiteSparse_long *)r->jac_colptr;
   SuiteSparse_long *rowval = (SuiteSparse_long *)r->jac_rowval;
   /* a refactorisation keeps the factorisation's pivots, so the rows' scaling changes
@@ -581,13 +585,13 @@ static int exact_factor(exact_corrector *c, double cj) {
      matrix was 7% of a sensitivity run, docs/performance.md item 43), and a new
      factorisation pivots on the rows scaled, KLU's default */
   c->common.scale = -1;
-  if (c->numeric && klu_l_refactor(colptr, rowval, c->matrix, c->symbolic, c->numeric,
+  if (c->numeric && klu_l_refactor(colptr, rowval, matrix, c->symbolic, c->numeric,
                                    &c->common) && klu_l_rcond(c->symbolic, c->numeric, &c->common)
       && c->common.rcond > 3.7e-11)        /* SUNLinSol_KLU's limit, uround^(2/3) */
     return 0;
   if (c->numeric) klu_l_free_numeric(&c->numeric, &c->common);
   c->common.scale = c->factor_scale;
-  c->numeric = klu_l_factor(colptr, rowval, c->matrix, c->symbolic, &c->common);
+  c->numeric = klu_l_factor(colptr, rowval, matrix, c->symbolic, &c->common);
   return c->numeric == NULL;
 }
 
@@ -654,7 +658,7 @@ static int exact_free(SUNNonlinearSolver nls) {
     if (c->delta) N_VDestroy(c->delta);
     if (c->numeric) klu_l_free_numeric(&c->numeric, &c->common);
     if (c->symbolic) klu_l_free_symbolic(&c->symbolic, &c->common);
-    free(c->matrix); free(c->rhs); free(c->x_diagonal); free(c);
+    free(c->rhs); free(c->x_diagonal); free(c);
   }
   SUNNonlinSolFreeEmpty(nls);
   return 0;
@@ -674,7 +678,6 @@ static SUNNonlinearSolver exact_corrector_new(run *r, SUNContext ctx) {
   memset(c, 0, sizeof *c);
   c->r = r;
   c->x_diagonal = diagonal;
-  c->matrix = alloc(r->jac_nnz, sizeof(double));
   c->rhs = alloc((long)r->ny * r->sens->ns, sizeof(double));
   klu_l_defaults(&c->common);
   c->factor_scale = c->common.scale;
