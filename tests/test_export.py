@@ -12,6 +12,7 @@ Bounds (issue 8):
 * the native backend's peaks within 1e-9 of the program's (the same code).
 """
 import json
+import platform
 import shutil
 import subprocess
 import sys
@@ -267,8 +268,8 @@ def test_the_drivers_avx2_loops_give_the_baselines_values_bit_for_bit(crash_expo
     the processor has it; the program built with the baseline's loops alone
     (-DWIDE_LOOPS=) writes the same history and summary, bit for bit: the same operations
     per element, and no fused multiply-add."""
-    if "avx2" not in Path("/proc/cpuinfo").read_text():
-        pytest.skip("this processor has no AVX2: both builds would run the baseline")
+    if platform.machine() != "x86_64" or "avx2" not in Path("/proc/cpuinfo").read_text():
+        pytest.skip("no AVX2 here: both builds would run the baseline")
     wide, _ = crash_exports["gas"]
     base = tmp_path / "baseline"
     base.mkdir()
