@@ -55,6 +55,8 @@ def test_cut_cold_and_unchecked_code_is_bitwise_casadis(models, tmp_path, monkey
     code = "".join((src / name).read_text() for name in generate.STRUCTURE_FILES
                    if name.startswith("model"))
     assert "!=0) res[" not in code and "]? arg[" not in code
+    assert not [call for call in generate._COMPARISONS if call in code]     # fmax inlined
+    assert all(inline in code for inline in generate._COMPARISONS.values())
     cold = (src / "model_cold0.c").read_text() + (src / "model_cold1.c").read_text()
     internal = dict(chunks._EXPORTED.findall((src / "model.c").read_text()))
     assert f"model_{internal['cd_jacobian']}_part0(" in cold

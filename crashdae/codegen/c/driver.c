@@ -430,7 +430,7 @@ static void fast_vector_ops(N_Vector v) {
  * in idaLsSetup, right before ida_jacobian, which writes every entry of the pattern
  * (a generated Function writes all its output's nonzeros); the pattern, set once by
  * csc_matrix, is never changed (KLU reads it). */
-static int fast_matrix_zero(SUNMatrix A) {
+static int skip_matrix_zero(SUNMatrix A) {
   (void)A;
   return 0;
 }
@@ -808,7 +808,7 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
   SETUP(IDASetStopTime(mem, o->t_end));
   if (o->max_step > 0) SETUP(IDASetMaxStep(mem, o->max_step));
   SUNMatrix A = csc_matrix(cd_jacobian_sparsity_out(0), ctx);
-  A->ops->zero = fast_matrix_zero;
+  A->ops->zero = skip_matrix_zero;
   r->jac_nnz = SM_NNZ_S(A);
   r->jac_colptr = alloc(ny + 1, sizeof(sunindextype));
   r->jac_rowval = alloc(r->jac_nnz, sizeof(sunindextype));
