@@ -469,8 +469,8 @@ def _long_sweep(say, spec, repeats: int) -> None:
     long = replace(spec, rows=[[repr(float(y))] for y in np.linspace(0.45, 0.6, n)])
     # its library (fewer outputs recorded) compiled once, not timed
     simulate(long.case(), solver="native", only=list(long.results.values()))
-    # 5 rounds in a full bench: single rounds' ratios spread by 0.3-0.6 (0.84-1.20,
-    # 0.87-1.49 in two benches of 3 rounds)
+    # 5 rounds in a full bench: single rounds' ratios spread by 0.3-0.6 (0.84-1.20 and
+    # 0.87-1.49 in two runs of this section with 3 rounds)
     rates, runs, busy = _interleaved_rates(long, {"pool": {"workers": 2}, "dask": {"dask": 2}},
                                            2 * repeats - 1)
     say(f"  {f'2 processes, {n} runs':30s} {rates['pool']:8.2f} runs/s (rows record only "
