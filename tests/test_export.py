@@ -263,26 +263,46 @@ def test_crash_fixed_step_reproduces_python_fixed(crash_exports):
     assert max(dev.values()) < FIXED_TOL, dev
 
 
-def test_the_drivers_avx2_loops_give_the_baselines_values_bit_for_bit(crash_exports, tmp_path):
-    """The driver's element-wise loops (codegen/c/driver.c, WIDE_LOOPS) run with AVX2 where
-    the processor has it; the program built with the baseline's loops alone
-    (-DWIDE_LOOPS=) writes the same history and summary, bit for bit: the same operations
-    per element, and no fused multiply-add."""
+#: the builds compared with the exported program's own: its driver's loops without their
+#: AVX2 copies, and its generated model's hot parts as the native library builds them
+AVX2_VARIANTS = {"baseline loops": ("DRIVER_CFLAGS=-O3 -Wall -DWIDE_LOOPS=",),
+                 "model for AVX2": (f"MODEL_CFLAGS={' '.join(library.host_flags())}",)}
+
+
+@pytest.mark.parametrize("variant", AVX2_VARIANTS)
+def test_avx2_builds_give_the_portable_programs_values_bit_for_bit(crash_exports, tmp_path,
+                                                                    variant):
+    """Code built for AVX2 writes the same history and summary as the portable build, bit
+    for bit: the same operations per element and no fused multiply-add.  "baseline loops":
+    the driver's element-wise loops (codegen/c/driver.c, WIDE_LOOPS) run with AVX2 where
+    the processor has it, and the program built with the baseline's loops alone
+    (-DWIDE_LOOPS=) must agree; "model for AVX2": the generated model's hot parts built
+    with codegen/library.py host_flags() (-O2 -mavx2 -ffp-contract=off), as the native
+    library is on this machine, against the Makefile's -O1."""
     if platform.machine() != "x86_64" or "avx2" not in Path("/proc/cpuinfo").read_text():
         pytest.skip("no AVX2 here: both builds would run the baseline")
-    wide, _ = crash_exports["gas"]
-    base = tmp_path / "baseline"
-    base.mkdir()
-    for path in wide.iterdir():
-        if path.is_file() and path.name not in ("driver.o", "simulate"):
-            shutil.copy2(path, base)
-    subprocess.run(["make", "-C", str(base), "-s", "simulate",
-                    "DRIVER_CFLAGS=-O3 -Wall -DWIDE_LOOPS="], check=True, capture_output=True)
+    shipped, _ = crash_exports["gas"]
+    other = tmp_path / "other"
+    other.mkdir()
+    rebuilt = ("driver.o",) if variant == "baseline loops" else tuple(
+        p.name for p in shipped.glob("model_part*.o"))
+    for path in shipped.iterdir():
+        if path.is_file() and path.name not in (*rebuilt, "simulate"):
+            shutil.copy2(path, other)
+    subprocess.run(["make", "-C", str(other), "-s", "simulate", *AVX2_VARIANTS[variant]],
+                   check=True, capture_output=True)
     symbols = {f: subprocess.run(["nm", str(f / "driver.o")], capture_output=True, text=True,
-                                 check=True).stdout for f in (wide, base)}
-    assert "hermite.avx2" in symbols[wide] and "avx2" not in symbols[base]
-    runs = [verify.run_program(folder, out=folder / "bitwise") for folder in (wide, base)]
-    files = [(folder / "bitwise" / "history.csv").read_bytes() for folder in (wide, base)]
+                                 check=True).stdout for f in (shipped, other)}
+    assert "hermite.avx2" in symbols[shipped]
+    assert ("avx2" in symbols[other]) == (variant != "baseline loops")
+    if variant == "model for AVX2":    # the parts were compiled again: VEX-coded arithmetic
+        code = subprocess.run(["objdump", "-d", str(other / "model_part0.o")],
+                              capture_output=True, text=True, check=True).stdout
+        assert "vmulsd" in code and "vmulsd" not in subprocess.run(
+            ["objdump", "-d", str(shipped / "model_part0.o")], capture_output=True, text=True,
+            check=True).stdout
+    runs = [verify.run_program(folder, out=folder / "bitwise") for folder in (shipped, other)]
+    files = [(folder / "bitwise" / "history.csv").read_bytes() for folder in (shipped, other)]
     assert files[0] == files[1]
     # the summaries less their timings and the folder each program read its numbers from
     untimed = [{**r.summary, "solver": {k: v for k, v in r.summary["solver"].items()

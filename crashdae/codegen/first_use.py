@@ -37,7 +37,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from crashdae.codegen.library import (LIBRARY, MANIFEST, SENS_LIBRARY, build_library,
-                                      compile_shared, describe, indexed, install,
+                                      compile_shared, describe, host_flags, indexed, install,
                                       one_builder, valid, write_index)
 from crashdae.core.files import CACHE_DIR
 from crashdae.core.schema import ConfigError
@@ -55,9 +55,10 @@ RUNS_BEFORE_OPTIMISING = 3
 #: by the folder's prefix: the model's code by tcc runs about 3x slower (a crash run 0.8
 #: against 0.27 s); a sensitivity library's dF/dp by tcc adds 0.02-0.1 s to a 0.8 s run
 QUICK_EXCESS = {"native": 2 / 3, "sens": 0.06}
-#: the optimised build's CPU per MB of generated C (measured: 11.4 s for a crash model's
-#: 3.1 MB, 4.2 s for a sensitivity library's 1.3 MB)
-BUILD_CPU_S_PER_MB = 3.5
+#: the optimised build's CPU per MB of generated C (measured with the hot parts at -O1:
+#: 11.4 s for a crash model's 3.1 MB, 4.2 s for a sensitivity library's 1.3 MB; at
+#: -O2 with AVX2, codegen/library.py host_flags: 13.5-14.2 s for 3.0 MB, 7.1 s for 1.3 MB)
+BUILD_CPU_S_PER_MB = 5.0 if "-mavx2" in host_flags() else 3.5
 #: in a quick folder: one line per run on its library (its solver wall, s), any process
 RUNS = "runs"
 #: in a quick folder: its optimised build failed (the reason; not started again)

@@ -15,12 +15,18 @@ the same library at once compile it once.
 ``objects/`` keeps the compiled objects that do not depend on the model (the
 driver), named by the content of their sources and the compiler's version, so
 that a new structure compiles only its own code.
+
+An optimised build compiles the generated model's hot parts with ``host_flags()``:
+AVX2 where this processor has it.  Those flags are part of every key and folder
+name, so that a cache shared by machines of two kinds holds a library for each.
 """
 from __future__ import annotations
 
 import fcntl
 import hashlib
 import os
+import platform
+import re
 import shutil
 import subprocess
 import tempfile
@@ -39,6 +45,28 @@ LIBRARY = "libcrashdae_model.so"
 SENS_LIBRARY = "libcrashdae_sens.so"
 #: what a build compiles, by its folder's prefix (the line shown while it compiles)
 WHAT = {"native": "the model", "sens": "the model's sensitivity equations"}
+
+
+@lru_cache(maxsize=1)
+def host_flags() -> tuple[str, ...]:
+    """The C compiler's flags for the generated model's hot parts (the residual, the
+    outputs, the events) in an optimised build on this machine: -O2 with AVX2 on an
+    x86-64 processor that has it, else -O1 (the exported Makefile's portable default).
+    The values are the same bit for bit: without fused multiply-adds
+    (-ffp-contract=off) each operation rounds as in the portable build, and vectorised
+    IEEE arithmetic rounds as the scalar does (docs/performance.md item 49)."""
+    try:
+        cpu = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        cpu = ""
+    if platform.machine() == "x86_64" and re.search(r"^flags\s*:.*\bavx2\b", cpu, re.M):
+        return ("-O2", "-mavx2", "-ffp-contract=off")
+    return ("-O1",)
+
+
+def _flavoured(data: bytes) -> bytes:
+    """``data`` with the host's flags: what names a library built with them."""
+    return " ".join(host_flags()).encode() + b"\0" + data
 
 
 def _sha1(path: Path) -> str:
@@ -64,6 +92,7 @@ def cached_library(prefix: str, library: str, write: Callable[[Path], bytes],
     ``write``.  ``first_use`` (codegen/first_use.py) may stand in for ``build``
     while the library is not built: it returns a quickly built folder, or None."""
     cache_dir = Path(cache_dir)
+    key = key and hashlib.sha1(_flavoured(key.encode())).hexdigest()[:16]
     index = cache_dir / "index" / f"{prefix}-{key}" if key else None
     found = indexed(index, library)
     if found is not None:
@@ -74,7 +103,7 @@ def cached_library(prefix: str, library: str, write: Callable[[Path], bytes],
     with tempfile.TemporaryDirectory(dir=cache_dir) as tmp:
         src = Path(tmp) / "src"
         src.mkdir()
-        target = cache_dir / f"{prefix}-{hashlib.sha1(write(src)).hexdigest()[:16]}"
+        target = cache_dir / f"{prefix}-{hashlib.sha1(_flavoured(write(src))).hexdigest()[:16]}"
         with one_builder(target):
             if not valid(target, library):
                 quick = first_use and first_use.build(src, target, library, index)
@@ -222,13 +251,15 @@ def make_with_kept_objects(directory: Path, target: str, cache_dir: Path = CACHE
 
 
 def build_library(directory: Path, cache_dir: Path = CACHE_DIR, make_vars: tuple = ()) -> None:
-    """``make libcrashdae_model.so`` in ``directory`` with the exported Makefile (and
-    ``make_vars`` such as ``COLD_CFLAGS=-O1``); the driver's object is compiled once per
-    cache (``make_with_kept_objects``)."""
+    """``make libcrashdae_model.so`` in ``directory`` with the exported Makefile, its hot
+    parts compiled with ``host_flags()`` (``make_vars`` such as ``COLD_CFLAGS=-O1`` come
+    after them, and win); the driver's object is compiled once per cache
+    (``make_with_kept_objects``)."""
     if shutil.which("make") is None or shutil.which("cc") is None:
         raise RuntimeError("the native backend needs make and a C compiler "
                            "(apt-get install make gcc)")
-    out = make_with_kept_objects(Path(directory), LIBRARY, cache_dir, make_vars)
+    out = make_with_kept_objects(Path(directory), LIBRARY, cache_dir,
+                                 (f"MODEL_CFLAGS={' '.join(host_flags())}", *make_vars))
     if out.returncode:
         raise RuntimeError(f"building the native model failed: {out.stderr.strip()[-800:]}")
 
@@ -236,12 +267,12 @@ def build_library(directory: Path, cache_dir: Path = CACHE_DIR, make_vars: tuple
 def compile_shared(src: Path, library: str, quick: bool = False) -> None:
     """Every C file of ``src`` (a file and its parts, codegen/chunks.py) compiled side by
     side, then linked into ``src/library``: the cold parts by tcc where it is installed,
-    the others at -O1; ``quick``: all by tcc (codegen/first_use.py)."""
+    the others with ``host_flags()``; ``quick``: all by tcc (codegen/first_use.py)."""
     if shutil.which("cc") is None:
         raise RuntimeError("the native backend needs a C compiler (apt-get install gcc)")
     sources = sorted(src.glob("*.c"))
     once = ["tcc"] if shutil.which("tcc") else ["cc", "-Og"]
-    compiler = lambda s: once if quick or "_cold" in s.name else ["cc", "-O1"]
+    compiler = lambda s: once if quick or "_cold" in s.name else ["cc", *host_flags()]
     jobs = [subprocess.Popen([*compiler(s), "-fPIC", "-c", "-o", str(s.with_suffix(".o")), str(s)],
                              stderr=subprocess.PIPE, text=True) for s in sources]
     errors = [err for job in jobs for err in [job.communicate()[1]] if job.returncode]

@@ -6,7 +6,10 @@
 CFLAGS       ?= -O2 -Wall
 DRIVER_CFLAGS ?= -O3 -Wall
 # the generated model is long straight-line code, cut into parts (model_part*.c) that
-# compile side by side: -O1 compiles in half the time of -O2 and runs as fast; the
+# compile side by side, at -O1 here: it runs anywhere.  Where the processor has AVX2,
+# `make MODEL_CFLAGS="-O2 -mavx2 -ffp-contract=off"` (what crashdae's native library
+# is built with there) takes 1.5x the compile for 7% fewer instructions a run and the
+# same values bit for bit (no fused multiply-add).  The
 # parts of the functions a run calls seldom (model_cold*.c: the iteration matrix and
 # initial values) take -Og, which compiles in 0.6x the time of -O1 for a 1.4x slower
 # call; the derived parameters run once per run and need no optimisation: tcc, where
