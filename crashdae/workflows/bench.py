@@ -36,7 +36,7 @@ from crashdae.workflows.verify import build
 from crashdae.codegen.ccode import LibraryFunction
 from crashdae.codegen.generate import write_sources
 from crashdae.codegen.first_use import QUICK, QUICK_MAKE_VARS, optimise
-from crashdae.codegen.library import build_library
+from crashdae.codegen.library import build_library, host_flags
 from crashdae.solve.fixed import FixedStepSolver
 
 MODELS = MODELS_DIR
@@ -206,7 +206,9 @@ def compiled_model(say, repeats: int, quick: bool) -> None:
                                  {"test": str(test), "airbags": design,
                                   "airbag_model": model if design != "none" else None},
                                  overrides)
-            build(folder)
+            # built as the native library is (codegen/library.py host_flags): the ratio is
+            # what the Python side costs, not the compiler's flags
+            build(folder, (f"MODEL_CFLAGS={' '.join(host_flags())}",))
             row["C program"] = _median(lambda: _standalone(folder, overrides), repeats)
         title = f"compiled model: crash test {test} {design}" + (
             f" ({model})" if design != "none" else "") + (" (to 0.05 s)" if quick else "")
@@ -219,7 +221,7 @@ def compiled_model(say, repeats: int, quick: bool) -> None:
         nat = row["native"][0]
         say(f"  idas / native: wall {row['idas'][0] / nat:.1f}x;  ida / native: wall "
             f"{row['ida'][0] / nat:.1f}x;  native / C program: wall {nat / row['C program'][0]:.2f}x "
-            f"(C program's solver time; whole process incl. history.csv "
+            f"(C program's solver time, its model built as native's; whole process incl. history.csv "
             f"{row['C program'][1]['process_s']:.3f} s)")
 
 

@@ -36,10 +36,11 @@ class ProgramRun:
     process_s: float
 
 
-def build(folder: Path) -> str:
+def build(folder: Path, make_vars: tuple = ()) -> str:
     """``make -C folder`` (linking the objects an earlier export of the same structure
-    compiled); returns what the compiler printed (warnings)."""
-    made = make_with_kept_objects(Path(folder), "all", generated=True)
+    compiled, unless ``make_vars`` change how); returns what the compiler printed
+    (warnings)."""
+    made = make_with_kept_objects(Path(folder), "all", make_vars=make_vars, generated=True)
     if made.returncode:
         raise RuntimeError(f"make failed in {folder}: {made.stderr.strip()[-600:]}")
     return made.stderr
