@@ -110,6 +110,37 @@ def test_a_model_without_digest_is_found_by_its_generated_sources(design1, tmp_p
     assert one == two and len(calls) == 2 and not (tmp_path / "index").exists()
 
 
+def test_machines_with_other_build_flags_keep_a_library_each(tmp_path, monkeypatch):
+    """The optimised build's flags (codegen/library.py host_flags: AVX2 where the processor
+    has it) name the folder and the index entry: a cache shared with a machine of another
+    kind never hands it a library built for this one, and each finds its own again."""
+    built = []
+
+    def write(src):
+        return b"the same sources"
+
+    def build(src):
+        built.append(library.host_flags())
+        (src / "lib.so").write_bytes(" ".join(library.host_flags()).encode())
+    folders = {}
+    for flags in [("-O2", "-mavx2", "-ffp-contract=off"), ("-O1",)] * 2:
+        monkeypatch.setattr(library, "host_flags", lambda flags=flags: flags)
+        folder = library.cached_library("t", "lib.so", write, build, "key", tmp_path)
+        assert (folder / "lib.so").read_text() == " ".join(flags)
+        folders.setdefault(flags, set()).add(folder)
+    assert len(built) == 2 and all(len(f) == 1 for f in folders.values())
+    assert len(set.union(*folders.values())) == 2 and len(list((tmp_path / "index").iterdir())) == 2
+
+
+def test_host_flags_are_the_portable_ones_without_avx2(monkeypatch):
+    library.host_flags.cache_clear()
+    monkeypatch.setattr(library.platform, "machine", lambda: "aarch64")
+    try:
+        assert library.host_flags() == ("-O1",)
+    finally:
+        library.host_flags.cache_clear()
+
+
 def test_the_driver_object_is_compiled_once_and_follows_its_sources(tmp_path):
     """codegen/library.py reuse_object: kept after a build, copied into the next one
     (newer than its sources, so make leaves it), and a changed source names another."""
