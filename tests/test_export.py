@@ -278,14 +278,15 @@ def test_avx2_builds_give_the_portable_programs_values_bit_for_bit(crash_exports
     the processor has it, and the program built with the baseline's loops alone
     (-DWIDE_LOOPS=) must agree; "model for AVX2": the generated model's hot parts built
     with codegen/library.py host_flags() (-O2 -mavx2 -ffp-contract=off), as the native
-    library is on this machine, against the Makefile's -O1."""
+    library is on this machine, the recorded outputs four points at once (codegen/lanes.py),
+    against the Makefile's -O1, one point at a time."""
     if platform.machine() != "x86_64" or "avx2" not in Path("/proc/cpuinfo").read_text():
         pytest.skip("no AVX2 here: both builds would run the baseline")
     shipped, _ = crash_exports["gas"]
     other = tmp_path / "other"
     other.mkdir()
     rebuilt = ("driver.o",) if variant == "baseline loops" else tuple(
-        p.name for p in shipped.glob("model_part*.o"))
+        p.name for p in [*shipped.glob("model_part*.o"), *shipped.glob("model_lanes*.o")])
     for path in shipped.iterdir():
         if path.is_file() and path.name not in (*rebuilt, "simulate"):
             shutil.copy2(path, other)
@@ -301,6 +302,11 @@ def test_avx2_builds_give_the_portable_programs_values_bit_for_bit(crash_exports
         assert "vmulsd" in code and "vmulsd" not in subprocess.run(
             ["objdump", "-d", str(shipped / "model_part0.o")], capture_output=True, text=True,
             check=True).stdout
+        # and it records four output points at once (codegen/lanes.py), the -O1 build one
+        lanes = {f: subprocess.run(["nm", str(f / "model_lanes0.o")], capture_output=True,
+                                   text=True, check=True).stdout for f in (shipped, other)}
+        assert "cd_outputs_lanes_part0" in lanes[other]
+        assert "cd_outputs_lanes_part0" not in lanes[shipped]
     runs = [verify.run_program(folder, out=folder / "bitwise") for folder in (shipped, other)]
     files = [(folder / "bitwise" / "history.csv").read_bytes() for folder in (shipped, other)]
     assert files[0] == files[1]

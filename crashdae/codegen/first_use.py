@@ -57,7 +57,8 @@ RUNS_BEFORE_OPTIMISING = 3
 QUICK_EXCESS = {"native": 2 / 3, "sens": 0.06}
 #: the optimised build's CPU per MB of generated C (measured with the hot parts at -O1:
 #: 11.4 s for a crash model's 3.1 MB, 4.2 s for a sensitivity library's 1.3 MB; at
-#: -O2 with AVX2, codegen/library.py host_flags: 13.5-14.2 s for 3.0 MB, 7.1 s for 1.3 MB)
+#: -O2 with AVX2, codegen/library.py host_flags: 13.5-14.2 s for 3.0 MB, 7.1 s for 1.3 MB;
+#: with the outputs' lanes, codegen/lanes.py, 12.7-13.0 s for 3.1 MB on a quiet machine)
 BUILD_CPU_S_PER_MB = 5.0 if "-mavx2" in host_flags() else 3.5
 #: in a quick folder: one line per run on its library (its solver wall, s), any process
 RUNS = "runs"

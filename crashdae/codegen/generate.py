@@ -28,7 +28,7 @@ import casadi as ca
 
 from crashdae.core import schema as cfg
 from crashdae.core.dae import Model
-from crashdae.codegen import chunks
+from crashdae.codegen import chunks, lanes
 from crashdae.codegen.bdf2 import bdf2_pair
 from crashdae.analysis.peaks import SETTLED_REL, SETTLED_WINDOW_S
 from crashdae.core.plan import AT_LEAST, AT_MOST, BELOW, HISTORY_NUMBERS, PARAMETER, RunPlan
@@ -43,7 +43,7 @@ DRIVER_FILES = ("crashdae_model.h", "driver.h", "driver.c", "main.c", "summary.h
 COLD_FUNCTIONS = ("cd_jacobian", "cd_x0", "cd_z_guess", "cd_ic_system")
 #: the generated model's parts, compiled side by side (codegen/chunks.py)
 PART_FILES = (tuple(f"model_part{k}.c" for k in range(chunks.PART_FILES))
-              + tuple(f"model_cold{k}.c" for k in range(chunks.COLD_FILES)))
+              + tuple(f"model_cold{k}.c" for k in range(chunks.COLD_FILES)) + lanes.FILES)
 #: files whose content decides a native library (values are not among them)
 STRUCTURE_FILES = ("model.c", "model_derived.c", "model_info.c") + PART_FILES + DRIVER_FILES
 
@@ -249,7 +249,7 @@ def write_sources(model: Model, record: tuple[str, ...], directory, plan: RunPla
     generate_c(out, "model_derived.c", functions[:1])
     generate_c(out, "model.c", functions[1:], cut=cut, cold=COLD_FUNCTIONS)
     if not cut:
-        for name in PART_FILES:
+        for name in set(PART_FILES) - set(lanes.FILES):
             (out / name).write_text("/* crashdae: generated uncut, nothing in this part */\n")
     (out / "model_info.c").write_text(model_info_c(model, record, functions[0].nnz_out(0)))
     for name in DRIVER_FILES:
@@ -277,6 +277,9 @@ def generate_c(out: Path, name: str, functions, cut: bool = False,
     cg.generate(str(out) + os.sep)
     source = out / name
     code = _without_null_checks(_comparisons_inline(_inline_helpers(source.read_text())))
+    if "int cd_outputs(" in code:            # the outputs at four points (codegen/lanes.py)
+        for lane_name, lane_code in lanes.lane_files(code).items():
+            (out / lane_name).write_text(lane_code)
     if cut:
         stem = name[:-len(".c")]
         code, parts = chunks.split_functions(code, stem, cold=cold)

@@ -25,7 +25,8 @@ COLD_CC        ?= $(CC)
 DERIVED_CC     ?= $(shell command -v tcc 2>/dev/null || echo $(CC))
 # tcc's objects carry no note on the stack: the linker is told it is not executable
 LDFLAGS        += -Wl,-z,noexecstack
-PARTS        = model_part0.o model_part1.o model_part2.o model_part3.o
+PARTS        = model_part0.o model_part1.o model_part2.o model_part3.o model_lanes0.o \
+               model_lanes1.o
 COLD         = model_cold0.o model_cold1.o
 SUITESPARSE  ?= /usr/include/suitesparse
 CPPFLAGS     += -I$(SUITESPARSE)

@@ -128,14 +128,21 @@ static double *derived_parameters(const double *p) {
 /* ---- growing arrays ------------------------------------------------------ */
 typedef struct { double *v; long n, cap; int borrowed, overflow; } dbuf;
 
-static void dbuf_push(dbuf *b, const double *x, long m) {
+/* room for m values at the end of b, counted as written; NULL where b is the caller's
+ * and full (checked after the run) */
+static double *dbuf_reserve(dbuf *b, long m) {
   if (b->n + m > b->cap) {
-    if (b->borrowed) { b->overflow = 1; return; }    /* the caller's: checked after the run */
+    if (b->borrowed) { b->overflow = 1; return NULL; }
     b->cap = 2 * (b->n + m) + 1024;
     b->v = need(realloc(b->v, b->cap * sizeof(double)), "memory allocation");
   }
-  memcpy(b->v + b->n, x, m * sizeof(double));
   b->n += m;
+  return b->v + b->n - m;
+}
+
+static void dbuf_push(dbuf *b, const double *x, long m) {
+  double *at = dbuf_reserve(b, m);
+  if (at) memcpy(at, x, m * sizeof(double));
 }
 
 /* a buffer of the caller's: written in place, never grown or freed */
@@ -146,6 +153,18 @@ static double now_s(void) {
   clock_gettime(CLOCK_MONOTONIC, &ts);
   return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
+
+/* the recorded outputs at LANES grid points at once (codegen/lanes.py, model_lanes*.c):
+ * the points' times, their unknowns' rows and the rows their outputs go to */
+int cd_outputs_lanes(const double *t, const double *const *y, const double *p,
+                     const double *q, double *const *out, double *w);
+extern const int cd_outputs_lanes_n;      /* LANES, or 0: record one point at a time */
+extern const long cd_outputs_lanes_work;
+typedef struct {
+  int n, used;                            /* lanes, and points waiting in them */
+  double *t, *y, *spare, *w;              /* n times, n rows of unknowns, n spare rows */
+  const double **rows; double **outs;     /* the rows cd_outputs_lanes reads and writes */
+} lanes;
 
 /* ---- the run's shared state -------------------------------------------------- */
 typedef struct {
@@ -160,6 +179,7 @@ typedef struct {
   int *armed, *seen;
   double *ev;                      /* event values at the current point */
   double *rec_now;                 /* recorded outputs at the current point */
+  lanes lanes;                     /* grid points waiting for their outputs */
   int n_hits; int *hit_event; double *hit_t; int *hit_terminal;
   sunindextype *jac_colptr, *jac_rowval; long jac_nnz;    /* the iteration matrix's pattern */
   /* forward sensitivities (opt->sens) */
@@ -187,6 +207,58 @@ static void record(run *r, double t, const double *y, int keep) {
     dbuf_push(&r->t_keep, &t, 1);
     dbuf_push(&r->y_keep, y, r->ny);
   }
+}
+
+/* the waiting grid points' outputs, written where record() puts them; the lanes past
+ * the last point repeat the first, into spare rows */
+static void flush_lanes(run *r) {
+  lanes *L = &r->lanes;
+  if (!L->used) return;
+  double *at = dbuf_reserve(&r->rec, (long)L->used * cd_nrec);
+  for (int l = 0; l < L->n; l++) {
+    int waiting = l < L->used;
+    if (!waiting) L->t[l] = L->t[0];
+    L->rows[l] = L->y + (long)(waiting ? l : 0) * r->ny;
+    L->outs[l] = (waiting && at ? at : L->spare) + (long)l * cd_nrec;
+  }
+  cd_outputs_lanes(L->t, L->rows, r->p, r->q, L->outs, L->w);
+  dbuf_push(&r->t, L->t, L->used);
+  L->used = 0;
+}
+
+/* a grid point inside a step: as record(), its outputs evaluated with the next
+ * LANES - 1 points' (flush_lanes before anything else is recorded); the kept
+ * unknowns, a buffer of their own, are kept at once */
+static void record_grid(run *r, double t, const double *y, int keep) {
+  lanes *L = &r->lanes;
+  if (!L->n) {
+    record(r, t, y, keep);
+    return;
+  }
+  L->t[L->used] = t;
+  memcpy(L->y + (long)L->used * r->ny, y, r->ny * sizeof(double));
+  if (keep) {
+    dbuf_push(&r->t_keep, &t, 1);
+    dbuf_push(&r->y_keep, y, r->ny);
+  }
+  if (++L->used == L->n) flush_lanes(r);
+}
+
+static void lanes_init(run *r) {
+  lanes *L = &r->lanes;
+  memset(L, 0, sizeof *L);
+  L->n = cd_outputs_lanes_n;
+  if (!L->n) return;
+  L->t = alloc(L->n, sizeof(double));
+  L->y = alloc((long)L->n * r->ny, sizeof(double));
+  L->spare = alloc((long)L->n * (cd_nrec ? cd_nrec : 1), sizeof(double));
+  L->w = alloc(cd_outputs_lanes_work, sizeof(double));
+  L->rows = alloc(L->n, sizeof(double *));
+  L->outs = alloc(L->n, sizeof(double *));
+}
+
+static void lanes_free(lanes *L) {
+  free(L->t); free(L->y); free(L->spare); free(L->w); free(L->rows); free(L->outs);
 }
 
 static void evaluate_events(run *r, double t, const double *y, double *ev) {
@@ -902,7 +974,7 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
       if (tk > tret || !(tk < t_stop - 1e-15)) break;
       hermite(ny, (tk - t_last) / h, h, y_prev, yp_prev, y0, yp0, yk);
       int keep = (k % o->keep_every) == 0;
-      record(r, tk, yk, keep);
+      record_grid(r, tk, yk, keep);
       if (keep) keep_sensitivities(r, mem, tk);
     }
     if (tret > t_last) {
@@ -913,11 +985,13 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
     evaluate_events(r, tret, y0, r->ev);
     for (int i = 0; i < cd_nev; i++) r->armed[i] |= r->ev[i] > 0 && !r->seen[i];
     if (stop || tret >= o->t_end * (1 - 1e-14)) {
+      flush_lanes(r);
       record(r, stop ? tret : o->t_end, y0, 1);
       keep_sensitivities(r, mem, stop ? tret : o->t_end);
       break;
     }
   }
+  flush_lanes(r);                         /* a failed run keeps the points it passed */
   free(yk); free(y_prev); free(yp_prev);
   long v = 0;
   if (ida_ready) {
@@ -1172,6 +1246,7 @@ int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
   r.armed = alloc(cd_nev, sizeof(int)); r.seen = alloc(cd_nev, sizeof(int));
   r.ev = alloc(cd_nev, sizeof(double));
   r.rec_now = alloc(cd_nrec, sizeof(double));
+  lanes_init(&r);
   r.hit_event = alloc(cd_nev, sizeof(int)); r.hit_t = alloc(cd_nev, sizeof(double));
   r.hit_terminal = alloc(cd_nev, sizeof(int));
   fun_init(&r.residual, cd_residual, cd_residual_work);
@@ -1213,6 +1288,7 @@ int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
   res->residual_evals = r.residual_evals;
   res->jacobian_evals = r.jacobian_evals;
   free(y0); free(yp0); free(r.armed); free(r.seen); free(r.ev); free(r.q); free(r.rec_now);
+  lanes_free(&r.lanes);
   fun_free(&r.residual); fun_free(&r.jacobian); fun_free(&r.outputs);
   fun_free(&r.events); fun_free(&r.bdf2_system); fun_free(&r.bdf2_check);
   SUNContext_Free(&ctx);
