@@ -1,6 +1,8 @@
 """The recorded outputs at four points at once (codegen/lanes.py) give each point the
 scalar cd_outputs' values bit for bit: every statement form on signed zeros,
-infinities and NaN, and the EH101's outputs at the states of a crash run."""
+infinities and NaN, and the EH101 library's outputs at the states of a crash run.
+(The native runs' recording through them: tests/test_export.py's AVX2 test and the
+digests of tools/digests.py.)"""
 import ctypes
 import itertools
 import platform
@@ -15,8 +17,9 @@ from crashdae import crash
 from crashdae.codegen import generate, lanes
 from crashdae.codegen.ccode import LibraryFunction
 from crashdae.codegen.library import host_flags
+from crashdae.codegen import first_use
 from crashdae.solve import plan_solver
-from crashdae.workflows.run import plan_of
+from crashdae.workflows.run import plan_of, prepare
 
 needs_avx2 = pytest.mark.skipif(
     platform.machine() != "x86_64" or "-mavx2" not in host_flags(),
@@ -98,15 +101,19 @@ def test_lanes_are_the_scalar_code_bit_for_bit_on_every_form(tmp_path):
 
 
 @needs_avx2
-def test_lanes_are_the_eh101_outputs_bit_for_bit_along_a_crash(tmp_path):
-    """The shipped crash outputs (gas bags, stroking seats: 193 signals) at the 2,501
-    kept states of test 1 and at the same states with every unknown perturbed."""
+def test_the_eh101_library_records_its_outputs_in_lanes_bit_for_bit():
+    """The optimised crash library (gas bags, stroking seats: 193 signals) has the lanes,
+    and its cd_outputs_on (the ida backend's recording: four points a call, the rest
+    one by one) gives the scalar cd_outputs' values at the 2,501 kept states of test 1
+    and at the same states with every unknown perturbed."""
     case = crash.load("models/eh101.toml", 1, "design1", seats="stroking")
+    prepare(case, "native")                   # the optimised build, waited for
     states = crash.simulate(case, solver="native").result.states
     model = case.model()
     folder = plan_solver("native", model, plan_of(case, model), 1e-5).lib.directory
-    dll = _build(tmp_path, [folder / f for f in lanes.FILES])
+    assert not folder.name.endswith(first_use.QUICK)
     lib = ctypes.CDLL(str(folder / "libcrashdae_model.so"))
+    assert ctypes.c_int.in_dll(lib, "cd_outputs_lanes_n").value == lanes.LANES
     p = np.asarray(states.p, float)
     q = LibraryFunction(lib, "cd_derived")(p)[0].copy()
     scalar = LibraryFunction(lib, "cd_outputs")
@@ -115,6 +122,9 @@ def test_lanes_are_the_eh101_outputs_bit_for_bit_along_a_crash(tmp_path):
     t = np.concatenate([states.t, states.t])
     nx = states.x.shape[1]
     want = np.array([scalar(t[k], y[k, :nx], y[k, nx:], p, q)[0].copy() for k in range(len(t))])
-    got = _lanes(dll, t, y, p, q, want.shape[1])
-    assert want.shape == (2 * 2501, 193)
+    assert want.shape == (2 * 2501, 193)         # 5,002 points: 2 are left for one by one
+    got = np.empty_like(want)
+    ptr = lambda a: a.ctypes.data_as(ctypes.c_void_p)
+    y = np.ascontiguousarray(y)
+    assert lib.cd_outputs_on(ptr(p), ctypes.c_long(len(t)), ptr(t), ptr(y), ptr(got)) == 0
     assert np.array_equal(got.view(np.int64), want.view(np.int64))

@@ -1313,8 +1313,23 @@ int cd_outputs_on(const double *p, long n, const double *t, const double *y, dou
   if (setjmp(jump)) { setup_jump = NULL; return -1; }     /* out of memory */
   setup_jump = &jump;
   double *q = derived_parameters(p);
+  long k = 0;
+  if (cd_outputs_lanes_n) {                 /* LANES points at a time (codegen/lanes.py) */
+    int m = cd_outputs_lanes_n;
+    double *w = alloc(cd_outputs_lanes_work, sizeof(double));
+    const double **rows = alloc(m, sizeof(double *));
+    double **outs = alloc(m, sizeof(double *));
+    for (; k + m <= n; k += m) {
+      for (int l = 0; l < m; l++) {
+        rows[l] = y + (k + l) * ny;
+        outs[l] = out + (k + l) * cd_nrec;
+      }
+      cd_outputs_lanes(t + k, rows, p, q, outs, w);
+    }
+    free(w); free(rows); free(outs);
+  }
   fun_init(&f, cd_outputs, cd_outputs_work);
-  for (long k = 0; k < n && !flag; k++) {
+  for (; k < n && !flag; k++) {
     const double *in[5] = {t + k, y + k * ny, y + k * ny + cd_nx, p, q};
     double *o = out + k * cd_nrec;
     flag = fun_call(&f, in, 5, &o, 1);
