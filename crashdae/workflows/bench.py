@@ -380,23 +380,33 @@ def _print_rows(say, title, row):
 
 
 def run_overhead(say, repeats: int, quick: bool) -> None:
-    """What a sweep pays per run beyond the solver, the model loaded: one native run and
-    its summary against the solver wall the driver measures (median of 5 or more)."""
+    """What a sweep pays per run beyond the solver, the model loaded: a sweep's row (one
+    native run and its columns, workflows/sweep.py ``_simulate``: the rules that place
+    them, no filters) and one run with its whole summary, each against the solver wall
+    the driver measures (medians of 5 or more, the two in turn)."""
     c = _crash(1, "design1", "gas", ["scenario.t_end_s=0.05"] if quick else [])
-    simulate(c, solver="native").summary()
+    paths = list(c.sweep_columns().values())
+    reads = {"a sweep's row (its columns)": lambda run: run.values(paths),
+             "run + whole summary": lambda run: run.summary()}
+    for read in reads.values():
+        read(simulate(c, solver="native"))
 
-    def once():
+    def once(read):
         t0 = time.perf_counter()
         run = simulate(c, solver="native")
-        run.summary()
+        read(run)
         wall = time.perf_counter() - t0
         return wall / run.result.stats["solver_wall_s"], {"wall": wall, **run.result.stats}
-    ratio, st = _median(once, max(repeats, 5))
+    rounds = [{name: once(read) for name, read in reads.items()} for _ in range(max(repeats, 5))]
     say()
-    say("per run in a sweep: crash test 1 design1 (gas), native run + summary, model loaded"
+    say("per run in a sweep: crash test 1 design1 (gas), native, model loaded"
         + (" (to 0.05 s)" if quick else ""))
-    say(f"  run + summary / solver wall: {ratio:.2f}x, median (target <= 1.2x); last run "
-        f"{st['wall']:.4f} s against {st['solver_wall_s']:.4f} s")
+    for name in reads:
+        ratio = statistics.median(r[name][0] for r in rounds)
+        last = rounds[-1][name][1]
+        target = " (target <= 1.2x)" if name.startswith("a sweep") else ""
+        say(f"  {name:28s} / solver wall: {ratio:.2f}x, median{target}; last run "
+            f"{last['wall']:.4f} s against {last['solver_wall_s']:.4f} s")
 
 
 def sensitivity_cost(say, repeats: int, quick: bool) -> None:
