@@ -9,7 +9,8 @@ DRIVER_CFLAGS ?= -O3 -Wall
 # compile side by side, at -O1 here: it runs anywhere.  Where the processor has AVX2,
 # `make MODEL_CFLAGS="-O2 -mavx2 -ffp-contract=off"` (what crashdae's native library
 # is built with there) takes 1.5x the compile for 7% fewer instructions a run and the
-# same values bit for bit (no fused multiply-add).  The
+# same values bit for bit (no fused multiply-add), and builds model_lanes*.c: the
+# recorded outputs four output points at once (14% fewer again; empty without AVX2).  The
 # parts of the functions a run calls seldom (model_cold*.c: the iteration matrix and
 # initial values) take -Og, which compiles in 0.6x the time of -O1 for a 1.4x slower
 # call; the derived parameters run once per run and need no optimisation: tcc, where
