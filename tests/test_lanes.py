@@ -14,10 +14,9 @@ import numpy as np
 import pytest
 
 from crashdae import crash
-from crashdae.codegen import generate, lanes
+from crashdae.codegen import first_use, generate, lanes
 from crashdae.codegen.ccode import LibraryFunction
 from crashdae.codegen.library import host_flags
-from crashdae.codegen import first_use
 from crashdae.solve import plan_solver
 from crashdae.workflows.run import plan_of, prepare
 
@@ -26,12 +25,12 @@ needs_avx2 = pytest.mark.skipif(
     reason="the lanes are compiled only for AVX2 (codegen/lanes.py)")
 
 
-def _build(folder: Path, sources: list[Path], flags=None) -> ctypes.CDLL:
+def _build(folder: Path, sources: list[Path]) -> ctypes.CDLL:
+    """``sources`` compiled with the native library's flags into one shared library."""
     objects = []
     for src in sources:
         obj = src.with_suffix(".o")
-        subprocess.run(["cc", *(flags or host_flags()), "-fPIC", "-c", "-o", str(obj), str(src)],
-                       check=True)
+        subprocess.run(["cc", *host_flags(), "-fPIC", "-c", "-o", str(obj), str(src)], check=True)
         objects.append(str(obj))
     so = folder / "lanes_test.so"
     subprocess.run(["cc", "-shared", "-o", str(so), *objects, "-lm"], check=True)
