@@ -226,6 +226,11 @@ static void flush_lanes(run *r) {
   L->used = 0;
 }
 
+/* where the next grid point's unknowns go: the next lane's row, or y without lanes */
+static double *grid_row(run *r, double *y) {
+  return r->lanes.n ? r->lanes.y + (long)r->lanes.used * r->ny : y;
+}
+
 /* a grid point inside a step: as record(), its outputs evaluated with the next
  * LANES - 1 points' (flush_lanes before anything else is recorded); the kept
  * unknowns, a buffer of their own, are kept at once */
@@ -236,7 +241,8 @@ static void record_grid(run *r, double t, const double *y, int keep) {
     return;
   }
   L->t[L->used] = t;
-  memcpy(L->y + (long)L->used * r->ny, y, r->ny * sizeof(double));
+  double *row = grid_row(r, NULL);
+  if (row != y) memcpy(row, y, r->ny * sizeof(double));
   if (keep) {
     dbuf_push(&r->t_keep, &t, 1);
     dbuf_push(&r->y_keep, y, r->ny);
@@ -972,9 +978,10 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
     for (; k <= n_grid; k++) {
       double tk = grid_time(o, k);
       if (tk > tret || !(tk < t_stop - 1e-15)) break;
-      hermite(ny, (tk - t_last) / h, h, y_prev, yp_prev, y0, yp0, yk);
+      double *y_tk = grid_row(r, yk);       /* interpolated straight into its lane */
+      hermite(ny, (tk - t_last) / h, h, y_prev, yp_prev, y0, yp0, y_tk);
       int keep = (k % o->keep_every) == 0;
-      record_grid(r, tk, yk, keep);
+      record_grid(r, tk, y_tk, keep);
       if (keep) keep_sensitivities(r, mem, tk);
     }
     if (tret > t_last) {
