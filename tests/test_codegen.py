@@ -58,7 +58,7 @@ def test_cut_cold_and_unchecked_code_is_bitwise_casadis(models, tmp_path, monkey
     assert not [call for call in generate._COMPARISONS if call in code]     # fmax inlined
     assert all(inline in code for inline in generate._COMPARISONS.values())
     cold = (src / "model_cold0.c").read_text() + (src / "model_cold1.c").read_text()
-    internal = dict(chunks._EXPORTED.findall((src / "model.c").read_text()))
+    internal = dict(chunks.EXPORTED.findall((src / "model.c").read_text()))
     assert f"model_{internal['cd_jacobian']}_part0(" in cold
     assert f"model_{internal['cd_residual']}_part0(" not in cold
     build_library(src, tmp_path / "cache", make_vars)

@@ -26,9 +26,9 @@ CHUNK = 400
 #: files of the cold functions' parts (<stem>_cold<k>.c)
 PART_FILES = 4
 COLD_FILES = 2
-_EXPORTED = re.compile(r"^CASADI_SYMBOL_EXPORT int (\w+)\(.*\n  return (casadi_f\d+)\(", re.M)
-_SIGNATURE = re.compile(r"^static int (casadi_f\d+)\(const casadi_real\*\* arg, casadi_real\*\* res, "
-                        r"casadi_int\* iw, casadi_real\* w, int mem\) \{$")
+EXPORTED = re.compile(r"^CASADI_SYMBOL_EXPORT int (\w+)\(.*\n  return (casadi_f\d+)\(", re.M)
+SIGNATURE = re.compile(r"^static int (casadi_f\d+)\(const casadi_real\*\* arg, casadi_real\*\* res, "
+                       r"casadi_int\* iw, casadi_real\* w, int mem\) \{$")
 #: ``restrict``: a part's work vector overlaps none of its inputs and outputs, so the
 #: compiler may keep intermediates in registers across the stores to ``res`` (without
 #: it, the cut code ran 13% slower than CasADi's own)
@@ -47,12 +47,12 @@ def split_functions(code: str, stem: str, chunk: int = CHUNK, files: int = PART_
     ``files`` files <stem>_part<k>.c, and with ``cold`` (exported names) COLD_FILES
     files <stem>_cold<k>.c holding those functions' parts."""
     lines = code.split("\n")
-    first = next((i for i, s in enumerate(lines) if _SIGNATURE.match(s)), len(lines))
+    first = next((i for i, s in enumerate(lines) if SIGNATURE.match(s)), len(lines))
     preamble = _declarations(lines[:first])
-    cold_internal = {inner for name, inner in _EXPORTED.findall(code) if name in cold}
+    cold_internal = {inner for name, inner in EXPORTED.findall(code) if name in cold}
     out, parts, i = [], {"part": [], "cold": []}, 0
     while i < len(lines):
-        match = _SIGNATURE.match(lines[i])
+        match = SIGNATURE.match(lines[i])
         if not match:
             out.append(lines[i])
             i += 1

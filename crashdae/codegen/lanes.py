@@ -82,13 +82,13 @@ def _lanes_rhs(rhs: str) -> str | None:
 
 
 def outputs_body(code: str) -> list[str] | None:
-    """The statements of ``cd_outputs``'s CasADi function in the uncut ``code``."""
-    m = re.search(r"^CASADI_SYMBOL_EXPORT int cd_outputs\(.*\n  return (casadi_f\d+)\(", code, re.M)
-    if not m:
-        return None
-    start = re.search(rf"^static int {m.group(1)}\(.*\{{$", code, re.M)
-    end = code.index("\n}", start.end())
-    return code[start.end() + 1:end].split("\n")
+    """The statements of ``cd_outputs``'s CasADi function in the uncut ``code`` (found as
+    codegen/chunks.py finds a function to cut)."""
+    internal = dict(chunks.EXPORTED.findall(code)).get("cd_outputs")
+    lines = code.split("\n")
+    start = next((i for i, s in enumerate(lines) if (m := chunks.SIGNATURE.match(s))
+                  and m.group(1) == internal), None)
+    return None if start is None else lines[start + 1:lines.index("}", start)]
 
 
 def lane_code(body: list[str]) -> list[str] | None:
