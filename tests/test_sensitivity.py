@@ -136,7 +136,10 @@ def test_a_sensitivity_run_takes_the_plain_runs_steps():
     Newton step on that step's own matrix and never fails, so IDAS takes the plain run's
     steps: a sensitivity run's results are the plain run's, bit for bit (IDAS's corrector,
     iterating on the states' older matrix, failed 53 times on this run and moved 20 of its
-    21 values by up to 1e-5)."""
+    21 values by up to 1e-5).  And the states' residual is evaluated where the plain run
+    evaluates it: not once more at each converged step for IDAS's staggered sensitivity
+    residual, which reads none (codegen/c/driver.c states_newton_solve; 1,560 evaluations
+    of 3,917 before), but once, in IDACalcIC's own staggered step at the initial values."""
     case = _gas_crash()
     sens = sensitivities(case)
     stats = sens.run.result.stats
@@ -144,6 +147,7 @@ def test_a_sensitivity_run_takes_the_plain_runs_steps():
     assert stats["sens_newton_conv_fails"] == 0
     plain = crash.simulate(case, solver="native")
     assert plain.result.stats["steps"] == stats["steps"]
+    assert stats["residual_evals"] == plain.result.stats["residual_evals"] + 1
     drop = lambda s: {k: v for k, v in s.items() if k != "solver"}
     assert drop(sens.run.summary()) == drop(plain.summary())
 

@@ -37,6 +37,7 @@
 #include <nvector/nvector_serial.h>
 #include <sunlinsol/sunlinsol_klu.h>
 #include <sundials/sundials_nonlinearsolver.h>
+#include <sunnonlinsol/sunnonlinsol_newton.h>
 #include <sunmatrix/sunmatrix_sparse.h>
 
 #include "crashdae_model.h"
@@ -193,6 +194,9 @@ typedef struct {
   double *s_at;                    /* ny x ns: the s that right-hand side was taken at */
   N_Vector *yS;                    /* work: sensitivities at an output point */
   SUNNonlinearSolver corrector;    /* the sensitivities' (exact_corrector) */
+  SUNNonlinearSolver states_newton; /* the states' (IDAS's Newton, states_newton_solve) */
+  double converged_at;             /* t where it converged last: IDAS's next residual
+                                      there is asked for nothing (states_newton_solve) */
   dbuf s_keep;
   long sens_residual_evals;
 } run;
@@ -518,6 +522,11 @@ static int ida_residual(realtype t, N_Vector yy, N_Vector yp, N_Vector rr, void 
   run *r = data;
   double *out = N_VGetArrayPointer(rr);
   const double *in[5] = {&t, N_VGetArrayPointer(yy), N_VGetArrayPointer(yp), r->p, r->q};
+  if (t == r->converged_at) {              /* states_newton_solve: no reader */
+    r->converged_at = NAN;
+    return 0;
+  }
+  r->converged_at = NAN;
   r->residual_evals++;
   fun_call(&r->residual, in, 5, &out, 1);
   for (int i = 0; i < r->ny; i++)
@@ -818,6 +827,36 @@ static int consistent_sensitivities(run *r, SUNContext ctx, N_Vector yy, N_Vecto
   return 0;
 }
 
+/* ---- the states' Newton iteration, as IDAS's own, telling where it converged -----
+ * With staggered sensitivities, IDAStep (idas.c) evaluates the residual once more at
+ * the converged state of every step whose error test passed, "needed for future
+ * evaluations of sens. RHS": it hands that residual to ida_sens_residual, which reads
+ * none (its rr), and nothing else reads it before the next Newton iteration writes it
+ * again.  So ida_residual returns at once when next asked at the t where this solve has
+ * just converged: one residual a step less (a sensitivity run of test 1: 1,905 of 4,626),
+ * the same values.  A step tried again (a failed error test) solves anew, from no
+ * converged t, even where the stop time gives it the same t. */
+static int states_newton_solve(SUNNonlinearSolver nls, N_Vector y0, N_Vector ycor,
+                               N_Vector w, realtype tol, booleantype setup, void *mem) {
+  void *data = NULL;
+  realtype t;
+  if (IDAGetUserData(mem, &data) || IDAGetCurrentTime(mem, &t)) return SUN_NLS_MEM_NULL;
+  run *r = data;
+  r->converged_at = NAN;
+  int flag = SUNNonlinSolSolve_Newton(nls, y0, ycor, w, tol, setup, mem);
+  if (flag == SUN_NLS_SUCCESS) r->converged_at = t;
+  return flag;
+}
+
+/* IDAS's default states' solver (IDAInit: SUNNonlinSol_Newton on yy, set by
+ * IDASetNonlinearSolver, which gives it IDAS's test and iteration limit), made here so that
+ * its solve can be states_newton_solve */
+static int set_states_newton(run *r, void *mem, SUNContext ctx, N_Vector yy) {
+  r->states_newton = need(SUNNonlinSol_Newton(yy, ctx), "SUNNonlinSol_Newton");
+  r->states_newton->ops->solve = states_newton_solve;
+  return IDASetNonlinearSolver(mem, r->states_newton);
+}
+
 static int init_sensitivities(run *r, void *mem, SUNContext ctx, N_Vector yy, N_Vector yp) {
   const cd_sensitivity *S = r->sens;
   int ny = r->ny, ns = S->ns;
@@ -836,6 +875,7 @@ static int init_sensitivities(run *r, void *mem, SUNContext ctx, N_Vector yy, N_
   r->partial_cj = NAN;
   fun_init(&r->sens_b, S->b, S->b_work);
   int flag = consistent_sensitivities(r, ctx, yy, yp, s0, sp0, rS) ? IDA_ILL_INPUT : 0;
+  if (!flag) flag = set_states_newton(r, mem, ctx, yy);
   if (!flag) flag = IDASensInit(mem, ns, IDA_STAGGERED, ida_sens_residual, s0, sp0);
   if (!S->idas_corrector) r->corrector = exact_corrector_new(r, ctx);
   if (!flag && r->corrector) flag = IDASetNonlinearSolverSensStg(mem, r->corrector);
@@ -1019,6 +1059,7 @@ static int solve_ida(run *r, SUNContext ctx, double *y0, double *yp0) {
   free(dirs); free(found); free(r->jac_colptr); free(r->jac_rowval);
   IDAFree(&mem); SUNLinSolFree(LS); SUNMatDestroy(A);
   if (r->corrector) SUNNonlinSolFree(r->corrector);
+  if (r->states_newton) SUNNonlinSolFree(r->states_newton);
   N_VDestroy(yy); N_VDestroy(yp); N_VDestroy(atol); N_VDestroy(id);
   return status;
 }
@@ -1242,6 +1283,7 @@ int cd_simulate(const double *p, const cd_options *opt, cd_result *res) {
   setup_jump = &jump;
   r.p = p; r.q = derived_parameters(p); r.opt = opt; r.res = res; r.ny = cd_nx + cd_nz;
   r.sens = opt->sens && opt->sens->ns > 0 ? opt->sens : NULL;
+  r.converged_at = NAN;
   if (opt->out_cap > 0) {
     r.t = borrowed(opt->t_buf, opt->out_cap);
     r.rec = borrowed(opt->rec_buf, opt->out_cap * cd_nrec);
