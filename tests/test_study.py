@@ -88,6 +88,28 @@ def test_the_paper_study_compiles_each_structure_once():
     assert {key(s) for s in chosen} == {key(s) for s in specs}
 
 
+
+def test_the_paper_studys_figures_are_drawn_side_by_side_as_in_one_process(tmp_path):
+    """The report's eight figures (paper._figures) drawn by two forked processes: every one
+    the report links, each byte for byte the figure drawn in this process.  Synthetic
+    histories stand in for the 26 crash runs (the figures read nothing else)."""
+    from crashdae.app.study import paper
+    t = np.linspace(0.0, 0.25, 400)
+    hist = {"t": t, **{name: np.sin(40 * t + k) for k, name in enumerate(paper.HISTORY)}}
+    results = {paper._key(test, design, "none" if design == "none" else rep): {"hist": hist}
+               for test in (1, 2, 3) for design in paper.DESIGNS
+               for rep in paper.REPRESENTATIONS}
+    paper._draw_figures(tmp_path, results, jobs=2)
+    linked = {paper._history_figure(test, rep) for test in (1, 2, 3)
+              for rep in paper.REPRESENTATIONS} | {paper._loads_figure(rep)
+                                                   for rep in paper.REPRESENTATIONS}
+    assert {p.name for p in tmp_path.glob("*.png")} == linked
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    name = paper._plot_loads(alone, results, "gas")
+    assert (alone / name).read_bytes() == (tmp_path / name).read_bytes()
+    assert not paper._TO_DRAW              # nothing kept for a later fork
+
 def test_export_study_quick_plans_the_fixed_step_for_the_bags_only():
     """The export study's plan (its runs take 12 min: `crashdae study export`): every
     case loads, and --quick keeps the fixed-step comparison for the single bags only."""
