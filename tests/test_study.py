@@ -1,4 +1,6 @@
 """The bag validation and sensitivity studies write their reports and figures."""
+import os
+
 import numpy as np
 import pytest
 
@@ -109,6 +111,16 @@ def test_the_paper_studys_figures_are_drawn_side_by_side_as_in_one_process(tmp_p
     name = paper._plot_loads(alone, results, "gas")
     assert (alone / name).read_bytes() == (tmp_path / name).read_bytes()
     assert not paper._TO_DRAW              # nothing kept for a later fork
+
+
+def test_a_part_run_beside_gives_its_result_or_raises_its_error():
+    """pool.beside (the paper study's bag validation beside its crash runs): the job's
+    return value from the forked process, and its exception raised in the caller."""
+    from crashdae.app.study.pool import beside
+    assert beside(os.getpid)() != os.getpid()
+    assert beside(divmod, 7, 2)() == (3, 1)
+    with pytest.raises(ValueError):
+        beside(int, "not a number")()
 
 def test_export_study_quick_plans_the_fixed_step_for_the_bags_only():
     """The export study's plan (its runs take 12 min: `crashdae study export`): every

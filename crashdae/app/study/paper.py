@@ -27,7 +27,7 @@ from crashdae.app.study import bag_validation  # noqa: E402
 from crashdae.cases.eh101 import load_aircraft
 from crashdae.workflows.calibration.fit import Problem, exclude_cut_values
 from crashdae.workflows.occupant import DRI_LIMIT, LUMBAR_LIMIT_N
-from crashdae.app.study.pool import run_all
+from crashdae.app.study.pool import beside, run_all
 
 AIRCRAFT = str(MODELS_DIR / "eh101.toml")
 DESIGNS = ("none", "design1", "design2", "design3")
@@ -121,7 +121,8 @@ def run(out_dir, progress: bool = True, jobs: int = 2, solver: str = SOLVER) -> 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    bag_report = bag_validation.run(out / "bag", progress=progress)
+    # the bag validation (one process, 3 s) beside the crash runs' compile and pool
+    bag_report = beside(bag_validation.run, out / "bag", progress=False)
     specs = [(*spec, solver) for spec in matrix_specs() + check_specs()]
     if solver == "native":       # first use of a structure: one compile each, side by side
         run_all(compile_one, _one_per_structure(specs), jobs, "compile", progress, str)
@@ -132,7 +133,7 @@ def run(out_dir, progress: bool = True, jobs: int = 2, solver: str = SOLVER) -> 
                        f"{role} {g:.1f} g" for role, g in res["summary"]["peaks_g"].items()))
     results = {res["key"]: res for res in done}
     _draw_figures(out, results, jobs)
-    report = _report(results, bag_report, calibration_rows(), time.perf_counter() - start,
+    report = _report(results, bag_report(), calibration_rows(), time.perf_counter() - start,
                      solver)
     path = out / "report.md"
     path.write_text(report)

@@ -1,4 +1,5 @@
-"""A study's runs in a pool of forked processes, with one progress bar."""
+"""A study's runs in a pool of forked processes, with one progress bar; a study's part
+in a forked process of its own beside the rest."""
 from __future__ import annotations
 
 import multiprocessing as mp
@@ -24,3 +25,20 @@ def run_all(job: Callable, todo: Iterable, jobs: int, desc: str, progress: bool,
             bar.set_postfix_str(describe(result), refresh=False)
             bar.update()
     return done
+
+
+def beside(job: Callable, *args, **kwargs) -> Callable[[], object]:
+    """``job(*args, **kwargs)`` started in a forked process of its own (one BLAS thread), to
+    run beside the caller's next steps; returns the function that waits for its result (an
+    error of the job is raised there)."""
+    with one_blas_thread():
+        pool = mp.get_context("fork").Pool(1)
+    pending = pool.apply_async(job, args, kwargs)
+
+    def result():
+        try:
+            return pending.get()
+        finally:
+            pool.close()
+            pool.join()
+    return result
