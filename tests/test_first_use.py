@@ -16,6 +16,7 @@ from crashdae.core import cache
 from crashdae.solve import forward, ida, native
 from crashdae.workflows import sweep
 from crashdae.workflows.run import plan_of
+from crashdae.workflows.sensitivity import prepare_sensitivities
 
 pytestmark = pytest.mark.skipif(shutil.which("tcc") is None, reason="tcc not installed")
 
@@ -229,6 +230,24 @@ def test_a_sweep_starts_its_workers_on_the_optimised_library(models, tmp_path, m
         again.join(60)
         assert not again.is_alive()
 
+
+
+def test_prepared_sensitivity_runs_find_both_libraries_optimised(models, tmp_path, monkeypatch):
+    """workflows/sensitivity.py prepare_sensitivities (an optimisation's start,
+    workflows/optimize/problem.py Evaluator.prepare): the model library and the
+    sensitivity library of the chosen parameters are both built optimised and installed
+    before it returns, where a first use would run on tcc's builds."""
+    monkeypatch.setenv("CRASHDAE_BUILD", "tiered")
+    monkeypatch.setattr(cache, "CACHE_DIR", tmp_path)
+    monkeypatch.setattr(first_use, "CACHE_DIR", tmp_path)
+    monkeypatch.setattr(native, "native_library",
+                        lambda model, record: native.NativeLibrary(model, record, tmp_path))
+    monkeypatch.setattr(native, "native_sensitivity", lambda model, record, names:
+                        forward.NativeSensitivity(model, record, names, tmp_path))
+    prepare_sensitivities(cases.load(models / "airbags" / "design1.toml"), ["bag.semi_axis_y_m"])
+    for prefix in ("native", "sens"):
+        (quick,) = tmp_path.glob(f"{prefix}-*{first_use.QUICK}")
+        assert library.valid(first_use.optimised_twin(quick), first_use.KINDS[prefix][1]), prefix
 
 def test_a_long_sweep_warms_the_library_its_rows_use(models, tmp_path, monkeypatch):
     """From sweep.NARROW_RECORD_ROWS rows on, a row records only its columns' signals,

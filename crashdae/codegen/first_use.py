@@ -15,8 +15,9 @@ and the native backend switches to it at its next run (solve/native.py
 none of gcc's 12-15 s of CPU, and on a busy machine (the test suite) a structure run
 a few times does not take that CPU from the work that runs.  Background
 builds of one cache run one at a time; a process that needs the optimised library
-before a long job (a sweep, a calibration: workflows/run.py ``prepare``) starts its
-build at once and waits for it (``optimise``).
+before a long job (a sweep, a calibration: workflows/run.py ``prepare``; an
+optimisation, its sensitivity libraries too: workflows/sensitivity.py
+``prepare_sensitivities``) starts its build at once and waits for it (``optimise``).
 
 ``CRASHDAE_BUILD`` chooses: ``tiered`` (the default, as above), ``eager`` (as tiered,
 the optimised build started after the first run: a job that will run its structures
@@ -215,13 +216,18 @@ def _build_cpu_s(quick: Path) -> float:
     return BUILD_CPU_S_PER_MB * sum(c.stat().st_size for c in quick.glob("*.c")) / 1e6
 
 
-def optimise(quick: Path | None) -> None:
-    """Before a long job on the quick library of ``quick``: start its optimised build now
-    (if it is not built or being built) and wait until it is installed (not in ``quick``
-    mode; in ``full`` mode a quick library is one an earlier tiered process built)."""
-    if quick is not None and quick.name.endswith(QUICK) and mode() != "quick":
-        _background(quick)
-        wait_for(optimised_twin(quick))
+def optimise(*quick: Path | None) -> None:
+    """Before a long job on the quick libraries of ``quick``: start their optimised builds
+    now (those not built or being built) and wait until all are installed (not in
+    ``quick`` mode; in ``full`` mode a quick library is one an earlier tiered process
+    built)."""
+    folders = [q for q in quick if q is not None and q.name.endswith(QUICK)]
+    if mode() == "quick":
+        return
+    for folder in folders:
+        _background(folder)
+    for folder in folders:
+        wait_for(optimised_twin(folder))
 
 
 def _background(quick: Path) -> None:

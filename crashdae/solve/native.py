@@ -126,6 +126,10 @@ class NativeSolver:
         self.keep_every = keep_every
         self.lib = native_library(model, self.record)
 
+    def sensitivity_library(self, names: tuple[str, ...]):
+        """The compiled dF/dp of ``names`` that sensitivity runs of this solver load."""
+        return native_sensitivity(self.model, self.record, tuple(names))
+
     def solve(self, p, t_end: float, terminal: set[str] | None = None, t0: float = 0.0,
               sensitivities: tuple[str, ...] = ()) -> Result:
         """As IdasSolver.solve; ``sensitivities``: parameter names whose forward
@@ -177,7 +181,7 @@ class NativeSolver:
         """The cd_sensitivity of a run, and the arrays it points to (kept alive): s_x(t0)
         = dx0/dp (the driver makes s_z and s' consistent) and the buffer s is written to."""
         m = self.model
-        lib = native_sensitivity(m, self.record, names)
+        lib = self.sensitivity_library(names)
         lib.refresh()
         ns, ny = len(names), m.nx + m.nz
         s0 = np.zeros((ns, ny))

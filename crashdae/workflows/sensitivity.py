@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from crashdae.analysis.derivatives import ResultDerivative, derivatives
+from crashdae.codegen.first_use import optimise
 from crashdae.core.files import atomic_write_text
 from crashdae.core.schema import ConfigError
 from crashdae.solve import plan_solver
@@ -131,6 +132,35 @@ def _check_parameters(model, names, numeric, settings) -> tuple[list[str], set[s
     return list(names), absent
 
 
+def _chosen(case, model, plan, params) -> tuple[list[str], set[str]]:
+    """The parameters asked for (default: ``default_parameters``), checked, and those of
+    them the model does not contain."""
+    names = default_parameters(case, model) if params is None else list(params)
+    if not names:
+        raise ConfigError("--params", "", "this case has no airbags: name the parameters")
+    return _check_parameters(model, names, set(case.values()),
+                             {k for k in plan.setting_keys if k})
+
+
+def prepare_sensitivities(case, params=None, solver: str = "native",
+                          rtol: float | None = None) -> None:
+    """Before many sensitivity runs of ``case``'s structure (an optimisation's load
+    cases): as workflows/run.py ``prepare`` does for plain runs, the model library and
+    the sensitivity library of ``params`` optimised (codegen/first_use.py ``optimise``):
+    a first use starts both builds at once and waits, where the runs would otherwise
+    start on tcc's builds (an error-controlled sensitivity run of a test 1 cut at 0.15 s:
+    1.2-1.4 s of solver against 0.93-0.97 s)."""
+    if solver != "native":
+        return
+    model = case.model()
+    plan = case.plan(model, rtol)
+    names, absent = _chosen(case, model, plan, params)
+    inside = tuple(n for n in names if n not in absent)
+    backend = plan_solver(solver, model, plan)
+    if inside:
+        optimise(backend.lib.directory, backend.sensitivity_library(inside).directory)
+
+
 def sensitivities(case, params=None, solver: str = "native", rtol: float | None = None,
                   atol: float | None = None, keep_every: int | None = None,
                   error_control: bool = False, corrector: str = "exact") -> Sensitivities:
@@ -153,11 +183,7 @@ def sensitivities(case, params=None, solver: str = "native", rtol: float | None 
     plan, p, values = case.plan(model, rtol, atol), case.parameters(model), case.values()
     if keep_every is not None:
         plan = dataclasses.replace(plan, keep_every=int(keep_every))
-    names = default_parameters(case, model) if params is None else list(params)
-    if not names:
-        raise ConfigError("--params", "", "this case has no airbags: name the parameters")
-    names, absent = _check_parameters(model, names, set(values),
-                                      {k for k in plan.setting_keys if k})
+    names, absent = _chosen(case, model, plan, params)
     inside = tuple(n for n in names if n not in absent)
     backend = plan_solver(solver, model, plan)
     if error_control and hasattr(backend, "sensitivity_error_control"):

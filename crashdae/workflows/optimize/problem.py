@@ -30,6 +30,7 @@ from crashdae.core.result import SolverError
 from crashdae.core.schema import ConfigError
 from crashdae.core.process import adaptive_allocation, one_blas_thread
 from crashdae.workflows.optimize.measures import evaluate_case
+from crashdae.workflows.sensitivity import prepare_sensitivities
 from crashdae.workflows.optimize.spec import STANAG_DRI_LIMIT, OptimisationSpec
 
 EVALUATIONS = "evaluations.jsonl"
@@ -108,6 +109,20 @@ class Evaluator:
         if failed:
             raise EvaluationFailed(failed[0])
         return entry
+
+    def prepare(self) -> None:
+        """Before a long job (an optimisation runs each load case many times): every load
+        case's optimised model and sensitivity libraries, built at once and waited for
+        (workflows/sensitivity.py ``prepare_sensitivities``; the variables only change
+        values, not the structure).  A few evaluations do better without: the first use's
+        quick libraries then serve them (codegen/first_use.py)."""
+        keys = [v.key for v in self.spec.variables]
+        values = {v.key: v.start for v in self.spec.variables if v.start is not None}
+        for i in range(len(self.spec.cases)):
+            try:
+                prepare_sensitivities(load_case(self.spec, i, values), keys)
+            except ConfigError:
+                pass                      # run_load_case reports it as the case's failure
 
     def _solve(self, values: dict) -> dict:
         n = len(self.spec.cases)

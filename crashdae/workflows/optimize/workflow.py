@@ -53,6 +53,7 @@ def optimize(spec_path, out_dir, workers: int = 1, client=None, starts: int | No
     t0 = time.perf_counter()
     evaluator = Evaluator(spec, out, workers, client, on_evaluation)
     try:
+        evaluator.prepare()
         problem = _problem(spec, evaluator)
         designs = latin_starts(problem, int(spec.optimizer["starts"]), int(spec.optimizer["seed"]))
         results = multistart(problem, designs, out / "history.csv", progress)
