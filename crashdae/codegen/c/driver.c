@@ -833,8 +833,8 @@ static int consistent_sensitivities(run *r, SUNContext ctx, N_Vector yy, N_Vecto
  * evaluations of sens. RHS": it hands that residual to ida_sens_residual, which reads
  * none (its rr), and nothing else reads it before the next Newton iteration writes it
  * again.  So ida_residual returns at once when next asked at the t where this solve has
- * just converged: one residual a step less (a sensitivity run of test 1: 1,905 of 4,626),
- * the same values.  A step tried again (a failed error test) solves anew, from no
+ * just converged: one residual a step less (the sensitivities of test 1's 5 bag parameters:
+ * 1,560 of 3,917), the same values.  A step tried again (a failed error test) solves anew, from no
  * converged t, even where the stop time gives it the same t. */
 static int states_newton_solve(SUNNonlinearSolver nls, N_Vector y0, N_Vector ycor,
                                N_Vector w, realtype tol, booleantype setup, void *mem) {

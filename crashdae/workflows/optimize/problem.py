@@ -114,8 +114,9 @@ class Evaluator:
         """Before a long job (an optimisation runs each load case many times): every load
         case's optimised model and sensitivity libraries, built at once and waited for
         (workflows/sensitivity.py ``prepare_sensitivities``; the variables only change
-        values, not the structure).  A few evaluations do better without: the first use's
-        quick libraries then serve them (codegen/first_use.py)."""
+        values, not the structure), in this machine's cache: a local Dask cluster's
+        workers find them there, remote ones build their own.  A few evaluations do better
+        without: the first use's quick libraries then serve them (codegen/first_use.py)."""
         keys = [v.key for v in self.spec.variables]
         values = {v.key: v.start for v in self.spec.variables if v.start is not None}
         for i in range(len(self.spec.cases)):
