@@ -157,8 +157,8 @@ def prepare_sensitivities(case, params=None, solver: str = "native",
     names, absent = _chosen(case, model, plan, params)
     inside = tuple(n for n in names if n not in absent)
     backend = plan_solver(solver, model, plan)
-    if inside:
-        optimise(backend.lib.directory, backend.sensitivity_library(inside).directory)
+    sens = [backend.sensitivity_library(inside).directory] if inside else []
+    optimise(backend.lib.directory, *sens)
 
 
 def sensitivities(case, params=None, solver: str = "native", rtol: float | None = None,
