@@ -21,6 +21,7 @@ import casadi as ca
 import numpy as np
 
 from crashdae.core.dae import Model
+from crashdae.core.evaluate import InPlace, compiled, jit_options
 from crashdae.core.quiet import captured_c_output
 from crashdae.core.plan import step_budget
 from crashdae.core.result import RecordedSignals, Result, SolverError, StateTrajectory
@@ -59,7 +60,10 @@ IDA_FLAGS = {
     "IDA_FIRST_RES_FAIL": "the first residual evaluation failed",
     "IDA_ILL_INPUT": "an input to IDAS was illegal",
 }
-_STAT_KEYS = {"nsteps": "steps", "nfevals": "residual_evals", "n_call_jacF": "jacobian_evals",
+#: IDAS's counts of one integrator call, by our names.  Each linear-solver setup
+#: evaluates the iteration matrix once; CasADi's own n_call_jacF counts over the
+#: life of an evaluation's memory, which an in-place evaluation keeps across calls.
+_STAT_KEYS = {"nsteps": "steps", "nfevals": "residual_evals", "nlinsetups": "jacobian_evals",
               "nniters": "newton_iters", "netfails": "error_test_fails",
               "nncfails": "newton_conv_fails"}
 
@@ -86,27 +90,37 @@ class IdasSolver:
         opts = {"reltol": rtol,
                 "abstolv": list(atol * np.concatenate([m.x_scale, m.z_scale])),
                 "max_num_steps": max_steps_per_chunk, "disable_internal_warnings": True,
-                "linear_solver": LINEAR_SOLVER}
+                "linear_solver": LINEAR_SOLVER,
+                # the DAE's right-hand side compiled (the same bits: core/evaluate.py)
+                "specific_options": {"daeF": jit_options()}}
         if max_step_s:
             opts["max_step_size"] = max_step_s / chunk_s
         grid = np.linspace(1 / chunk_points, 1, chunk_points)
         self._grid = grid
-        self._chunk_int = ca.integrator("idas_chunk", "idas", scaled, 0.0, grid, opts)
-        self._step_int = ca.integrator("idas_step", "idas", scaled, 0.0, 1.0, opts)
+        self._chunk_int = InPlace(ca.integrator("idas_chunk", "idas", scaled, 0.0, grid, opts),
+                                  (0, 1))
+        self._step_int = InPlace(ca.integrator("idas_step", "idas", scaled, 0.0, 1.0, opts),
+                                 (0, 1))
         self._stats: dict[str, float] = {}
-        # outputs evaluated on every output point (CasADi-side, no numpy round trip
-        # of the full state); the full state is kept on every keep_every-th point
+        # outputs evaluated on every output point, compiled; the full state is kept on
+        # every keep_every-th point
         if chunk_points % keep_every:
             raise ValueError("chunk_points must be a multiple of keep_every")
         self.record = tuple(model.output_names if record is None else record)
         self.keep_every = keep_every
         self._record_fn = model.output_subset_fn(self.record)
+        on_grid = lambda fn: InPlace(compiled(fn).map(f"{fn.name()}_on_grid", "serial",
+                                                      len(grid), [3], []), (0,))
+        self._record_on_grid, self._events_on_grid = on_grid(self._record_fn), \
+            on_grid(model.event_fn)
 
     # ------------------------------------------------------------------------
     def _call(self, integ, t0, h, x, z, p):
+        """x and z on the integrator's grid from (t0, x, z) over h, as arrays of shape
+        (points, nx) and (points, nz)."""
         try:
             with captured_c_output() as sundials_text:
-                out = integ(x0=x, z0=z, p=np.concatenate([p, [t0, h]]))
+                xs, zs = integ(x, z, np.concatenate([p, [t0, h]]))
         except RuntimeError as exc:
             st = integ.stats()
             t_fail = t0 + h * st.get("tcur", 0.0) if np.isfinite(st.get("tcur", np.nan)) else t0
@@ -124,7 +138,7 @@ class IdasSolver:
         for key, value in integ.stats().items():
             if key in _STAT_KEYS:
                 self._stats[_STAT_KEYS[key]] = self._stats.get(_STAT_KEYS[key], 0) + value
-        return out["xf"], out["zf"]
+        return xs, zs
 
     def solve(self, p: np.ndarray, t_end: float, terminal: set[str] | None = None,
               t0: float = 0.0, sensitivities: tuple[str, ...] = ()) -> Result:
@@ -242,9 +256,8 @@ class IdasSolver:
                 raise
             h = min(self.chunk_s, 2 * h_used)
             ts = t + h_used * self._grid
-            trow = ca.DM(ts).T
-            ev = np.array(m.event_fn(trow, xs, zs, p)).T.reshape(len(ts), -1)
-            ys = np.array(self._record_fn(trow, xs, zs, p)).T.reshape(len(ts), -1)
+            ev, = self._events_on_grid(ts, xs, zs, p)
+            ys, = self._record_on_grid(ts, xs, zs, p)
             cut = self._events_in_chunk(events, t, x, z, ts, xs, zs, ev, e_prev, p)
             kept.add(ts, ys, xs, zs, cut[3] if cut is not None else len(ts), self.keep_every)
             if cut is not None:
@@ -252,7 +265,7 @@ class IdasSolver:
                 kept.end(te, np.array(self._record_fn(te, xe, ze, p)).reshape(1, -1), xe, ze)
                 break
             t = ts[-1]
-            x, z = _column(xs, zs, len(ts) - 1)
+            x, z = xs[-1], zs[-1]
             e_prev = ev[-1]
         # a chunk may pass t_end: its recorded hits after t_end are not the run's
         return self._finish(kept, events, end_reason, t_end if end_reason == "t_end" else None,
@@ -293,7 +306,7 @@ class IdasSolver:
                 if not events.is_terminal(i):
                     events.record(i, crossing_time(ts, ev[:, i], k, t, e_prev[i]))
                     continue
-                tk0, (xk0, zk0) = (t, (x, z)) if k == 0 else (ts[k - 1], _column(xs, zs, k - 1))
+                tk0, (xk0, zk0) = (t, (x, z)) if k == 0 else (ts[k - 1], (xs[k - 1], zs[k - 1]))
                 te, xe, ze = self._locate(i, tk0, ts[k] - tk0, xk0, zk0, p)
                 events.record(i, te)
                 if cut is None or te < cut[0]:
@@ -309,7 +322,7 @@ class IdasSolver:
 
         def value(h):
             xf, zf = self._call(self._step_int, t0, h, x0, z0, p)
-            return float(m.event_fn(t0 + h, xf, zf, p)[i])
+            return float(m.event_fn(t0 + h, xf[0], zf[0], p)[i])
 
 
         try:
@@ -320,7 +333,7 @@ class IdasSolver:
         if h <= 0:
             return t0, x0, z0
         xf, zf = self._call(self._step_int, t0, h, x0, z0, p)
-        return t0 + h, np.array(xf).ravel(), np.array(zf).ravel()
+        return t0 + h, xf[0], zf[0]
 
 
 @lru_cache(maxsize=32)
@@ -331,11 +344,6 @@ def idas_solver(model: Model, rtol: float = 1e-8, atol: float = 1e-8,
     """One IdasSolver per model and options: built once, reused for every solve."""
     return IdasSolver(model, rtol, atol, max_step_s, chunk_points, chunk_s,
                       record=record, keep_every=keep_every)
-
-
-def _column(xs, zs, k):
-    """Grid point k of a chunk's solution as flat arrays."""
-    return np.array(xs[:, k]).ravel(), np.array(zs[:, k]).ravel()
 
 
 class _Kept:
@@ -353,8 +361,8 @@ class _Kept:
         self.Y.append(ys[:n_keep])
         if len(idx):
             self.TS.append(ts[idx])
-            self.XS.append(np.array(xs[:, list(idx)]).T.reshape(len(idx), self.m.nx))
-            self.ZS.append(np.array(zs[:, list(idx)]).T.reshape(len(idx), self.m.nz))
+            self.XS.append(xs[idx])
+            self.ZS.append(zs[idx])
 
     def end(self, te, ye, xe, ze):
         """The terminal event's point."""
