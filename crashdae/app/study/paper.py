@@ -72,7 +72,7 @@ def _scaled_regularisation(factor):
     return {k: base[k] * factor for k in REGULARISATION_KEYS}
 
 
-#: the backend of the crash runs: the compiled model (IDAS + KLU), 10-15x faster than
+#: the backend of the crash runs: the compiled model (IDAS + KLU), 10-20x faster than
 #: CasADi's IDAS with peaks within 1.6e-5 of it (docs/performance.md); ``--solver idas``
 #: gives the CasADi runs
 SOLVER = "native"
