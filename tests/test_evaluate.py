@@ -60,7 +60,6 @@ def test_the_idas_backend_gives_the_same_run_with_and_without_tcc(monkeypatch):
     case = bag.load_case(CASE, ["simulation.rtol=1e-7"])
     idas_backend.idas_solver.cache_clear()
     first, again = bag.simulate(case), bag.simulate(case)
-    monkeypatch.setattr(idas_backend, "jit_options", lambda: {})
     monkeypatch.setattr(idas_backend, "compiled", lambda fn: fn)
     idas_backend.idas_solver.cache_clear()
     try:

@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 from crashdae.core.dae import Model
-from crashdae.core.evaluate import InPlace, compiled, jit_options
+from crashdae.core.evaluate import InPlace, compiled
 from crashdae.core.quiet import captured_c_output
 from crashdae.core.plan import step_budget
 from crashdae.core.result import RecordedSignals, Result, SolverError, StateTrajectory
@@ -90,9 +90,7 @@ class IdasSolver:
         opts = {"reltol": rtol,
                 "abstolv": list(atol * np.concatenate([m.x_scale, m.z_scale])),
                 "max_num_steps": max_steps_per_chunk, "disable_internal_warnings": True,
-                "linear_solver": LINEAR_SOLVER,
-                # the DAE's right-hand side compiled (the same bits: core/evaluate.py)
-                "specific_options": {"daeF": jit_options()}}
+                "linear_solver": LINEAR_SOLVER}
         if max_step_s:
             opts["max_step_size"] = max_step_s / chunk_s
         grid = np.linspace(1 / chunk_points, 1, chunk_points)
