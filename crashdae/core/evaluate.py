@@ -1,12 +1,12 @@
 """CasADi Functions evaluated straight into numpy arrays, and compiled where tcc is.
 
 A CasADi call returns DM matrices, and numpy reads a DM element by element through
-a Python list: 40 ns a number, 0.6 s of a 4.5 s crash run on the idas backend
+a Python list: 40 ns a number, 0.67 s of a 4.98 s crash run on the idas backend
 (docs/performance.md item 54).  ``InPlace`` evaluates through ``Function.buffer()``
 into arrays it owns.  ``compiled`` hands a Function's evaluation to CasADi's JIT
 with tcc (the compiler the first use of a structure runs on, codegen/first_use.py):
 the same operations in the same order, so the same bits as CasADi's virtual
-machine (tests/test_evaluate.py), at 0.05 s of compile for the EH101's outputs.
+machine (tests/test_evaluate.py), at 0.07 s of compile for the EH101's outputs.
 """
 from __future__ import annotations
 
