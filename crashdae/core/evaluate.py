@@ -41,12 +41,12 @@ def jit_options() -> dict:
     return options if works else {}
 
 
-def compiled(fn: ca.Function, name: str | None = None) -> ca.Function:
+def compiled(fn: ca.Function) -> ca.Function:
     """``fn`` (an SX Function) with the same inputs and outputs, its evaluation compiled
     where tcc is.  Outputs are made dense: ``InPlace`` writes every entry."""
     ins = [ca.SX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())]
     outs = [ca.densify(o) for o in fn.call(ins)]
-    return ca.Function(name or fn.name(), ins, outs, fn.name_in(), fn.name_out(), jit_options())
+    return ca.Function(fn.name(), ins, outs, fn.name_in(), fn.name_out(), jit_options())
 
 
 class InPlace:
