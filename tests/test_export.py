@@ -18,6 +18,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from crashdae import bag
@@ -249,7 +250,17 @@ def test_crash_program_reproduces_python(crash_exports, which, test, overrides):
                                       seats=seats))
     dev_t = history_deviation(run_t.result, header, table_t)
     assert max(dev_t.values()) <= max(dev.values()) / 100
-    assert max(dev_t.values()) < HISTORY_TOL / 100       # 5.2e-6 measured on test 3
+    # and each solver's own error there below HISTORY_TOL / 100, against the native
+    # backend at rtol 1e-11 (where it and idas agree to 1.6e-7 on test 3).  The two
+    # errors can add up in their difference: 7.1e-6 (the program, pilot's acceleration)
+    # and 4.2e-6 (Python, passenger's) on test 3 gave a deviation of 1.02e-5
+    reference = crash.simulate(crash.load("models/eh101.toml", test, design, model, [
+        *overrides, "scenario.rtol=1e-11", "scenario.atol=1e-13"], seats=seats),
+        solver="native").result
+    python_t = np.column_stack([run_t.result.t, *(run_t.result[name] for name in header[1:])])
+    for solver_t in (table_t, python_t):
+        error = history_deviation(reference, header, solver_t)
+        assert max(error.values()) < HISTORY_TOL / 100, sorted(error.items(), key=lambda kv: -kv[1])[:3]
 
 
 def test_crash_fixed_step_reproduces_python_fixed(crash_exports):

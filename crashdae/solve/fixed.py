@@ -36,18 +36,10 @@ from crashdae.core.dae import Model
 from crashdae.core.quiet import captured_c_output
 from crashdae.core.result import RecordedSignals, Result, SolverError, StateTrajectory
 from crashdae.solve.events import EventTracker, crossing_time, terminal_events
+from crashdae.solve.ordering import fill_reducing_order
 
 NEWTON_ITERS = 2
 NEWTON_ITERS_MAX = 3
-
-
-def fill_reducing_order(sparsity: ca.Sparsity) -> tuple[list[int], list[int]]:
-    """A symmetric permutation of the iteration matrix (approximate minimum degree of
-    the pattern of J + J^T, as KLU orders it) and its inverse.  CasADi's CSparse
-    factors J in the order it is given: on the crash model (442 x 442, 4,410 nonzeros)
-    that order's fill made a step 9 ms, 7x the permuted one."""
-    order = [int(i) for i in (sparsity + sparsity.T).amd()]
-    return order, [int(i) for i in np.argsort(order)]
 
 
 @lru_cache(maxsize=16)

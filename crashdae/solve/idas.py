@@ -9,13 +9,15 @@ length of a restarted integration from the last grid point before it.
 Both integrators are built once per (model, options) on the unit interval of a
 scaled time tau, t = t0 + h tau, with t0 and h appended to the parameters:
 chunks of any length and event searches reuse them, and solving with other
-parameter values rebuilds nothing.
+parameter values rebuilds nothing.  Their unknowns are the model's in a
+fill-reducing order (``solve/ordering.py``): CasADi's CSparse factors the iteration
+matrix as it is given, and in the model's order its fill made the LU half of a run.
 """
 from __future__ import annotations
 
 import re
 import time
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import casadi as ca
 import numpy as np
@@ -27,6 +29,7 @@ from crashdae.core.plan import step_budget
 from crashdae.core.result import RecordedSignals, Result, SolverError, StateTrajectory
 from crashdae.solve.events import EventTracker, crossing_time, terminal_events
 from crashdae.solve.forward import StateSensitivities, sensitivity_system
+from crashdae.solve.ordering import iteration_pattern, semi_explicit_order
 
 #: Tolerances below these are not attainable in double precision (IDAS's
 #: Newton iteration and error test then stall or loop in IDACalcIC).
@@ -85,10 +88,14 @@ class IdasSolver:
         m = model
         t = t0 + h * tau
         f, g = m.dae_fn(t, m.x_sym, m.z_sym, m.p_sym)
-        scaled = {"t": tau, "x": m.x_sym, "z": m.z_sym, "p": ca.vertcat(m.p_sym, t0, h),
-                  "ode": h * f, "alg": g}
+        # the integrator's unknowns in a fill-reducing order (CSparse factors as given)
+        self._px, self._pz = semi_explicit_order(iteration_pattern(m), m.nx)
+        self._back_x, self._back_z = np.argsort(self._px), np.argsort(self._pz)
+        scaled = {"t": tau, "p": ca.vertcat(m.p_sym, t0, h),
+                  **self._in_order(m.x_sym, m.z_sym, h * f, g)}
         opts = {"reltol": rtol,
-                "abstolv": list(atol * np.concatenate([m.x_scale, m.z_scale])),
+                "abstolv": list(atol * np.concatenate([m.x_scale[self._px],
+                                                       m.z_scale[self._pz]])),
                 "max_num_steps": max_steps_per_chunk, "disable_internal_warnings": True,
                 "linear_solver": LINEAR_SOLVER}
         if max_step_s:
@@ -97,8 +104,7 @@ class IdasSolver:
         self._grid = grid
         self._chunk_int = InPlace(ca.integrator("idas_chunk", "idas", scaled, 0.0, grid, opts),
                                   (0, 1))
-        self._step_int = InPlace(ca.integrator("idas_step", "idas", scaled, 0.0, 1.0, opts),
-                                 (0, 1))
+        self._scaled_dae, self._options = scaled, opts       # for _step_int
         self._stats: dict[str, float] = {}
         # outputs evaluated on every output point, compiled; the full state is kept on
         # every keep_every-th point
@@ -112,13 +118,25 @@ class IdasSolver:
         self._record_on_grid, self._events_on_grid = on_grid(self._record_fn), \
             on_grid(model.event_fn)
 
+    @cached_property
+    def _step_int(self) -> InPlace:
+        """The one-step integrator of the event search, built on the first terminal
+        event (0.3-0.4 s for the EH101; most runs end at t_end without one)."""
+        return InPlace(ca.integrator("idas_step", "idas", self._scaled_dae, 0.0, 1.0,
+                                     self._options), (0, 1))
+
+    def _in_order(self, x, z, ode, alg) -> dict:
+        """An integrator's unknowns and equations in the solver's order."""
+        px, pz = self._px.tolist(), self._pz.tolist()
+        return {"x": x[px], "z": z[pz], "ode": ode[px], "alg": alg[pz]}
+
     # ------------------------------------------------------------------------
     def _call(self, integ, t0, h, x, z, p):
         """x and z on the integrator's grid from (t0, x, z) over h, as arrays of shape
         (points, nx) and (points, nz)."""
         try:
             with captured_c_output() as sundials_text:
-                xs, zs = integ(x, z, np.concatenate([p, [t0, h]]))
+                xs, zs = integ(x[self._px], z[self._pz], np.concatenate([p, [t0, h]]))
         except RuntimeError as exc:
             st = integ.stats()
             t_fail = t0 + h * st.get("tcur", 0.0) if np.isfinite(st.get("tcur", np.nan)) else t0
@@ -136,7 +154,7 @@ class IdasSolver:
         for key, value in integ.stats().items():
             if key in _STAT_KEYS:
                 self._stats[_STAT_KEYS[key]] = self._stats.get(_STAT_KEYS[key], 0) + value
-        return xs, zs
+        return xs[:, self._back_x], zs[:, self._back_z]
 
     def solve(self, p: np.ndarray, t_end: float, terminal: set[str] | None = None,
               t0: float = 0.0, sensitivities: tuple[str, ...] = ()) -> Result:
@@ -170,8 +188,8 @@ class IdasSolver:
             xs, zs = ca.SX.sym("xs", m.nx), ca.SX.sym("zs", m.nz)
             dx, dz = ca.DM(m.x_scale), ca.DM(m.z_scale)
             f, g = m.dae_fn(t0 + h * tau, dx * xs, dz * zs, m.p_sym)
-            dae = {"t": tau, "x": xs, "z": zs, "p": ca.vertcat(m.p_sym, t0, h),
-                   "ode": h * f / dx, "alg": g}
+            dae = {"t": tau, "p": ca.vertcat(m.p_sym, t0, h),
+                   **self._in_order(xs, zs, h * f / dx, g)}
             opts = {"reltol": self.rtol, "abstol": self.atol, "max_num_steps": 50000,
                     "disable_internal_warnings": True, "linear_solver": LINEAR_SOLVER,
                     }
@@ -199,6 +217,7 @@ class IdasSolver:
         seed_p = np.zeros((m.np + 2, system.ns))
         seed_p[system.index, np.arange(system.ns)] = pbar
         dx, dz = m.x_scale[:, None], m.z_scale[:, None]
+        px, pz = self._px, self._pz
         n, k = self.SENS_SEGMENT, 0
         while k < len(st.t) - 1:
             dt = np.diff(st.t[k:k + n + 1])
@@ -207,20 +226,20 @@ class IdasSolver:
             key = (integ.name(), system.ns)
             if key not in fwd:
                 fwd[key] = integ.forward(system.ns)
-            xs0, zs0 = st.x[k] / m.x_scale, st.z[k] / m.z_scale
+            xs0, zs0 = (st.x[k] / m.x_scale)[px], (st.z[k] / m.z_scale)[pz]
             pp = np.concatenate([p, [st.t[k], h]])
             try:
                 with captured_c_output():
                     nominal = integ(x0=xs0, z0=zs0, p=pp)
                     d = fwd[key](x0=xs0, z0=zs0, p=pp, out_xf=nominal["xf"], out_zf=nominal["zf"],
-                                 fwd_x0=S[k, :, :m.nx].T * pbar / dx,
-                                 fwd_z0=S[k, :, m.nx:].T * pbar / dz,
+                                 fwd_x0=(S[k, :, :m.nx].T * pbar / dx)[px],
+                                 fwd_z0=(S[k, :, m.nx:].T * pbar / dz)[pz],
                                  fwd_p=seed_p)
             except RuntimeError as exc:
                 raise SolverError(self.name, float(st.t[k]), {}, "SUNDIALS IDAS forward "
                                   f"sensitivities: {str(exc).strip().splitlines()[-1]}") from None
-            sx = np.array(d["fwd_xf"])
-            sz = np.array(d["fwd_zf"])
+            sx = np.array(d["fwd_xf"])[self._back_x]
+            sz = np.array(d["fwd_zf"])[self._back_z]
             for j in range(count):
                 cols = [c * count + j for c in range(system.ns)]
                 S[k + 1 + j, :, :m.nx] = (sx[:, cols] * dx / pbar).T
