@@ -410,7 +410,7 @@ def _add_study_command(sub) -> None:
     p.add_argument("name", choices=list(STUDIES), help="which study")
     p.add_argument("--solver", choices=["native", "idas"], default=None,
                    help="paper study: the crash runs' backend (default native, the compiled "
-                        "model; idas: CasADi's IDAS, 10-20x slower, peaks within 1.6e-5)")
+                        "model; idas: CasADi's IDAS, 6-10x slower, peaks within 3.7e-5)")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.add_argument("--jobs", type=int, default=2,

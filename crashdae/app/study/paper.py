@@ -72,8 +72,8 @@ def _scaled_regularisation(factor):
     return {k: base[k] * factor for k in REGULARISATION_KEYS}
 
 
-#: the backend of the crash runs: the compiled model (IDAS + KLU), 10-20x faster than
-#: CasADi's IDAS with peaks within 1.6e-5 of it (docs/performance.md); ``--solver idas``
+#: the backend of the crash runs: the compiled model (IDAS + KLU), 6-10x faster than
+#: CasADi's IDAS with peaks within 3.7e-5 of it (docs/validation.md); ``--solver idas``
 #: gives the CasADi runs
 SOLVER = "native"
 
