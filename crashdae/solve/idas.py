@@ -79,7 +79,9 @@ class IdasSolver:
     def __init__(self, model: Model, rtol: float = 1e-8, atol: float = 1e-8,
                  max_step_s: float | None = None, chunk_points: int = 50,
                  chunk_s: float = 5e-3, max_steps_per_chunk: int = 50000,
-                 record: tuple[str, ...] | None = None, keep_every: int = 1):
+                 record: tuple[str, ...] | None = None, keep_every: int = 1,
+                 ordered: bool = True):
+        """``ordered=False``: the unknowns in the model's order (for ``crashdae bench``)."""
         check_tolerances(rtol, atol)
         self.model, self.rtol, self.atol = model, rtol, atol
         self.chunk_s, self.chunk_points = chunk_s, chunk_points
@@ -89,7 +91,8 @@ class IdasSolver:
         t = t0 + h * tau
         f, g = m.dae_fn(t, m.x_sym, m.z_sym, m.p_sym)
         # the integrator's unknowns in a fill-reducing order (CSparse factors as given)
-        self._px, self._pz = semi_explicit_order(iteration_pattern(m), m.nx)
+        self._px, self._pz = (semi_explicit_order(iteration_pattern(m), m.nx) if ordered
+                              else (np.arange(m.nx), np.arange(m.nz)))
         self._back_x, self._back_z = np.argsort(self._px), np.argsort(self._pz)
         scaled = {"t": tau, "p": ca.vertcat(m.p_sym, t0, h),
                   **self._in_order(m.x_sym, m.z_sym, h * f, g)}

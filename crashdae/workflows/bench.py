@@ -38,6 +38,7 @@ from crashdae.codegen.generate import write_sources
 from crashdae.codegen.first_use import QUICK, QUICK_MAKE_VARS, optimise
 from crashdae.codegen.library import build_library, host_flags
 from crashdae.solve.fixed import FixedStepSolver
+from crashdae.solve.idas import IdasSolver
 
 MODELS = MODELS_DIR
 
@@ -118,7 +119,7 @@ def run(quick: bool = False, out=sys.stdout) -> None:
     # the timed runs use optimised libraries: built in the foreground, not by tcc first
     # (first_use times both ways of a structure's first use)
     os.environ["CRASHDAE_BUILD"] = "full"
-    for section in (backends, fixed_step_order, compiled_model, command_line, first_use,
+    for section in (backends, csparse_order, compiled_model, command_line, first_use,
                     compile_time, run_overhead, sensitivity_cost, sweep_throughput):
         t0 = time.perf_counter()
         section(say, repeats, quick)
@@ -152,26 +153,35 @@ def backends(say, repeats: int, quick: bool) -> None:
         _print_rows(say, f"crash test {test} {design}{' (to 0.05 s)' if quick else ''}", row)
 
 
-def fixed_step_order(say, repeats: int, quick: bool) -> None:
-    """The Python fixed step's sparse LU (CSparse in CasADi) on the iteration matrix as
-    the model orders it against its fill-reducing order (solve/fixed.py)."""
-    t_end = 0.005 if quick else 0.02
-    c = _crash(1, "design1", "gas", [f"scenario.t_end_s={t_end}"])
-    m = c.model()
-    row = {}
-    for label, ordered in (("model's order", False), ("fill-reducing order", True)):
-        solver = FixedStepSolver(m, ordered=ordered)
+def csparse_order(say, repeats: int, quick: bool) -> None:
+    """CasADi's CSparse on the iteration matrix as the model orders it against its
+    fill-reducing order (solve/ordering.py): the Python fixed step's sparse LU (a
+    short run: it is slow in the model's order) and the idas backend's (a whole run;
+    with --quick its first output chunk, 0.05 s)."""
+    runs = {"fixed step": 0.005 if quick else 0.02, "idas": 0.05 if quick else None}
+    for backend, t_end in runs.items():
+        c = _crash(1, "design1", "gas", [f"scenario.t_end_s={t_end}"] if t_end else [])
+        m = c.model()
+        plan = c.plan(m)
+        row = {}
+        for label, ordered in (("model's order", False), ("fill-reducing order", True)):
+            solver = FixedStepSolver(m, ordered=ordered) if backend == "fixed step" else \
+                IdasSolver(m, plan.rtol, plan.atol, max_step_s=plan.max_step_s or None,
+                           chunk_points=plan.chunk_points,
+                           chunk_s=plan.chunk_points * plan.output_step_s,
+                           record=plan.record, keep_every=plan.keep_every, ordered=ordered)
 
-        def once():
-            r = solver.solve(c.parameters(m), t_end)
-            return r.stats["wall_s"], r.stats
-        row[label] = _median(once, repeats)
-    say()
-    say(f"fixed step: crash test 1 design1 (gas) to {t_end} s, {row[label][1]['steps']} steps")
-    for label, (wall, _) in row.items():
-        say(f"  {label:22s} {wall:8.3f} s")
-    (natural, _), (ordered, _) = row.values()
-    say(f"  model's order / fill-reducing order: {natural / ordered:.2f}x")
+            def once():
+                r = solver.solve(c.parameters(m), plan.t_end_s)
+                return r.stats["wall_s"], r.stats
+            row[label] = _median(once, repeats)
+        say()
+        say(f"{backend}: crash test 1 design1 (gas) to {plan.t_end_s:g} s, "
+            f"{row[label][1]['steps']} steps")
+        for label, (wall, _) in row.items():
+            say(f"  {label:22s} {wall:8.3f} s")
+        (natural, _), (ordered, _) = row.values()
+        say(f"  model's order / fill-reducing order: {natural / ordered:.2f}x")
 
 
 #: the compiled-model comparison (issue 8): no airbags, design-1 springs, design-1 gas bags
