@@ -5,23 +5,24 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from crashdae import crash
-from crashdae.solve.ordering import iteration_pattern, semi_explicit_order
+from crashdae.solve.ordering import semi_explicit_order
 
 
 def _lu_entries(pattern, order):
     """Entries of L + U of a matrix of this pattern factored in ``order`` (SuperLU with
-    its column ordering off, as CSparse factors: random values, a dominant diagonal)."""
+    its column ordering off, as CSparse factors; random values, a dominant diagonal,
+    threshold pivoting at 0.1)."""
     rows, cols = pattern.get_triplet()
     n = pattern.size1()
     values = np.random.default_rng(0).standard_normal(len(rows))
     A = (sp.csc_matrix((values, (rows, cols)), shape=(n, n)) + 10 * sp.eye(n))[order][:, order]
-    lu = sla.splu(A.tocsc(), permc_spec="NATURAL")
+    lu = sla.splu(A.tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.1)
     return lu.L.nnz + lu.U.nnz
 
 
 def test_the_semi_explicit_order_keeps_the_states_first_and_cuts_the_fill():
     model = crash.load("models/eh101.toml", 3, "design1", "gas", seats="stroking").model()
-    pattern = iteration_pattern(model)
+    pattern = model.iteration_pattern
     # the pattern is the implicit iteration matrix's (dF/dy + cj dF/dy'), found
     # without building the Jacobian
     assert pattern == model.residual_jac_fn.sparsity_out(0)

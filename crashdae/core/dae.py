@@ -256,6 +256,15 @@ class Model:
                            ["t", "y", "yp", "p", "cj"], ["jac"])
 
     @cached_property
+    def iteration_pattern(self) -> ca.Sparsity:
+        """The pattern of ``residual_jac_fn``'s matrix, d[f; g]/d[x; z] + cj [I 0; 0 0],
+        from CasADi's sparsity propagation: no expression of the Jacobian is built."""
+        unknowns = ca.vertcat(self.x_sym, self.z_sym)
+        pattern = ca.jacobian_sparsity(ca.vertcat(self.f_expr, self.g_expr), unknowns)
+        n, states = self.nx + self.nz, list(range(self.nx))
+        return pattern + ca.Sparsity.triplet(n, n, states, states)
+
+    @cached_property
     def _ic_solver(self) -> ca.Function:
         """Consistent algebraic initial values: Newton on g(t0, x0, z, p) = 0."""
         t, x, z, p = self.t_sym, self.x_sym, self.z_sym, self.p_sym

@@ -29,7 +29,7 @@ from crashdae.core.plan import step_budget
 from crashdae.core.result import RecordedSignals, Result, SolverError, StateTrajectory
 from crashdae.solve.events import EventTracker, crossing_time, terminal_events
 from crashdae.solve.forward import StateSensitivities, sensitivity_system
-from crashdae.solve.ordering import iteration_pattern, semi_explicit_order
+from crashdae.solve.ordering import semi_explicit_order
 
 #: Tolerances below these are not attainable in double precision (IDAS's
 #: Newton iteration and error test then stall or loop in IDACalcIC).
@@ -91,7 +91,7 @@ class IdasSolver:
         t = t0 + h * tau
         f, g = m.dae_fn(t, m.x_sym, m.z_sym, m.p_sym)
         # the integrator's unknowns in a fill-reducing order (CSparse factors as given)
-        self._px, self._pz = (semi_explicit_order(iteration_pattern(m), m.nx) if ordered
+        self._px, self._pz = (semi_explicit_order(m.iteration_pattern, m.nx) if ordered
                               else (np.arange(m.nx), np.arange(m.nz)))
         self._back_x, self._back_z = np.argsort(self._px), np.argsort(self._pz)
         scaled = {"t": tau, "p": ca.vertcat(m.p_sym, t0, h),
@@ -220,7 +220,7 @@ class IdasSolver:
         seed_p = np.zeros((m.np + 2, system.ns))
         seed_p[system.index, np.arange(system.ns)] = pbar
         dx, dz = m.x_scale[:, None], m.z_scale[:, None]
-        px, pz = self._px, self._pz
+        px, pz, back_x, back_z = self._px, self._pz, self._back_x, self._back_z
         n, k = self.SENS_SEGMENT, 0
         while k < len(st.t) - 1:
             dt = np.diff(st.t[k:k + n + 1])
@@ -241,8 +241,8 @@ class IdasSolver:
             except RuntimeError as exc:
                 raise SolverError(self.name, float(st.t[k]), {}, "SUNDIALS IDAS forward "
                                   f"sensitivities: {str(exc).strip().splitlines()[-1]}") from None
-            sx = np.array(d["fwd_xf"])[self._back_x]
-            sz = np.array(d["fwd_zf"])[self._back_z]
+            sx = np.array(d["fwd_xf"])[back_x]
+            sz = np.array(d["fwd_zf"])[back_z]
             for j in range(count):
                 cols = [c * count + j for c in range(system.ns)]
                 S[k + 1 + j, :, :m.nx] = (sx[:, cols] * dx / pbar).T

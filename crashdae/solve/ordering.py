@@ -30,12 +30,3 @@ def semi_explicit_order(sparsity: ca.Sparsity, nx: int) -> tuple[np.ndarray, np.
     algebraics = np.array([i - nx for i in order if i >= nx], dtype=int)
     return states, algebraics
 
-
-def iteration_pattern(model) -> ca.Sparsity:
-    """The pattern of the semi-explicit iteration matrix d[f; g]/d[x; z] + cj [I 0; 0 0],
-    from CasADi's sparsity propagation (no expression of the Jacobian is built)."""
-    unknowns = ca.vertcat(model.x_sym, model.z_sym)
-    pattern = ca.jacobian_sparsity(ca.vertcat(model.f_expr, model.g_expr), unknowns)
-    n = model.nx + model.nz
-    states = ca.Sparsity.triplet(n, n, list(range(model.nx)), list(range(model.nx)))
-    return pattern + states
