@@ -1,14 +1,16 @@
 """The on-disk cache (core/cache.py, codegen/library.py): a warm run builds and generates
 nothing, a stale or damaged entry is rebuilt rather than loaded."""
+import ctypes
 import multiprocessing
 import pickle
 import time
 
+import casadi as ca
 import numpy as np
 import pytest
 
 from crashdae import cases
-from crashdae.codegen import library
+from crashdae.codegen import generate, library
 from crashdae.core import cache, dae
 from crashdae.solve import native
 
@@ -93,6 +95,36 @@ def test_a_warm_library_generates_no_c_and_a_damaged_one_is_rebuilt(design1, tmp
     assert not library.valid(cold.directory, native.LIBRARY)
     rebuilt = native.NativeLibrary(model, record, tmp_path)
     assert library.valid(rebuilt.directory, native.LIBRARY)
+
+
+def test_a_sensitivity_library_takes_the_model_librarys_kept_functions(models, tmp_path,
+                                                                        monkeypatch):
+    """The sensitivity library is built from the model library's cd_derived and
+    cd_residual (solve/forward.py), and its q must be laid out as the library's.  Those
+    two are kept beside the library when it is generated (codegen/generate.py
+    ``parametric_residual``), so a later process, whose unpickled model would share its
+    subexpressions otherwise and so hoist another q (a crash model: 8,270 q's against
+    6,205), derives nothing and gets the library's layout."""
+    case = cases.load(models / "eh101.toml", {"test": "1"})
+    model = case.model()
+    record = tuple(model.output_names)
+    lib = native.NativeLibrary(model, record, tmp_path)
+    n_q = ctypes.c_int.in_dll(lib.dll, "cd_nq").value
+    with ca.global_pickle_context():
+        blob = pickle.dumps(model)
+    with ca.global_unpickle_context():
+        later = pickle.loads(blob)                     # as another process loads it
+
+    def no_derivation(*args, **kwargs):
+        raise AssertionError("derived the model library's Functions again")
+    monkeypatch.setattr(generate, "model_functions", no_derivation)
+    derived, residual = generate.parametric_residual(later, record, tmp_path)
+    assert derived.nnz_out(0) == n_q == residual.nnz_in(4)
+    (kept,) = (tmp_path / "functions").iterdir()
+    kept.write_bytes(kept.read_bytes()[:1000])        # truncated: derived anew, not loaded
+    monkeypatch.undo()
+    again, _ = generate.parametric_residual(model, record, tmp_path)
+    assert again.nnz_out(0) == n_q and len(kept.read_bytes()) > 1000
 
 
 def test_a_model_without_digest_is_found_by_its_generated_sources(design1, tmp_path):

@@ -18,6 +18,7 @@ library, so that a new parameter value never recompiles anything.
 """
 from __future__ import annotations
 
+import hashlib
 import os
 import re
 import shutil
@@ -27,6 +28,8 @@ from pathlib import Path
 import casadi as ca
 
 from crashdae.core import schema as cfg
+from crashdae.core.cache import cached_pickle
+from crashdae.core.files import CACHE_DIR
 from crashdae.core.dae import Model
 from crashdae.codegen import chunks, lanes
 from crashdae.codegen.bdf2 import bdf2_pair
@@ -92,6 +95,22 @@ def model_functions(model: Model, record: tuple[str, ...]) -> list[ca.Function]:
     system, check = bdf2_pair(residual, jacobian, outputs, events, m.nx, m.np, prefix="cd_",
                               n_q=q.numel())
     return [derived, residual, jacobian, outputs, events, x0, z_guess, ic, system, check]
+
+
+def parametric_residual(model: Model, record: tuple[str, ...],
+                        cache_dir: Path = CACHE_DIR) -> tuple[ca.Function, ca.Function]:
+    """``model_functions``' cd_derived and cd_residual: what the sensitivity library is
+    built from (solve/forward.py).  q's layout comes from every Function of the model
+    library, so these are derived with all of them (1.1-1.4 s for a crash model) and kept
+    in the cache by structure and record (``functions/<key>.pkl``, 0.12 s to load): a
+    structure's first sensitivity parameter set in a process that found its model library
+    built does not derive them again."""
+    build = lambda: tuple(model_functions(model, record)[:2])
+    digest = getattr(model, "structure_digest", None)
+    if digest is None:
+        return build()
+    key = hashlib.sha1(f"{digest}\0{record!r}".encode()).hexdigest()[:16]
+    return cached_pickle(Path(cache_dir) / "functions" / f"{key}.pkl", build)
 
 
 def _c_string(s: str) -> str:

@@ -53,13 +53,23 @@ def cached_model(kind: str, key, build: Callable[[], object], cache_dir: Path = 
     The model gets ``structure_digest``, by which the native backend finds its
     library without generating C."""
     digest = structure_digest(kind, key)
-    path = Path(cache_dir) / "models" / f"{digest}.pkl"
-    model = _load(path)
-    if model is None:
+
+    def named():
         model = build()
         model.structure_digest = digest
-        _store(path, model)
-    return model
+        return model
+    return cached_pickle(Path(cache_dir) / "models" / f"{digest}.pkl", named)
+
+
+def cached_pickle(path: Path, build: Callable[[], object]):
+    """The object pickled at ``path`` (CasADi objects by their serialisation), or
+    ``build()``'s, stored there.  The caller names ``path`` by what decides the object
+    (a structure digest: stale entries are never found)."""
+    found = _load(path)
+    if found is None:
+        found = build()
+        _store(path, found)
+    return found
 
 
 def _load(path: Path):
@@ -73,7 +83,7 @@ def _load(path: Path):
         return None
 
 
-def _store(path: Path, model) -> None:
+def _store(path: Path, obj) -> None:
     """Write atomically (temporary file, then rename); a full disk only skips the cache."""
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -82,7 +92,7 @@ def _store(path: Path, model) -> None:
         return
     try:
         with os.fdopen(fd, "wb") as fh, ca.global_pickle_context():
-            pickle.dump(model, fh, protocol=pickle.HIGHEST_PROTOCOL)
+            pickle.dump(obj, fh, protocol=pickle.HIGHEST_PROTOCOL)
         os.replace(tmp, path)
     except OSError:
         pass

@@ -38,7 +38,7 @@ import numpy as np
 
 from crashdae.core.dae import Model
 from crashdae.codegen.ccode import LibraryFunction
-from crashdae.codegen.generate import generate_c, model_functions
+from crashdae.codegen.generate import generate_c, parametric_residual
 from crashdae.core.files import CACHE_DIR
 from crashdae.codegen import first_use
 from crashdae.codegen.library import SENS_LIBRARY as LIBRARY, cached_library, compile_shared
@@ -151,7 +151,7 @@ class NativeSensitivity(first_use.Switching):
     """``cd_sens_b(t, y, y', p, q, dq/dp) -> dF/dp`` of the chosen parameters, compiled:
     dF/dp_j = dF/dp_j|q + dF/dq dq/dp_j over the q's that depend on the p_j.
 
-    Built from the model library's own hoisted residual and q (``model_functions``
+    Built from the model library's own hoisted residual and q (``parametric_residual``
     of ``codegen/generate.py``), cached by structure like the model library
     (``codegen/library.py``), and loaded beside it; ``dq_dp(p)`` gives its last input, once per run."""
 
@@ -161,8 +161,8 @@ class NativeSensitivity(first_use.Switching):
         self.system, m = system, model
 
         def write(src: Path) -> bytes:
-            generate_c(src, "sens.c", _sensitivity_functions(model, record, system), cut=True,
-                       cold=SENSITIVITY_COLD)
+            generate_c(src, "sens.c", _sensitivity_functions(model, record, system, cache_dir),
+                       cut=True, cold=SENSITIVITY_COLD)
             return b"".join(f.name.encode() + b"\0" + f.read_bytes()
                             for f in sorted(src.glob("sens*.c")))
         digest = getattr(m, "structure_digest", None)
@@ -191,21 +191,21 @@ class NativeSensitivity(first_use.Switching):
         return self._dx0(p)[0].reshape(self.system.ns, self._nx).T.copy()
 
 
-def _sensitivity_functions(m: Model, record, system) -> list[ca.Function]:
+def _sensitivity_functions(m: Model, record, system, cache_dir: Path) -> list[ca.Function]:
     """cd_sens_b, and once per run cd_sens_dq (dq/dp in dq_sym's pattern) and cd_sens_dx0."""
-    fns = {f.name(): f for f in model_functions(m, record)}
+    derived, residual = parametric_residual(m, record, cache_dir)
     t, p = m.t_sym, m.p_sym
     ny = m.nx + m.nz
     y, yp = ca.SX.sym("y", ny), ca.SX.sym("yp", ny)
-    q = ca.SX.sym("q", fns["cd_derived"].nnz_out(0))
+    q = ca.SX.sym("q", derived.nnz_out(0))
     # Jacobians, not jtimes: they keep the structural zeros (a bag parameter
     # touches a few hundred of the thousands of q's and residuals)
     p_chosen = ca.vertcat(*[p[i] for i in system.index])
-    dq = ca.jacobian(fns["cd_derived"](p), p_chosen)
+    dq = ca.jacobian(derived(p), p_chosen)
     rows = sorted(set(dq.sparsity().get_triplet()[0]))
     dq = dq[rows, :] if rows else ca.SX(0, system.ns)
     dq_sym = ca.SX.sym("dq_dp", dq.sparsity())
-    F = fns["cd_residual"](t, y, yp, p, q)
+    F = residual(t, y, yp, p, q)
     B = ca.jacobian(F, p_chosen)
     if rows:
         B = B + ca.mtimes(ca.jacobian(F, ca.vertcat(*[q[i] for i in rows])), dq_sym)

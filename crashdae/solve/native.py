@@ -24,7 +24,7 @@ from crashdae.core.plan import step_budget
 from crashdae.core.files import CACHE_DIR
 from crashdae.codegen.library import LIBRARY, cached_library, build_library
 from crashdae.codegen import first_use
-from crashdae.codegen.generate import STRUCTURE_FILES, write_sources
+from crashdae.codegen.generate import STRUCTURE_FILES, parametric_residual, write_sources
 from crashdae.solve.forward import StateSensitivities, native_sensitivity
 from crashdae.solve.idas import check_tolerances
 from crashdae.core.result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
@@ -69,6 +69,7 @@ class NativeLibrary(first_use.Switching):
 
         def write(src: Path) -> bytes:
             write_sources(model, record, src)
+            parametric_residual(model, record, cache_dir)    # kept for sensitivity libraries
             return b"".join(name.encode() + b"\0" + (src / name).read_bytes()
                             for name in STRUCTURE_FILES)
         digest = getattr(model, "structure_digest", None)
