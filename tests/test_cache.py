@@ -101,10 +101,10 @@ def test_a_sensitivity_library_takes_the_model_librarys_kept_functions(models, t
                                                                         monkeypatch):
     """The sensitivity library is built from the model library's cd_derived and
     cd_residual (solve/forward.py), and its q must be laid out as the library's.  Those
-    two are kept beside the library when it is generated (codegen/generate.py
+    two are kept in the library's folder when it is generated (codegen/generate.py
     ``parametric_residual``), so a later process, whose unpickled model would share its
-    subexpressions otherwise and so hoist another q (a crash model: 8,270 q's against
-    6,205), derives nothing and gets the library's layout."""
+    subexpressions otherwise and so hoist another q, derives nothing and gets the
+    library's layout; a folder whose kept file is damaged has them derived again."""
     case = cases.load(models / "eh101.toml", {"test": "1"})
     model = case.model()
     record = tuple(model.output_names)
@@ -118,13 +118,12 @@ def test_a_sensitivity_library_takes_the_model_librarys_kept_functions(models, t
     def no_derivation(*args, **kwargs):
         raise AssertionError("derived the model library's Functions again")
     monkeypatch.setattr(generate, "model_functions", no_derivation)
-    derived, residual = generate.parametric_residual(later, record, tmp_path)
+    derived, residual = generate.parametric_residual(later, record, lib.directory)
     assert derived.nnz_out(0) == n_q == residual.nnz_in(4)
-    (kept,) = (tmp_path / "functions").iterdir()
+    kept = lib.directory / generate.KEPT_FUNCTIONS
     kept.write_bytes(kept.read_bytes()[:1000])        # truncated: derived anew, not loaded
-    monkeypatch.undo()
-    again, _ = generate.parametric_residual(model, record, tmp_path)
-    assert again.nnz_out(0) == n_q and len(kept.read_bytes()) > 1000
+    with pytest.raises(AssertionError, match="derived the model library's Functions again"):
+        generate.parametric_residual(later, record, lib.directory)
 
 
 def test_a_model_without_digest_is_found_by_its_generated_sources(design1, tmp_path):

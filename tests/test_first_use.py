@@ -242,8 +242,8 @@ def test_prepared_sensitivity_runs_find_both_libraries_optimised(models, tmp_pat
     monkeypatch.setattr(first_use, "CACHE_DIR", tmp_path)
     monkeypatch.setattr(native, "native_library",
                         lambda model, record: native.NativeLibrary(model, record, tmp_path))
-    monkeypatch.setattr(native, "native_sensitivity", lambda model, record, names:
-                        forward.NativeSensitivity(model, record, names, tmp_path))
+    monkeypatch.setattr(native, "native_sensitivity", lambda model, record, names, kept:
+                        forward.NativeSensitivity(model, record, names, tmp_path, kept))
     prepare_sensitivities(cases.load(models / "airbags" / "design1.toml"), ["bag.semi_axis_y_m"])
     for prefix in ("native", "sens"):
         (quick,) = tmp_path.glob(f"{prefix}-*{first_use.QUICK}")

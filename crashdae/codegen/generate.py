@@ -18,7 +18,6 @@ library, so that a new parameter value never recompiles anything.
 """
 from __future__ import annotations
 
-import hashlib
 import os
 import re
 import shutil
@@ -28,8 +27,7 @@ from pathlib import Path
 import casadi as ca
 
 from crashdae.core import schema as cfg
-from crashdae.core.cache import cached_pickle
-from crashdae.core.files import CACHE_DIR
+from crashdae.core.cache import load_pickle, store_pickle
 from crashdae.core.dae import Model
 from crashdae.codegen import chunks, lanes
 from crashdae.codegen.bdf2 import bdf2_pair
@@ -97,20 +95,30 @@ def model_functions(model: Model, record: tuple[str, ...]) -> list[ca.Function]:
     return [derived, residual, jacobian, outputs, events, x0, z_guess, ic, system, check]
 
 
+#: in a native library's folder: the cd_derived and cd_residual it was generated with
+KEPT_FUNCTIONS = "functions.pkl"
+
+
+def keep_parametric_residual(model: Model, record: tuple[str, ...], src: Path) -> None:
+    """Keep ``model_functions``' cd_derived and cd_residual in the native library's sources
+    ``src`` (they move with the folder: ``parametric_residual``)."""
+    store_pickle(Path(src) / KEPT_FUNCTIONS, tuple(model_functions(model, record)[:2]))
+
+
 def parametric_residual(model: Model, record: tuple[str, ...],
-                        cache_dir: Path = CACHE_DIR) -> tuple[ca.Function, ca.Function]:
+                        library_dir: Path | None = None) -> tuple[ca.Function, ca.Function]:
     """``model_functions``' cd_derived and cd_residual: what the sensitivity library is
-    built from (solve/forward.py).  q's layout comes from every Function of the model
-    library, so these are derived with all of them (1.1-1.4 s for a crash model) and kept
-    in the cache by structure and record (``functions/<key>.pkl``, 0.12 s to load): a
-    structure's first sensitivity parameter set in a process that found its model library
-    built does not derive them again."""
-    build = lambda: tuple(model_functions(model, record)[:2])
-    digest = getattr(model, "structure_digest", None)
-    if digest is None:
-        return build()
-    key = hashlib.sha1(f"{digest}\0{record!r}".encode()).hexdigest()[:16]
-    return cached_pickle(Path(cache_dir) / "functions" / f"{key}.pkl", build)
+    built from (solve/forward.py), read from the native library's folder where it kept
+    them (0.11 s), else derived.  q's layout comes from every Function of the model
+    library, so deriving them derives all (1.0-1.4 s for a crash model), and an unpickled
+    model, whose Functions share fewer subexpressions than the built one's, hoists another
+    q (8,270 entries against 6,205 for test 1 with design-1 gas bags): read from the
+    folder, the layout is the library's."""
+    if library_dir is not None:
+        kept = load_pickle(Path(library_dir) / KEPT_FUNCTIONS)
+        if kept is not None:
+            return kept
+    return tuple(model_functions(model, record)[:2])
 
 
 def _c_string(s: str) -> str:

@@ -53,26 +53,18 @@ def cached_model(kind: str, key, build: Callable[[], object], cache_dir: Path = 
     The model gets ``structure_digest``, by which the native backend finds its
     library without generating C."""
     digest = structure_digest(kind, key)
-
-    def named():
+    path = Path(cache_dir) / "models" / f"{digest}.pkl"
+    model = load_pickle(path)
+    if model is None:
         model = build()
         model.structure_digest = digest
-        return model
-    return cached_pickle(Path(cache_dir) / "models" / f"{digest}.pkl", named)
+        store_pickle(path, model)
+    return model
 
 
-def cached_pickle(path: Path, build: Callable[[], object]):
-    """The object pickled at ``path`` (CasADi objects by their serialisation), or
-    ``build()``'s, stored there.  The caller names ``path`` by what decides the object
-    (a structure digest: stale entries are never found)."""
-    found = _load(path)
-    if found is None:
-        found = build()
-        _store(path, found)
-    return found
-
-
-def _load(path: Path):
+def load_pickle(path: Path):
+    """The object pickled at ``path``; None if there is none or it cannot be read (then
+    the file goes: a truncated entry is written anew, not loaded)."""
     try:
         with open(path, "rb") as fh, ca.global_unpickle_context():
             return pickle.load(fh)
@@ -83,7 +75,7 @@ def _load(path: Path):
         return None
 
 
-def _store(path: Path, obj) -> None:
+def store_pickle(path: Path, obj) -> None:
     """Write atomically (temporary file, then rename); a full disk only skips the cache."""
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

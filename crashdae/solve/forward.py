@@ -152,16 +152,17 @@ class NativeSensitivity(first_use.Switching):
     dF/dp_j = dF/dp_j|q + dF/dq dq/dp_j over the q's that depend on the p_j.
 
     Built from the model library's own hoisted residual and q (``parametric_residual``
-    of ``codegen/generate.py``), cached by structure like the model library
-    (``codegen/library.py``), and loaded beside it; ``dq_dp(p)`` gives its last input, once per run."""
+    of ``codegen/generate.py``: kept in the model library's folder ``library_dir``),
+    cached by structure like the model library (``codegen/library.py``), and loaded
+    beside it; ``dq_dp(p)`` gives its last input, once per run."""
 
     def __init__(self, model: Model, record: tuple[str, ...], names: tuple[str, ...],
-                 cache_dir: Path):
+                 cache_dir: Path, library_dir: Path | None = None):
         system = sensitivity_system(model, names)
         self.system, m = system, model
 
         def write(src: Path) -> bytes:
-            generate_c(src, "sens.c", _sensitivity_functions(model, record, system, cache_dir),
+            generate_c(src, "sens.c", _sensitivity_functions(model, record, system, library_dir),
                        cut=True, cold=SENSITIVITY_COLD)
             return b"".join(f.name.encode() + b"\0" + f.read_bytes()
                             for f in sorted(src.glob("sens*.c")))
@@ -191,9 +192,9 @@ class NativeSensitivity(first_use.Switching):
         return self._dx0(p)[0].reshape(self.system.ns, self._nx).T.copy()
 
 
-def _sensitivity_functions(m: Model, record, system, cache_dir: Path) -> list[ca.Function]:
+def _sensitivity_functions(m: Model, record, system, library_dir) -> list[ca.Function]:
     """cd_sens_b, and once per run cd_sens_dq (dq/dp in dq_sym's pattern) and cd_sens_dx0."""
-    derived, residual = parametric_residual(m, record, cache_dir)
+    derived, residual = parametric_residual(m, record, library_dir)
     t, p = m.t_sym, m.p_sym
     ny = m.nx + m.nz
     y, yp = ca.SX.sym("y", ny), ca.SX.sym("yp", ny)
@@ -222,5 +223,6 @@ SENSITIVITY_COLD = ("cd_sens_dq", "cd_sens_dx0")
 
 
 @lru_cache(maxsize=32)
-def native_sensitivity(model: Model, record: tuple[str, ...], names: tuple[str, ...]):
-    return NativeSensitivity(model, record, names, CACHE_DIR)
+def native_sensitivity(model: Model, record: tuple[str, ...], names: tuple[str, ...],
+                       library_dir: Path | None = None):
+    return NativeSensitivity(model, record, names, CACHE_DIR, library_dir)

@@ -24,7 +24,7 @@ from crashdae.core.plan import step_budget
 from crashdae.core.files import CACHE_DIR
 from crashdae.codegen.library import LIBRARY, cached_library, build_library
 from crashdae.codegen import first_use
-from crashdae.codegen.generate import STRUCTURE_FILES, parametric_residual, write_sources
+from crashdae.codegen.generate import STRUCTURE_FILES, keep_parametric_residual, write_sources
 from crashdae.solve.forward import StateSensitivities, native_sensitivity
 from crashdae.solve.idas import check_tolerances
 from crashdae.core.result import EventHit, RecordedSignals, Result, SolverError, StateTrajectory
@@ -69,7 +69,7 @@ class NativeLibrary(first_use.Switching):
 
         def write(src: Path) -> bytes:
             write_sources(model, record, src)
-            parametric_residual(model, record, cache_dir)    # kept for sensitivity libraries
+            keep_parametric_residual(model, record, src)      # for its sensitivity libraries
             return b"".join(name.encode() + b"\0" + (src / name).read_bytes()
                             for name in STRUCTURE_FILES)
         digest = getattr(model, "structure_digest", None)
@@ -129,7 +129,7 @@ class NativeSolver:
 
     def sensitivity_library(self, names: tuple[str, ...]):
         """The compiled dF/dp of ``names`` that sensitivity runs of this solver load."""
-        return native_sensitivity(self.model, self.record, tuple(names))
+        return native_sensitivity(self.model, self.record, tuple(names), self.lib.directory)
 
     def solve(self, p, t_end: float, terminal: set[str] | None = None, t0: float = 0.0,
               sensitivities: tuple[str, ...] = ()) -> Result:
