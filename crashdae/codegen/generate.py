@@ -96,7 +96,8 @@ def model_functions(model: Model, record: tuple[str, ...]) -> list[ca.Function]:
 
 
 #: in a native library's folder: the cd_derived and cd_residual it was generated with
-KEPT_FUNCTIONS = "functions.pkl"
+#: (0.74 MB compressed for the EH101, 5.4 MB pickled as they are)
+KEPT_FUNCTIONS = "functions.pkl.gz"
 
 
 def keep_parametric_residual(model: Model, record: tuple[str, ...], src: Path) -> None:

@@ -11,10 +11,12 @@ cache that cannot be written is skipped (the run goes on without it).
 """
 from __future__ import annotations
 
+import gzip
 import hashlib
 import os
 import pickle
 import tempfile
+from contextlib import nullcontext
 from functools import lru_cache
 from pathlib import Path
 from typing import Callable
@@ -63,10 +65,12 @@ def cached_model(kind: str, key, build: Callable[[], object], cache_dir: Path = 
 
 
 def load_pickle(path: Path):
-    """The object pickled at ``path``; None if there is none or it cannot be read (then
-    the file goes: a truncated entry is written anew, not loaded)."""
+    """The object pickled at ``path`` (gzip-compressed where the name ends in .gz); None if
+    there is none or it cannot be read (then the file goes: a truncated entry is written
+    anew, not loaded)."""
     try:
-        with open(path, "rb") as fh, ca.global_unpickle_context():
+        with (gzip.open if path.suffix == ".gz" else open)(path, "rb") as fh, \
+                ca.global_unpickle_context():
             return pickle.load(fh)
     except FileNotFoundError:
         return None
@@ -76,14 +80,18 @@ def load_pickle(path: Path):
 
 
 def store_pickle(path: Path, obj) -> None:
-    """Write atomically (temporary file, then rename); a full disk only skips the cache."""
+    """Write atomically (temporary file, then rename), gzip-compressed at level 1 where the
+    name ends in .gz; a full disk only skips the cache."""
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     except OSError:
         return
     try:
-        with os.fdopen(fd, "wb") as fh, ca.global_pickle_context():
+        with os.fdopen(fd, "wb") as raw, (
+                gzip.GzipFile(fileobj=raw, mode="wb", compresslevel=1, mtime=0)
+                if path.suffix == ".gz" else nullcontext(raw)) as fh, \
+                ca.global_pickle_context():
             pickle.dump(obj, fh, protocol=pickle.HIGHEST_PROTOCOL)
         os.replace(tmp, path)
     except OSError:
