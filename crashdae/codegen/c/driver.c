@@ -641,6 +641,92 @@ static int ida_sens_residual(int ns, realtype t, N_Vector yy, N_Vector yp, N_Vec
  * sensitivities, to rounding, in one iteration, with no rate to guess.  It solves for s
  * itself, (dF/dy + cj dF/dy') s = -(dF/dp + [s'_pred - cj s_pred; 0]), a right-hand side
  * with no product by dF/dy (partial_sens_residual), and returns c = s - s_pred. */
+/* ---- KLU's solve, several right-hand sides in the lanes of a vector -------------
+ * klu_l_solve takes its right-hand sides four at a time and applies each entry of the
+ * factors to the four in turn.  Here up to eight are the lanes of one vector (GCC's
+ * vector extension: two AVX2 registers for eight), one multiply and one subtract an
+ * entry.  For each right-hand side these are KLU's own operations in KLU's order (the
+ * row permutation and scaling, the blocks from the last, L then U within a block, the
+ * off-diagonal entries, the column permutation), and no multiply-add is fused, so the
+ * result is klu_l_solve's bit for bit (tests/test_klu_lanes.py).  A lone right-hand
+ * side left over goes to klu_l_solve itself. */
+#if defined(__GNUC__) && !defined(__TINYC__)
+#define LANE_SOLVE 1
+
+/* column k of a block's L or U factor in KLU's storage: len indices, then len values */
+#define FACTOR_COLUMN(LU, start, len, index, value)                                      \
+  const SuiteSparse_long *index = (const SuiteSparse_long *)((LU) + (start));          \
+  const double *value = (LU) + (start) +                                                 \
+      ((len) * sizeof(SuiteSparse_long) + sizeof(double) - 1) / sizeof(double)
+
+/* lane_solve<W>(S, N, nr, B, X): B[:, 0..nr-1] (leading dimension n, nr <= W) = A \ B by
+ * KLU's factors, X the work of n vectors of W lanes */
+#define LANE_SOLVE_OF_WIDTH(W)                                                            \
+typedef double lanes##W __attribute__((vector_size(W * sizeof(double))));                \
+                                                                                          \
+WIDE_LOOPS static void block_solve##W(const klu_l_numeric *N, SuiteSparse_long k1,       \
+                                      SuiteSparse_long k2, const double *LU, lanes##W *X) { \
+  const double *Udiag = N->Udiag;                                                         \
+  for (SuiteSparse_long k = k1; k < k2; k++) {              /* L, unit diagonal */        \
+    SuiteSparse_long len = N->Llen[k];                                                    \
+    FACTOR_COLUMN(LU, N->Lip[k], len, Li, Lx);                                            \
+    lanes##W x = X[k];                                                                    \
+    for (SuiteSparse_long p = 0; p < len; p++) X[k1 + Li[p]] -= Lx[p] * x;               \
+  }                                                                                       \
+  for (SuiteSparse_long k = k2 - 1; k >= k1; k--) {         /* U */                       \
+    SuiteSparse_long len = N->Ulen[k];                                                    \
+    FACTOR_COLUMN(LU, N->Uip[k], len, Ui, Ux);                                            \
+    lanes##W x = X[k] / Udiag[k];                                                         \
+    X[k] = x;                                                                             \
+    for (SuiteSparse_long p = 0; p < len; p++) X[k1 + Ui[p]] -= Ux[p] * x;               \
+  }                                                                                       \
+}                                                                                         \
+                                                                                          \
+WIDE_LOOPS static void lane_solve##W(const klu_l_symbolic *S, const klu_l_numeric *N,    \
+                                     int nr, double *B, void *work) {                    \
+  SuiteSparse_long n = S->n;                                                              \
+  const SuiteSparse_long *Pnum = N->Pnum, *Q = S->Q, *R = S->R, *Offp = N->Offp,         \
+                         *Offi = N->Offi;                                                 \
+  const double *Offx = N->Offx;                                                           \
+  lanes##W *X = work;                                                                     \
+  double *x = work;                                 /* X's lanes one by one */            \
+  memset(X, 0, n * sizeof *X);                                                            \
+  for (int j = 0; j < nr; j++)                                                            \
+    for (SuiteSparse_long k = 0; k < n; k++) x[k * W + j] = B[j * n + Pnum[k]];           \
+  if (N->Rs) for (SuiteSparse_long k = 0; k < n; k++) X[k] = X[k] / N->Rs[k];             \
+  for (SuiteSparse_long block = S->nblocks - 1; block >= 0; block--) {                   \
+    SuiteSparse_long k1 = R[block], k2 = R[block + 1];                                    \
+    if (k2 - k1 == 1) X[k1] = X[k1] / ((const double *)N->Udiag)[k1];                    \
+    else block_solve##W(N, k1, k2, N->LUbx[block], X);                                    \
+    if (block == 0) continue;                                                             \
+    for (SuiteSparse_long k = k1; k < k2; k++) {            /* the off-diagonal blocks */ \
+      lanes##W xk = X[k];                                                                 \
+      for (SuiteSparse_long p = Offp[k]; p < Offp[k + 1]; p++) X[Offi[p]] -= Offx[p] * xk; \
+    }                                                                                     \
+  }                                                                                       \
+  for (int j = 0; j < nr; j++)                                                            \
+    for (SuiteSparse_long k = 0; k < n; k++) B[j * n + Q[k]] = x[k * W + j];              \
+}
+LANE_SOLVE_OF_WIDTH(4)
+LANE_SOLVE_OF_WIDTH(8)
+#endif
+
+/* B (n x ns, column-major) = A \ B by KLU's factors, as klu_l_solve: nonzero if solved;
+ * work: room for n vectors of 8 lanes, 32-byte aligned */
+static int factors_solve(klu_l_symbolic *S, klu_l_numeric *N, int ns, double *B,
+                         void *work, klu_l_common *common) {
+  int j = 0;
+#ifdef LANE_SOLVE
+  for (int nr; (nr = ns - j) >= 2; j += nr) {
+    if (nr > 4) lane_solve8(S, N, nr = nr < 8 ? nr : 8, B + (long)j * S->n, work);
+    else lane_solve4(S, N, nr, B + (long)j * S->n, work);
+  }
+#else
+  (void)work;
+#endif
+  return j >= ns || klu_l_solve(S, N, S->n, ns - j, B + (long)j * S->n, common);
+}
+
 typedef struct { N_Vector *vecs; int nvecs; booleantype own_vecs; } senswrapper;  /* SUNDIALS 6's
                                    sensitivity wrapper vector (header not installed) */
 typedef struct {
@@ -651,6 +737,7 @@ typedef struct {
   klu_l_numeric *numeric;
   klu_l_common common;
   double *rhs;
+  void *lanes;                     /* factors_solve's work: 8 right-hand sides at a time */
   int factor_scale;                /* KLU's row scaling for a new factorisation (its default) */
   sunindextype *x_diagonal;        /* where dF/dy' = 1 sits in the pattern */
   int iters, fails;                /* of the last solve: IDAS adds them up */
@@ -703,7 +790,8 @@ WIDE_LOOPS static int exact_solve(SUNNonlinearSolver nls, N_Vector y0, N_Vector 
     const double *dj = N_VGetArrayPointer(d[j]);
     for (int i = 0; i < ny; i++) c->rhs[(long)j * ny + i] = -dj[i];
   }
-  if (exact_factor(c, cj) || !klu_l_solve(c->symbolic, c->numeric, ny, ns, c->rhs, &c->common)) {
+  if (exact_factor(c, cj) || !factors_solve(c->symbolic, c->numeric, ns, c->rhs, c->lanes,
+                                           &c->common)) {
     c->fails = 1;
     return SUN_NLS_CONV_RECVR;                        /* singular: IDAS tries a shorter step */
   }
@@ -745,7 +833,7 @@ static int exact_free(SUNNonlinearSolver nls) {
     if (c->delta) N_VDestroy(c->delta);
     if (c->numeric) klu_l_free_numeric(&c->numeric, &c->common);
     if (c->symbolic) klu_l_free_symbolic(&c->symbolic, &c->common);
-    free(c->rhs); free(c->x_diagonal); free(c);
+    free(c->rhs); free(c->lanes); free(c->x_diagonal); free(c);
   }
   SUNNonlinSolFreeEmpty(nls);
   return 0;
@@ -766,6 +854,8 @@ static SUNNonlinearSolver exact_corrector_new(run *r, SUNContext ctx) {
   c->r = r;
   c->x_diagonal = diagonal;
   c->rhs = alloc((long)r->ny * r->sens->ns, sizeof(double));
+  c->lanes = need(aligned_alloc(64, (size_t)(r->ny > 0 ? r->ny : 1) * 8 * sizeof(double)),
+                  "memory allocation");
   klu_l_defaults(&c->common);
   c->factor_scale = c->common.scale;
   c->symbolic = need(klu_l_analyze(r->ny, (SuiteSparse_long *)r->jac_colptr,
