@@ -12,7 +12,7 @@ import pytest
 
 DRIVER = Path(__file__).resolve().parents[1] / "crashdae" / "codegen" / "c" / "driver.c"
 BEGIN = "/* ---- KLU's solve, several right-hand sides in the lanes of a vector"
-END = "typedef struct { N_Vector *vecs;"
+END = "/* ---- the sensitivities' corrector: one exact Newton step"
 
 HARNESS = r"""
 #include <stdio.h>

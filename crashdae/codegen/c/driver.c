@@ -629,18 +629,6 @@ static int ida_sens_residual(int ns, realtype t, N_Vector yy, N_Vector yp, N_Vec
   return finite ? 0 : 1;                      /* 1, recoverable: IDAS retries a shorter step */
 }
 
-/* ---- the sensitivities' corrector: one exact Newton step ------------------------
- * With the states of a step converged, IDAS's BDF discretisation of eq. (1) of
- * solve/forward.py, s' = s'_pred + cj (s - s_pred), is linear in the correction
- * c = s - s_pred:  (dF/dy + cj dF/dy') c = -(residual at c = 0), the matrix taken at the
- * converged state.  IDAS's own corrector iterates on it with the states' iteration matrix,
- * formed at an earlier state and cj, until its rate test passes (two iterations a step on a
- * crash, ten KLU solves for five parameters).  This corrector factors the matrix of the
- * step itself (dF/dy is the cj = 0 Jacobian ida_sens_residual evaluates anyway; dF/dy' is
- * the identity on the x rows) and solves for all parameters at once: the BDF
- * sensitivities, to rounding, in one iteration, with no rate to guess.  It solves for s
- * itself, (dF/dy + cj dF/dy') s = -(dF/dp + [s'_pred - cj s_pred; 0]), a right-hand side
- * with no product by dF/dy (partial_sens_residual), and returns c = s - s_pred. */
 /* ---- KLU's solve, several right-hand sides in the lanes of a vector -------------
  * klu_l_solve takes its right-hand sides four at a time and applies each entry of the
  * factors to the four in turn.  Here up to eight are the lanes of one vector (GCC's
@@ -712,7 +700,7 @@ LANE_SOLVE_OF_WIDTH(8)
 #endif
 
 /* B (n x ns, column-major) = A \ B by KLU's factors, as klu_l_solve: nonzero if solved;
- * work: room for n vectors of 8 lanes, 32-byte aligned */
+ * work: room for n vectors of 8 lanes, 64-byte aligned */
 static int factors_solve(klu_l_symbolic *S, klu_l_numeric *N, int ns, double *B,
                          void *work, klu_l_common *common) {
   int j = 0;
@@ -727,6 +715,18 @@ static int factors_solve(klu_l_symbolic *S, klu_l_numeric *N, int ns, double *B,
   return j >= ns || klu_l_solve(S, N, S->n, ns - j, B + (long)j * S->n, common);
 }
 
+/* ---- the sensitivities' corrector: one exact Newton step ------------------------
+ * With the states of a step converged, IDAS's BDF discretisation of eq. (1) of
+ * solve/forward.py, s' = s'_pred + cj (s - s_pred), is linear in the correction
+ * c = s - s_pred:  (dF/dy + cj dF/dy') c = -(residual at c = 0), the matrix taken at the
+ * converged state.  IDAS's own corrector iterates on it with the states' iteration matrix,
+ * formed at an earlier state and cj, until its rate test passes (two iterations a step on a
+ * crash, ten KLU solves for five parameters).  This corrector factors the matrix of the
+ * step itself (dF/dy is the cj = 0 Jacobian ida_sens_residual evaluates anyway; dF/dy' is
+ * the identity on the x rows) and solves for all parameters at once: the BDF
+ * sensitivities, to rounding, in one iteration, with no rate to guess.  It solves for s
+ * itself, (dF/dy + cj dF/dy') s = -(dF/dp + [s'_pred - cj s_pred; 0]), a right-hand side
+ * with no product by dF/dy (partial_sens_residual), and returns c = s - s_pred. */
 typedef struct { N_Vector *vecs; int nvecs; booleantype own_vecs; } senswrapper;  /* SUNDIALS 6's
                                    sensitivity wrapper vector (header not installed) */
 typedef struct {
