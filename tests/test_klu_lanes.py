@@ -1,9 +1,10 @@
 """The exact corrector's solve for several right-hand sides (codegen/c/driver.c
-``factors_solve``: up to eight at a time in a vector's lanes) gives klu_l_solve's values bit for
-bit: on a random matrix whose block triangular form has blocks of several sizes and
-off-diagonal entries, with KLU's row scaling and without (the corrector refactors
-unscaled), for 1 to 13 right-hand sides, built for the baseline and for AVX2.  (The
-sensitivity runs that use it: tools/digests.py's native sensitivity digests.)"""
+``factors_solve``: up to eight at a time in a vector's lanes, a lone one by klu_l_solve)
+gives klu_l_solve's values bit for bit: on a random matrix whose block triangular form
+has blocks of several sizes and off-diagonal entries, with KLU's row scaling and without
+(the corrector refactors unscaled), for 1 to 13 right-hand sides, built for the baseline
+and for AVX2.  (The sensitivity runs that use it: tools/digests.py's native sensitivity
+digests.)"""
 import platform
 import subprocess
 from pathlib import Path
