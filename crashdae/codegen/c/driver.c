@@ -678,9 +678,9 @@ WIDE_LOOPS static void lane_solve##W(const klu_l_symbolic *S, const klu_l_numeri
   const double *Offx = N->Offx;                                                           \
   lanes##W *X = work;                                                                     \
   double *x = work;                                 /* X's lanes one by one */            \
-  memset(X, 0, n * sizeof *X);                                                            \
-  for (int j = 0; j < nr; j++)                                                            \
-    for (SuiteSparse_long k = 0; k < n; k++) x[k * W + j] = B[j * n + Pnum[k]];           \
+  for (int j = 0; j < W; j++)                       /* the lanes past nr hold zeros */   \
+    for (SuiteSparse_long k = 0; k < n; k++)                                              \
+      x[k * W + j] = j < nr ? B[j * n + Pnum[k]] : 0.0;                                   \
   if (N->Rs) for (SuiteSparse_long k = 0; k < n; k++) X[k] = X[k] / N->Rs[k];             \
   for (SuiteSparse_long block = S->nblocks - 1; block >= 0; block--) {                   \
     SuiteSparse_long k1 = R[block], k2 = R[block + 1];                                    \
