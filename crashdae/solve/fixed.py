@@ -55,7 +55,7 @@ def step_functions(model: Model, newton_iters: int, record: tuple, chunk: int,
     p = ca.MX.sym("p", model.np)
     y_n, y_nm1 = acc[:ny], acc[ny:]
     y = 2 * y_n - y_nm1                          # linear predictor
-    order, back = fill_reducing_order(model.residual_jac_fn.sparsity_out(0))
+    order, back = fill_reducing_order(model.iteration_pattern)
     for _ in range(newton_iters):
         r, J = system(y, y_n, y_nm1, t, dt, p)
         y = y - (ca.solve(J[order, order], r[order], "csparse")[back] if ordered

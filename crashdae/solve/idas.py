@@ -360,10 +360,10 @@ class IdasSolver:
 def idas_solver(model: Model, rtol: float = 1e-8, atol: float = 1e-8,
                 max_step_s: float | None = None, chunk_s: float = 5e-3,
                 chunk_points: int = 50, record: tuple[str, ...] | None = None,
-                keep_every: int = 1) -> IdasSolver:
+                keep_every: int = 1, ordered: bool = True) -> IdasSolver:
     """One IdasSolver per model and options: built once, reused for every solve."""
     return IdasSolver(model, rtol, atol, max_step_s, chunk_points, chunk_s,
-                      record=record, keep_every=keep_every)
+                      record=record, keep_every=keep_every, ordered=ordered)
 
 
 class _Kept:

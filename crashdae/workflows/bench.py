@@ -37,8 +37,8 @@ from crashdae.codegen.ccode import LibraryFunction
 from crashdae.codegen.generate import write_sources
 from crashdae.codegen.first_use import QUICK, QUICK_MAKE_VARS, optimise
 from crashdae.codegen.library import build_library, host_flags
+from crashdae.solve import plan_solver
 from crashdae.solve.fixed import FixedStepSolver
-from crashdae.solve.idas import IdasSolver
 
 MODELS = MODELS_DIR
 
@@ -166,10 +166,7 @@ def csparse_order(say, repeats: int, quick: bool) -> None:
         row = {}
         for label, ordered in (("model's order", False), ("fill-reducing order", True)):
             solver = FixedStepSolver(m, ordered=ordered) if backend == "fixed step" else \
-                IdasSolver(m, plan.rtol, plan.atol, max_step_s=plan.max_step_s or None,
-                           chunk_points=plan.chunk_points,
-                           chunk_s=plan.chunk_points * plan.output_step_s,
-                           record=plan.record, keep_every=plan.keep_every, ordered=ordered)
+                plan_solver("idas", m, plan, ordered=ordered)
 
             def once():
                 r = solver.solve(c.parameters(m), plan.t_end_s)
