@@ -1,13 +1,17 @@
 import io
 import os
+import shutil
 from contextlib import redirect_stderr, redirect_stdout
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
+from crashdae import cases
 from crashdae.app.cli import main
+from crashdae.codegen import first_use
 from crashdae.core.process import one_blas_thread
+from crashdae.solve import native
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
@@ -44,6 +48,32 @@ def _one_blas_thread():
 @pytest.fixture
 def models():
     return MODELS
+
+
+@pytest.fixture(scope="session")
+def compiled_driver(tmp_path_factory) -> Path:
+    """The native driver's object, compiled once for the suite (a worker) in a cache of
+    its own by a quick build of the single bag (codegen/library.py ``DRIVER_OBJECT``: the
+    same for every structure, kept per cache)."""
+    cache_dir = tmp_path_factory.mktemp("driver-cache")
+    model = cases.load(MODELS / "airbags" / "design1.toml").model()
+    with first_use.mode_unless_chosen("quick"):
+        native.NativeLibrary(model, tuple(model.output_names), cache_dir)
+    (driver,) = (cache_dir / "objects").glob("driver-*.o")
+    return driver
+
+
+@pytest.fixture
+def with_driver(compiled_driver):
+    """``with_driver(cache_dir)``: an empty cache given the driver's object, as a cache
+    holds it after its first build; a test of a first build in a cache of its own then
+    compiles its model alone, not the driver again (2.5-4 s of gcc each).  The tests of
+    the driver's own keeping (tests/test_cache.py) start from an empty cache."""
+    def seed(cache_dir: Path) -> Path:
+        (cache_dir / "objects").mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(compiled_driver, cache_dir / "objects" / compiled_driver.name)
+        return cache_dir
+    return seed
 
 
 @dataclass

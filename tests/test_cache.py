@@ -76,7 +76,8 @@ def test_the_digest_follows_the_structure_not_the_values():
 
 
 def test_a_warm_library_generates_no_c_and_a_damaged_one_is_rebuilt(design1, tmp_path,
-                                                                     monkeypatch):
+                                                                     monkeypatch, with_driver):
+    with_driver(tmp_path)
     model = design1.model()
     record = tuple(model.output_names)
     cold = native.NativeLibrary(model, record, tmp_path)
@@ -98,13 +99,14 @@ def test_a_warm_library_generates_no_c_and_a_damaged_one_is_rebuilt(design1, tmp
 
 
 def test_a_sensitivity_library_takes_the_model_librarys_kept_functions(models, tmp_path,
-                                                                        monkeypatch):
+                                                                        monkeypatch, with_driver):
     """The sensitivity library is built from the model library's cd_derived and
     cd_residual (solve/forward.py), and its q must be laid out as the library's.  Those
     two are kept in the library's folder when it is generated (codegen/generate.py
     ``parametric_residual``), so a later process, whose unpickled model would share its
     subexpressions otherwise and so hoist another q, derives nothing and gets the
     library's layout; a folder whose kept file is damaged has them derived again."""
+    with_driver(tmp_path)
     case = cases.load(models / "eh101.toml", {"test": "1"})
     model = case.model()
     record = tuple(model.output_names)
@@ -239,9 +241,10 @@ def test_processes_needing_one_library_compile_it_once(tmp_path):
     assert builds.read_text() == "built\n" and len(folders) == 1
 
 
-def test_a_damaged_kept_driver_is_compiled_anew(models, tmp_path):
+def test_a_damaged_kept_driver_is_compiled_anew(models, tmp_path, with_driver):
     """A kept driver object that does not link (a truncated copy) costs one failed make:
     it is dropped and the build compiles the driver itself."""
+    with_driver(tmp_path)
     bag = cases.load(models / "airbags" / "design1.toml").model()
     native.NativeLibrary(bag, tuple(bag.output_names), tmp_path)
     (entry,) = (tmp_path / "objects").glob("driver-*.o")

@@ -297,11 +297,11 @@ def test_outside_a_checked_range_runs_with_one_warning_line_per_key(capfd):
 
 
 @pytest.mark.parametrize("mode", ["full", "tiered"])
-def test_first_compile_says_what_it_waits_for(tmp_path, mode):
+def test_first_compile_says_what_it_waits_for(tmp_path, mode, with_driver):
     """A first native run of a structure compiles it: one line before, the time after
     (shown on a terminal, or with CRASHDAE_PROGRESS=1; off in scripts by default); by tcc
     first where it is installed (codegen/first_use.py)."""
-    env = {**__import__("os").environ, "CRASHDAE_CACHE": str(tmp_path / "cache"),
+    env = {**__import__("os").environ, "CRASHDAE_CACHE": str(with_driver(tmp_path / "cache")),
            "CRASHDAE_PROGRESS": "1", "CRASHDAE_BUILD": mode}
     bag = [sys.executable, "-m", "crashdae", "bag", DESIGN1, "--solver", "native"]
     shown = subprocess.run(bag, capture_output=True, text=True, cwd=ROOT, env=env)

@@ -44,7 +44,7 @@ BUILDS = [(), ("DERIVED_CC=cc",), ("COLD_CC=tcc",)]
 
 @pytest.mark.parametrize("make_vars", BUILDS, ids=["shipped", "cc only", "cold by tcc"])
 def test_cut_cold_and_unchecked_code_is_bitwise_casadis(models, tmp_path, monkeypatch,
-                                                        make_vars):
+                                                        make_vars, with_driver):
     if any("tcc" in v for v in make_vars) and shutil.which("tcc") is None:
         pytest.skip("tcc is not installed")
     model = cases.load(models / "airbags" / "design1.toml", {}, []).model()
@@ -61,7 +61,7 @@ def test_cut_cold_and_unchecked_code_is_bitwise_casadis(models, tmp_path, monkey
     internal = dict(chunks.EXPORTED.findall((src / "model.c").read_text()))
     assert f"model_{internal['cd_jacobian']}_part0(" in cold
     assert f"model_{internal['cd_residual']}_part0(" not in cold
-    build_library(src, tmp_path / "cache", make_vars)
+    build_library(src, with_driver(tmp_path / "cache"), make_vars)
     ours = ctypes.CDLL(str(src / LIBRARY))
     theirs = _casadi_library(generate.model_functions(model, record), tmp_path / "casadi")
     rng = np.random.default_rng(7)

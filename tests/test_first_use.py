@@ -21,6 +21,12 @@ from crashdae.workflows.sensitivity import prepare_sensitivities
 pytestmark = pytest.mark.skipif(shutil.which("tcc") is None, reason="tcc not installed")
 
 
+@pytest.fixture(autouse=True)
+def _driver_kept(tmp_path, with_driver):
+    """Each test's cache (its tmp_path) holds the driver's object, as after a first build."""
+    with_driver(tmp_path)
+
+
 @pytest.fixture
 def bag(models):
     case = cases.load(models / "airbags" / "design1.toml")
