@@ -16,19 +16,19 @@ from crashdae.solve import native
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
 
-#: seconds each file took in a cold suite on 2 workers (2026-12-21, after the command
-#: lines moved in-process; files under 5 s left out).  Used only to order the files,
-#: longest first, for `make test`'s ``--dist loadfile --no-loadscope-reorder``: handed
-#: out in xdist's default order (most tests first) the calibration and matrix files
-#: came last, and one worker ran 31-43 s alone at the end.  A wrong figure costs
-#: balance, never a result.
+#: seconds each file took in a cold suite on 2 workers (2026-12-25, after the suite's
+#: caches were given the driver's object; files under 5 s left out).  Used only to
+#: order the files, longest first, for `make test`'s ``--dist loadfile
+#: --no-loadscope-reorder``: handed out in xdist's default order (most tests first) the
+#: calibration and matrix files came last, and one worker ran 31-43 s alone at the end.
+#: A wrong figure costs balance, never a result.
 FILE_SECONDS = {
-    "test_export.py": 116, "test_optimize.py": 99, "test_calibration_fit.py": 73,
-    "test_matrix.py": 43, "test_backends.py": 35, "test_study.py": 31, "test_cli.py": 29,
-    "test_occupant.py": 25, "test_positions.py": 23, "test_crash.py": 20,
-    "test_sensitivity.py": 19, "test_events.py": 16, "test_robustness.py": 14,
-    "test_sweep.py": 10, "test_cache.py": 10, "test_first_use.py": 10, "test_codegen.py": 8,
-    "test_keys.py": 8, "test_landing_bag.py": 7, "test_chambers.py": 6, "test_inflator.py": 5,
+    "test_export.py": 114, "test_optimize.py": 89, "test_calibration_fit.py": 52,
+    "test_study.py": 38, "test_matrix.py": 29, "test_backends.py": 24,
+    "test_positions.py": 18, "test_sensitivity.py": 17, "test_first_use.py": 17,
+    "test_sweep.py": 14, "test_cli.py": 12, "test_lanes.py": 10, "test_cache.py": 10,
+    "test_robustness.py": 9, "test_occupant.py": 9, "test_events.py": 9, "test_crash.py": 9,
+    "test_keys.py": 5,
 }
 
 
