@@ -67,8 +67,9 @@ def compiled_driver(tmp_path_factory) -> Path:
 def with_driver(compiled_driver):
     """``with_driver(cache_dir)``: an empty cache given the driver's object, as a cache
     holds it after its first build; a test of a first build in a cache of its own then
-    compiles its model alone, not the driver again (2.5-4 s of gcc each).  The tests of
-    the driver's own keeping (tests/test_cache.py) start from an empty cache."""
+    compiles its model alone, not the driver again (2.5-4 s of gcc each).  The test
+    that a second structure links the driver its first build kept (tests/test_cache.py)
+    starts from an empty cache."""
     def seed(cache_dir: Path) -> Path:
         (cache_dir / "objects").mkdir(parents=True, exist_ok=True)
         shutil.copyfile(compiled_driver, cache_dir / "objects" / compiled_driver.name)
