@@ -29,7 +29,11 @@ sundials:
 $(STAMP): pyproject.toml | sundials
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	SUNDIALS_INST=/usr $(PY) -m pip install -q -e '.[test]'
+	@# the packages' bytecode compiled on every core, not by pip on one (35-38 s of
+	@# install became 28 s on 2 cores); a file that does not compile is left, as pip does
+	SUNDIALS_INST=/usr $(PY) -m pip install -q --no-compile -e '.[test]'
+	$(PY) -c "import compileall, sysconfig; paths = sysconfig.get_paths(); \
+	  [compileall.compile_dir(d, quiet=1, workers=0) for d in {paths['purelib'], paths['platlib']}]"
 	$(PY) -c "import casadi, scikits.odes; from scikits.odes import dae; print('casadi', casadi.__version__, '| scikits.odes imports')"
 	touch $(STAMP)
 
