@@ -30,10 +30,13 @@ $(STAMP): pyproject.toml | sundials
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	@# the packages' bytecode compiled on every core, not by pip on one (35-38 s of
-	@# install became 28 s on 2 cores); a file that does not compile is left, as pip does
+	@# install became 28 s on 2 cores); a file that does not compile is left, as pip does.
+	@# Not compiled: the packages' own tests and pip/setuptools, which no crashdae
+	@# process imports (3,481 of 6,341 files kept; 16 s -> 8-10 s on 2 cores)
 	SUNDIALS_INST=/usr $(PY) -m pip install -q --no-compile -e '.[test]'
-	$(PY) -c "import compileall, sysconfig; paths = sysconfig.get_paths(); \
-	  [compileall.compile_dir(d, quiet=1, workers=0) for d in {paths['purelib'], paths['platlib']}]"
+	$(PY) -c "import compileall, re, sysconfig; paths = sysconfig.get_paths(); \
+	  unused = re.compile(r'/tests?/|/site-packages/(pip|setuptools|pkg_resources)/'); \
+	  [compileall.compile_dir(d, quiet=1, workers=0, rx=unused) for d in {paths['purelib'], paths['platlib']}]"
 	$(PY) -c "import casadi, scikits.odes; from scikits.odes import dae; print('casadi', casadi.__version__, '| scikits.odes imports')"
 	touch $(STAMP)
 
