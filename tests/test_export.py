@@ -275,9 +275,9 @@ def test_crash_fixed_step_reproduces_python_fixed(crash_exports):
 
 
 #: the builds compared with the exported program's own: its driver's loops without their
-#: AVX2 copies, and its generated model's hot parts as the native library builds them
+#: AVX2 copies, and its generated model's parts as the native library builds them
 AVX2_VARIANTS = {"baseline loops": ("DRIVER_CFLAGS=-O3 -Wall -DWIDE_LOOPS=",),
-                 "model for AVX2": (f"MODEL_CFLAGS={' '.join(library.host_flags())}",)}
+                 "model for AVX2": library.optimised_make_vars()}
 
 
 @pytest.mark.parametrize("variant", AVX2_VARIANTS)
@@ -288,16 +288,18 @@ def test_avx2_builds_give_the_portable_programs_values_bit_for_bit(crash_exports
     the driver's element-wise loops (codegen/c/driver.c, WIDE_LOOPS) run with AVX2 where
     the processor has it, and the program built with the baseline's loops alone
     (-DWIDE_LOOPS=) must agree; "model for AVX2": the generated model's hot parts built
-    with codegen/library.py host_flags() (-O2 -mavx2 -ffp-contract=off), as the native
-    library is on this machine, the recorded outputs four points at once (codegen/lanes.py),
-    against the Makefile's -O1, one point at a time."""
+    with codegen/library.py host_flags() (-O2 -mavx2 -ffp-contract=off) and its cold parts
+    (the iteration matrix, the initial values) at COLD_FLAGS (-O1), as the native library
+    is on this machine, the recorded outputs four points at once (codegen/lanes.py),
+    against the Makefile's -O1 and -Og, one point at a time."""
     if platform.machine() != "x86_64" or "avx2" not in Path("/proc/cpuinfo").read_text():
         pytest.skip("no AVX2 here: both builds would run the baseline")
     shipped, _ = crash_exports["gas"]
     other = tmp_path / "other"
     other.mkdir()
     rebuilt = ("driver.o",) if variant == "baseline loops" else tuple(
-        p.name for p in [*shipped.glob("model_part*.o"), *shipped.glob("model_lanes*.o")])
+        p.name for p in [*shipped.glob("model_part*.o"), *shipped.glob("model_lanes*.o"),
+                         *shipped.glob("model_cold*.o")])
     for path in shipped.iterdir():
         if path.is_file() and path.name not in (*rebuilt, "simulate"):
             shutil.copy2(path, other)

@@ -39,8 +39,9 @@ C_DIR = Path(__file__).with_name("c")
 DRIVER_FILES = ("crashdae_model.h", "driver.h", "driver.c", "main.c", "summary.h", "summary.c",
                 "Makefile")
 #: Functions a run calls seldom, their parts compiled with less optimisation (-Og, the
-#: Makefile): the iteration matrix (about once per 10 steps of IDAS; at every step of the
-#: fixed step's Newton system) and the initial values (once a run)
+#: Makefile; -O1 in the native library, codegen/library.py COLD_FLAGS): the iteration
+#: matrix (about once per 10 steps of IDAS; at every step of the fixed step's Newton
+#: system and of a sensitivity run's exact corrector) and the initial values (once a run)
 COLD_FUNCTIONS = ("cd_jacobian", "cd_x0", "cd_z_guess", "cd_ic_system")
 #: the generated model's parts, compiled side by side (codegen/chunks.py)
 PART_FILES = (tuple(f"model_part{k}.c" for k in range(chunks.PART_FILES))

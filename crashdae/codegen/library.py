@@ -17,8 +17,9 @@ driver), named by the content of their sources and the compiler's version, so
 that a new structure compiles only its own code.
 
 An optimised build compiles the generated model's hot parts with ``host_flags()``:
-AVX2 where this processor has it.  Those flags are part of every key and folder
-name, so that a cache shared by machines of two kinds holds a library for each.
+AVX2 where this processor has it, and the seldom-called functions' parts at
+``COLD_FLAGS``.  Those flags are part of every key and folder name, so that a
+cache shared by machines of two kinds holds a library for each.
 """
 from __future__ import annotations
 
@@ -64,9 +65,22 @@ def host_flags() -> tuple[str, ...]:
     return ("-O1",)
 
 
+#: an optimised native library's flags for the parts of the functions a run calls seldom
+#: (the exported Makefile's COLD_CFLAGS, -Og there): -O1, because a sensitivity run's
+#: exact corrector (driver.c exact_solve) evaluates the iteration matrix at every step,
+#: 1,560 times in a test-1 run against a plain run's 240, and -O1's call takes 10.5 us
+#: against -Og's 17 us, for about 1 s more of compiling (docs/performance.md item 64)
+COLD_FLAGS = ("-O1",)
+
+
+def optimised_make_vars() -> tuple[str, ...]:
+    """The exported Makefile's variables for a native library's optimised build."""
+    return (f"MODEL_CFLAGS={' '.join(host_flags())}", f"COLD_CFLAGS={' '.join(COLD_FLAGS)}")
+
+
 def _flavoured(data: bytes) -> bytes:
-    """``data`` with the host's flags: what names a library built with them."""
-    return " ".join(host_flags()).encode() + b"\0" + data
+    """``data`` with the optimised build's flags: what names a library built with them."""
+    return " ".join(optimised_make_vars()).encode() + b"\0" + data
 
 
 def _sha1(path: Path) -> str:
@@ -252,14 +266,14 @@ def make_with_kept_objects(directory: Path, target: str, cache_dir: Path = CACHE
 
 def build_library(directory: Path, cache_dir: Path = CACHE_DIR, make_vars: tuple = ()) -> None:
     """``make libcrashdae_model.so`` in ``directory`` with the exported Makefile, its hot
-    parts compiled with ``host_flags()`` (``make_vars`` such as ``COLD_CFLAGS=-O1`` come
-    after them, and win); the driver's object is compiled once per cache
-    (``make_with_kept_objects``)."""
+    parts compiled with ``host_flags()`` and its cold parts with ``COLD_FLAGS``
+    (``make_vars`` such as ``COLD_CFLAGS=-Og`` come after them, and win); the driver's
+    object is compiled once per cache (``make_with_kept_objects``)."""
     if shutil.which("make") is None or shutil.which("cc") is None:
         raise RuntimeError("the native backend needs make and a C compiler "
                            "(apt-get install make gcc)")
     out = make_with_kept_objects(Path(directory), LIBRARY, cache_dir,
-                                 (f"MODEL_CFLAGS={' '.join(host_flags())}", *make_vars))
+                                 (*optimised_make_vars(), *make_vars))
     if out.returncode:
         raise RuntimeError(f"building the native model failed: {out.stderr.strip()[-800:]}")
 

@@ -36,7 +36,7 @@ from crashdae.workflows.verify import build
 from crashdae.codegen.ccode import LibraryFunction
 from crashdae.codegen.generate import write_sources
 from crashdae.codegen.first_use import QUICK, QUICK_MAKE_VARS, optimise
-from crashdae.codegen.library import build_library, host_flags
+from crashdae.codegen.library import build_library, optimised_make_vars
 from crashdae.solve import plan_solver
 from crashdae.solve.fixed import FixedStepSolver
 
@@ -213,9 +213,9 @@ def compiled_model(say, repeats: int, quick: bool) -> None:
                                  {"test": str(test), "airbags": design,
                                   "airbag_model": model if design != "none" else None},
                                  overrides)
-            # built as the native library is (codegen/library.py host_flags): the ratio is
-            # what the Python side costs, not the compiler's flags
-            build(folder, (f"MODEL_CFLAGS={' '.join(host_flags())}",))
+            # built as the native library is (codegen/library.py optimised_make_vars): the
+            # ratio is what the Python side costs, not the compiler's flags
+            build(folder, optimised_make_vars())
             row["C program"] = _median(lambda: _standalone(folder, overrides), repeats)
         title = f"compiled model: crash test {test} {design}" + (
             f" ({model})" if design != "none" else "") + (" (to 0.05 s)" if quick else "")
@@ -317,7 +317,7 @@ COMPILE_VARIANTS = (("as shipped", True, ()),
                     ("all by tcc (first use)", True, QUICK_MAKE_VARS),
                     ("derived by cc -O0", True, ("DERIVED_CC=cc",)),
                     ("cold parts by tcc", True, ("COLD_CC=tcc",)),
-                    ("cold parts at -O1", True, ("COLD_CFLAGS=-O1",)),
+                    ("cold parts at -Og", True, ("COLD_CFLAGS=-Og",)),
                     ("uncut", False, ()))
 
 
@@ -326,9 +326,10 @@ def compile_time(say, repeats: int, quick: bool) -> None:
     variant in a cache of its own), with what each variant costs a run: one call of the
     iteration matrix (cold parts) and of the derived parameters.  Shipped: the code cut
     into parts compiled side by side (codegen/chunks.py), the seldom-called functions'
-    parts at -Og, the derived parameters by tcc where it is installed; against the derived
-    parameters by cc -O0, the cold parts by tcc (the fastest build, the slowest matrix),
-    the cold parts at -O1, and CasADi's uncut code."""
+    parts at -O1 (codegen/library.py COLD_FLAGS), the derived parameters by tcc where it
+    is installed; against the derived parameters by cc -O0, the cold parts by tcc (the
+    fastest build, the slowest matrix), the cold parts at -Og (the exported Makefile's),
+    and CasADi's uncut code."""
     c = _crash(1, "design1", "gas", [], seats="stroking")
     m = c.model()
     record = tuple(m.output_names)

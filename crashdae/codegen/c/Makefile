@@ -13,7 +13,8 @@ DRIVER_CFLAGS ?= -O3 -Wall
 # recorded outputs four output points at once (14% fewer again; empty without AVX2).  The
 # parts of the functions a run calls seldom (model_cold*.c: the iteration matrix and
 # initial values) take -Og, which compiles in 0.6x the time of -O1 for a 1.4x slower
-# call; the derived parameters run once per run and need no optimisation: tcc, where
+# call (crashdae's native library takes -O1: its sensitivity runs call the matrix at
+# every step); the derived parameters run once per run and need no optimisation: tcc, where
 # it is installed, compiles them in 0.03 s against gcc -O0's 2.2 s, to the same values
 # bit for bit (no -Wall on generated code: its warnings say nothing to a reader, and it
 # doubles the time of -O0).  crashdae's first use of a structure builds every part by
