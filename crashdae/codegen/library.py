@@ -67,8 +67,8 @@ def host_flags() -> tuple[str, ...]:
 
 #: an optimised native library's flags for the parts of the functions a run calls seldom
 #: (the exported Makefile's COLD_CFLAGS, -Og there): -O1, because a sensitivity run's
-#: exact corrector (driver.c exact_solve) evaluates the iteration matrix at every step,
-#: 1,560 times in a test-1 run against a plain run's 240, and -O1's call takes 10.5 us
+#: exact corrector (driver.c exact_solve) evaluates the iteration matrix at every step
+#: (1,560 calls on test 1 besides a plain run's 240), and -O1's call takes 10.5 us
 #: against -Og's 17 us, for about 1 s more of compiling (docs/performance.md item 64)
 COLD_FLAGS = ("-O1",)
 
