@@ -214,6 +214,21 @@ def test_an_unknown_build_mode_is_refused_by_name(monkeypatch, models):
         "error: environment: CRASHDAE_BUILD: 'fast' is not one of tiered, eager, full, quick")
 
 
+def test_an_empty_build_mode_or_cache_is_unset(monkeypatch, tmp_path):
+    """An environment variable set to nothing (``CRASHDAE_BUILD= make test``) means the
+    default, as unset: the tiered build, and the cache in the home folder rather than
+    in the current one (Path("") is ".")."""
+    monkeypatch.setenv("CRASHDAE_BUILD", "")
+    assert first_use.mode() == "tiered"
+    with first_use.mode_unless_chosen("eager"):
+        assert first_use.mode() == "eager"
+    monkeypatch.setenv("HOME", str(tmp_path))
+    done = subprocess.run([sys.executable, "-c", "from crashdae.core.files import CACHE_DIR; "
+                           "print(CACHE_DIR)"], capture_output=True, text=True, check=True,
+                          cwd=tmp_path, env={**__import__("os").environ, "CRASHDAE_CACHE": ""})
+    assert done.stdout.strip() == str(tmp_path / ".cache" / "crashdae")
+
+
 def test_a_sweep_starts_its_workers_on_the_optimised_library(models, tmp_path, monkeypatch):
     """sweep.warm starts the optimised build and waits for it: forked rows would run about
     3x slower on tcc's."""

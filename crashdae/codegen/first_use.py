@@ -80,7 +80,8 @@ def _build(kind: str, src: Path, library: str, cache_dir: Path, quick: bool) -> 
 
 
 def mode() -> str:
-    chosen = os.environ.get("CRASHDAE_BUILD", "tiered")
+    """``CRASHDAE_BUILD``, ``tiered`` where it is unset or empty."""
+    chosen = os.environ.get("CRASHDAE_BUILD") or "tiered"
     if chosen not in MODES:
         raise ConfigError("environment", "CRASHDAE_BUILD",
                           f"{chosen!r} is not one of {', '.join(MODES)}")
@@ -90,8 +91,8 @@ def mode() -> str:
 @contextmanager
 def mode_unless_chosen(default: str):
     """``CRASHDAE_BUILD`` as ``default`` within (and in the processes started there),
-    unless it is set."""
-    if "CRASHDAE_BUILD" in os.environ:
+    unless it is set (to a value: an empty one is unset)."""
+    if os.environ.get("CRASHDAE_BUILD"):
         yield
         return
     os.environ["CRASHDAE_BUILD"] = default

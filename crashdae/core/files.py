@@ -12,8 +12,9 @@ from crashdae.core.schema import ConfigError
 #: the shipped model files (aircraft, airbag designs, impactors, scenarios)
 MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 #: the cache of built models and compiled libraries (core/cache.py, codegen/library.py);
-#: here, not in core/cache.py, so that a background build's process imports no CasADi
-CACHE_DIR = Path(os.environ.get("CRASHDAE_CACHE", Path.home() / ".cache" / "crashdae"))
+#: here, not in core/cache.py, so that a background build's process imports no CasADi.
+#: ``CRASHDAE_CACHE`` set but empty counts as unset (not as the current folder)
+CACHE_DIR = Path(os.environ.get("CRASHDAE_CACHE") or Path.home() / ".cache" / "crashdae")
 
 
 def make_output_folder(path, option: str = "--out") -> Path:
