@@ -9,31 +9,45 @@ SUNDIALS_HEADER := /usr/include/idas/idas.h
 
 setup: $(STAMP)
 
+# One apt transaction for what is missing: libsundials-dev (needed) and tcc
+# (optional: it compiles the generated code that runs once per run 100x faster
+# than gcc; without it cc does all).  Recommended packages are not installed:
+# none of them is used, and they are 10 of the ~160 a fresh machine gets; the C
+# library's headers, which gcc and tcc only recommend, are asked for by name.
+APT_INSTALL := DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends
+
 sundials:
-	@if [ ! -f $(SUNDIALS_HEADER) ]; then \
-	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
-	    echo "installing libsundials-dev (SUNDIALS headers for scikits-odes)"; \
-	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libsundials-dev pkg-config; \
-	  else \
-	    echo "error: SUNDIALS headers ($(SUNDIALS_HEADER)) missing; install them with: sudo apt-get install libsundials-dev" >&2; \
-	    exit 2; \
-	  fi; \
-	fi
-	@# tcc compiles the generated derived parameters 100x faster than gcc (optional: cc else)
-	@if ! command -v tcc >/dev/null && [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
-	  echo "installing tcc (compiles the generated code that runs once per run)"; \
-	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq tcc) \
-	    || echo "warning: tcc not installed; the native backend compiles with cc alone"; \
+	@need=; want=; \
+	[ -f $(SUNDIALS_HEADER) ] || need="libsundials-dev pkg-config libc6-dev"; \
+	command -v tcc >/dev/null || want=tcc; \
+	if [ -z "$$need$$want" ]; then exit 0; fi; \
+	if [ "$$(id -u)" != 0 ] || ! command -v apt-get >/dev/null; then \
+	  [ -z "$$need" ] && exit 0; \
+	  echo "error: SUNDIALS headers ($(SUNDIALS_HEADER)) missing; install them with: sudo apt-get install libsundials-dev" >&2; \
+	  exit 2; \
+	fi; \
+	echo "installing with apt-get:" $$need $$want; \
+	if ! { apt-get update -qq && $(APT_INSTALL) $$need $$want; }; then \
+	  if [ -n "$$need" ]; then $(APT_INSTALL) $$need || exit 2; fi; \
+	  [ -z "$$want" ] || echo "warning: tcc not installed; the native backend compiles with cc alone"; \
 	fi
 
 $(STAMP): pyproject.toml | sundials
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	@# the packages' bytecode compiled on every core, not by pip on one (35-38 s of
+	@# scikits-odes-sundials, the one package pip builds from source here (5 Cython
+	@# modules, 67 s on one core), builds its modules side by side (setuptools'
+	@# build_ext --parallel, set by DIST_EXTRA_CONFIG) and without debug information
+	@# (Python's own CFLAGS but -g: the same machine code, its .text compared byte
+	@# for byte): 33 s on 2 cores.  A CFLAGS of the caller's own is kept.
+	@# The packages' bytecode is compiled on every core, not by pip on one (35-38 s of
 	@# install became 28 s on 2 cores); a file that does not compile is left, as pip does.
 	@# Not compiled: the packages' own tests and pip/setuptools, which no crashdae
 	@# process imports (3,481 of 6,341 files kept; 16 s -> 8-10 s on 2 cores)
-	SUNDIALS_INST=/usr $(PY) -m pip install -q --no-compile -e '.[test]'
+	printf '[build_ext]\nparallel = %s\n' "$$(nproc)" > $(VENV)/build_ext.cfg
+	flags="$$($(PY) -c 'import sysconfig; print(*[f for f in sysconfig.get_config_var("CFLAGS").split() if f != "-g"], "-g0")')"; \
+	  SUNDIALS_INST=/usr DIST_EXTRA_CONFIG=$(CURDIR)/$(VENV)/build_ext.cfg CFLAGS="$${CFLAGS-$$flags}" \
+	  $(PY) -m pip install -q --no-compile -e '.[test]'
 	$(PY) -c "import compileall, re, sysconfig; paths = sysconfig.get_paths(); \
 	  unused = re.compile(r'/tests?/|/site-packages/(pip|setuptools|pkg_resources)/'); \
 	  [compileall.compile_dir(d, quiet=1, workers=0, rx=unused) for d in {paths['purelib'], paths['platlib']}]"
