@@ -12,7 +12,7 @@ setup: $(STAMP)
 # One apt transaction for what is missing: libsundials-dev (needed) and tcc
 # (optional: it compiles the generated code that runs once per run 100x faster
 # than gcc; without it cc does all).  Recommended packages are not installed:
-# none of them is used, and they are 10 of the ~160 a fresh machine gets; the C
+# none of them is used (156 packages on a fresh machine become 147); the C
 # library's headers, which gcc and tcc only recommend, are asked for by name.
 APT_INSTALL := DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends
 
@@ -39,14 +39,14 @@ $(STAMP): pyproject.toml | sundials
 	@# modules, 67 s on one core), builds its modules side by side (setuptools'
 	@# build_ext --parallel, set by DIST_EXTRA_CONFIG) and without debug information
 	@# (Python's own CFLAGS but -g: the same machine code, its .text compared byte
-	@# for byte): 33 s on 2 cores.  A CFLAGS of the caller's own is kept.
+	@# for byte): 33 s on 2 cores.  A CFLAGS of the caller's own (not empty) is kept.
 	@# The packages' bytecode is compiled on every core, not by pip on one (35-38 s of
 	@# install became 28 s on 2 cores); a file that does not compile is left, as pip does.
 	@# Not compiled: the packages' own tests and pip/setuptools, which no crashdae
 	@# process imports (3,481 of 6,341 files kept; 16 s -> 8-10 s on 2 cores)
 	printf '[build_ext]\nparallel = %s\n' "$$(nproc)" > $(VENV)/build_ext.cfg
 	flags="$$($(PY) -c 'import sysconfig; print(*[f for f in sysconfig.get_config_var("CFLAGS").split() if f != "-g"], "-g0")')"; \
-	  SUNDIALS_INST=/usr DIST_EXTRA_CONFIG=$(CURDIR)/$(VENV)/build_ext.cfg CFLAGS="$${CFLAGS-$$flags}" \
+	  SUNDIALS_INST=/usr DIST_EXTRA_CONFIG=$(abspath $(VENV))/build_ext.cfg CFLAGS="$${CFLAGS:-$$flags}" \
 	  $(PY) -m pip install -q --no-compile -e '.[test]'
 	$(PY) -c "import compileall, re, sysconfig; paths = sysconfig.get_paths(); \
 	  unused = re.compile(r'/tests?/|/site-packages/(pip|setuptools|pkg_resources)/'); \
