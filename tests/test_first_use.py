@@ -2,6 +2,7 @@
 optimised one built in the background from its third run on (at once for a sweep) and
 switched to; the same results from both."""
 import fcntl
+import os
 import shutil
 import subprocess
 import sys
@@ -225,7 +226,7 @@ def test_an_empty_build_mode_or_cache_is_unset(monkeypatch, tmp_path):
     monkeypatch.setenv("HOME", str(tmp_path))
     done = subprocess.run([sys.executable, "-c", "from crashdae.core.files import CACHE_DIR; "
                            "print(CACHE_DIR)"], capture_output=True, text=True, check=True,
-                          cwd=tmp_path, env={**__import__("os").environ, "CRASHDAE_CACHE": ""})
+                          cwd=tmp_path, env={**os.environ, "CRASHDAE_CACHE": ""})
     assert done.stdout.strip() == str(tmp_path / ".cache" / "crashdae")
 
 
