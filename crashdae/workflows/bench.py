@@ -41,6 +41,8 @@ from crashdae.solve import plan_solver
 from crashdae.solve.fixed import FixedStepSolver
 
 MODELS = MODELS_DIR
+#: rounds of the sensitivity section in a full bench (sensitivity_cost)
+SENSITIVITY_ROUNDS = 11
 
 
 def _versions() -> str:
@@ -420,8 +422,12 @@ def run_overhead(say, repeats: int, quick: bool) -> None:
 def sensitivity_cost(say, repeats: int, quick: bool) -> None:
     """All default bag-parameter sensitivities of one gas-bag crash run against one
     plain run and against the 2 x n plain runs of the central differences they replace,
-    with the driver's exact corrector and with IDAS's own, side by side."""
+    with the driver's exact corrector and with IDAS's own, side by side.  The ratio is
+    the median of the rounds' own ratios over ``SENSITIVITY_ROUNDS`` rounds: single
+    rounds ranged over 2.5-5.4x on the 2-core machine of docs/performance.md, far wider
+    than the margin the ratio is read against."""
     overrides = ["scenario.t_end_s=0.05"] if quick else []
+    rounds_n = repeats if quick else max(repeats, SENSITIVITY_ROUNDS)
     for test in ((1,) if quick else (1, 2)):
         c = _crash(test, "design1", "gas", overrides)
         n = len(default_parameters(c, c.model()))
@@ -431,19 +437,21 @@ def sensitivity_cost(say, repeats: int, quick: bool) -> None:
         runs = {"plain run": lambda: timed(simulate(c, solver="native").result),
                 "sensitivities": lambda: timed(sensitivities(c).run.result),
                 "IDAS's corrector": lambda: timed(sensitivities(c, corrector="idas").run.result)}
-        rounds = [{name: once() for name, once in runs.items()} for _ in range(repeats)]
+        rounds = [{name: once() for name, once in runs.items()} for _ in range(rounds_n)]
         row = {name: (statistics.median(r[name][0] for r in rounds), rounds[-1][name][1])
                for name in runs}
+        ratio = lambda name: [r[name][0] / r["plain run"][0] for r in rounds]
         say()
         say(f"sensitivities: crash test {test} design1 (gas), the {n} default bag parameters"
-            + (" (to 0.05 s)" if quick else "") + f"; medians of {repeats}, the three in turn")
+            + (" (to 0.05 s)" if quick else "") + f"; medians of {rounds_n}, the three in turn")
         for name, (wall, st) in row.items():
             say(f"  {name:20s} {wall:8.4f} s  {st['steps']:6d} steps  {st['residual_evals']:6d} "
                 f"residual evals  {st.get('sens_newton_iters', 0):6d} sensitivity iterations")
-        plain, sens, idas = (row[name][0] for name in runs)
-        say(f"  sensitivities / plain: {sens / plain:.2f}x (target <= 3x; IDAS's corrector "
-            f"{idas / plain:.2f}x);  central differences ({2 * n} plain runs) / sensitivities: "
-            f"{2 * n * plain / sens:.2f}x")
+        sens, idas = ratio("sensitivities"), ratio("IDAS's corrector")
+        say(f"  sensitivities / plain: {statistics.median(sens):.2f}x, the median of the "
+            f"rounds' ratios (rounds {min(sens):.2f}-{max(sens):.2f}; target <= 3x; IDAS's "
+            f"corrector {statistics.median(idas):.2f}x);  central differences ({2 * n} plain "
+            f"runs) / sensitivities: {2 * n * row['plain run'][0] / row['sensitivities'][0]:.2f}x")
 
 
 def sweep_throughput(say, repeats: int, quick: bool) -> None:
