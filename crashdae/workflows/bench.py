@@ -448,9 +448,10 @@ def sensitivity_cost(say, repeats: int, quick: bool) -> None:
             say(f"  {name:20s} {wall:8.4f} s  {st['steps']:6d} steps  {st['residual_evals']:6d} "
                 f"residual evals  {st.get('sens_newton_iters', 0):6d} sensitivity iterations")
         sens, idas = ratio("sensitivities"), ratio("IDAS's corrector")
+        spread = f"rounds {min(sens):.2f}-{max(sens):.2f}; " if len(sens) > 1 else ""
         say(f"  sensitivities / plain: {statistics.median(sens):.2f}x, the median of the "
-            f"rounds' ratios (rounds {min(sens):.2f}-{max(sens):.2f}; target <= 3x; IDAS's "
-            f"corrector {statistics.median(idas):.2f}x);  central differences ({2 * n} plain "
+            f"rounds' ratios ({spread}target <= 3x; IDAS's corrector "
+            f"{statistics.median(idas):.2f}x);  central differences ({2 * n} plain "
             f"runs) / sensitivities: {2 * n * row['plain run'][0] / row['sensitivities'][0]:.2f}x")
 
 
