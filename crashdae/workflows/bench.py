@@ -43,6 +43,8 @@ from crashdae.solve.fixed import FixedStepSolver
 MODELS = MODELS_DIR
 #: rounds of the sensitivity section in a full bench (sensitivity_cost)
 SENSITIVITY_ROUNDS = 11
+#: rounds of the short sweeps (30 crash and 40 bag runs) in a full bench (sweep_throughput)
+SWEEP_ROUNDS = 11
 
 
 def _versions() -> str:
@@ -472,7 +474,7 @@ def sweep_throughput(say, repeats: int, quick: bool) -> None:
                  str(MODELS / "eh101.toml"), {"test": "1", "airbags": "design1"},
                  overrides=["scenario.t_end_s=0.05"] if quick else [],
                  keys=["airbag.bag.semi_axis_y_m"], rows=crash_rows)))
-    rounds = repeats if quick else 2 * repeats + 1    # a short sweep's rate moves by ~20%
+    rounds = repeats if quick else max(repeats, SWEEP_ROUNDS)   # a short sweep's rate moves by ~20%
     for title, spec in cases:
         say()
         say(f"sweep throughput: {title}, {len(spec.rows)} runs (native; each configuration "
@@ -486,8 +488,7 @@ def sweep_throughput(say, repeats: int, quick: bool) -> None:
                 f"of the wall)")
         dask = "Dask LocalCluster, 2 workers"
         say(f"  2 processes / 1 process: {rates['2 processes'] / rates['1 process']:.2f}x;  "
-            f"Dask / 2 processes: {rates[dask] / rates['2 processes']:.2f}x (target >= 0.9x; "
-            f"by round: {_round_ratios(runs, dask, '2 processes')})")
+            f"Dask / 2 processes: {_paired(runs, dask, '2 processes', rates)}")
         if title.startswith("crash") and not quick:
             _long_sweep(say, spec, repeats)
 
@@ -507,8 +508,7 @@ def _long_sweep(say, spec, repeats: int) -> None:
         f"{6000 / rates['pool'] / 60:.1f} min (target <= 10 min)")
     say(f"  {f'Dask, 2 workers, {n} runs':30s} {rates['dask']:8.2f} runs/s (busy "
         f"{busy['dask']:.0%}): Dask / 2 "
-        f"processes {rates['dask'] / rates['pool']:.2f}x (target >= 0.9x; by round: "
-        f"{_round_ratios(runs, 'dask', 'pool')})")
+        f"processes {_paired(runs, 'dask', 'pool', rates)}")
 
 
 def _interleaved_rates(spec, configs: dict, repeats: int) -> tuple[dict, dict, dict]:
@@ -527,9 +527,14 @@ def _interleaved_rates(spec, configs: dict, repeats: int) -> tuple[dict, dict, d
     return median(runs), runs, median(busy)
 
 
-def _round_ratios(runs: dict, num: str, den: str) -> str:
-    """num / den in each round: the spread the median ratio is read against."""
-    return ", ".join(f"{a / b:.2f}" for a, b in zip(runs[num], runs[den]))
+def _paired(runs: dict, num: str, den: str, rates: dict) -> str:
+    """num / den as the median of the rounds' own ratios (each round runs both in turn, so
+    a slow spell of the machine falls on both), the rounds' ratios, and the ratio of the
+    two medians beside it."""
+    ratios = [a / b for a, b in zip(runs[num], runs[den])]
+    return (f"{statistics.median(ratios):.2f}x, the median of the rounds' ratios (target >= "
+            f"0.9x; by round: {', '.join(f'{r:.2f}' for r in ratios)}; the ratio of the "
+            f"medians {rates[num] / rates[den]:.2f}x)")
 
 
 def _sweep_rate(spec, workers: int = 1, dask: int = 0) -> tuple[float, float]:
